@@ -1,0 +1,163 @@
+"""Robot description: everything the controller needs that differs from robot to robot.
+
+A description is plain data (YAML validated by pydantic). Adding a robot means writing a YAML
+file, not code: the URDF source, the actuated joints, the contact frames with their sole
+rectangles, the torso and hand frames, the nominal posture, friction coefficients and gains.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+DESCRIPTION_DIR = Path(__file__).parent / "descriptions"
+
+
+class DescriptionError(ValueError):
+    """A robot description could not be found, parsed or validated."""
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class UrdfSource(_Strict):
+    """Where the URDF lives. `package` resources are resolved inside installed data packages."""
+
+    package: Literal["example-robot-data"] = "example-robot-data"
+    path: str = Field(description="path relative to the package's share directory")
+
+
+class Sole(_Strict):
+    """Sole rectangle in the contact frame (x forward, y left), metres."""
+
+    x_min: float
+    x_max: float
+    y_min: float
+    y_max: float
+
+    @model_validator(mode="after")
+    def _ordered(self) -> "Sole":
+        if not (self.x_min < 0 < self.x_max and self.y_min < 0 < self.y_max):
+            raise ValueError("sole rectangle must contain the contact frame origin (x_min < 0 < x_max, y_min < 0 < y_max)")
+        return self
+
+    def corners(self) -> list[tuple[float, float]]:
+        """Counter-clockwise corners in the contact frame."""
+        return [(self.x_max, self.y_min), (self.x_max, self.y_max), (self.x_min, self.y_max), (self.x_min, self.y_min)]
+
+
+class ContactFrame(_Strict):
+    """A planar foot contact: a frame rigidly attached to `parent_link` at `offset` (no rotation)."""
+
+    name: str
+    parent_link: str
+    offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    sole: Sole
+
+
+class TaskGains(_Strict):
+    """PD output dynamics (paper eq. 15) and the task's weight in the cost (eq. 16)."""
+
+    kp: float = Field(gt=0)
+    kd: float = Field(ge=0)
+    weight: float = Field(gt=0)
+
+
+class Gains(_Strict):
+    com: TaskGains = TaskGains(kp=100.0, kd=20.0, weight=10.0)
+    torso: TaskGains = TaskGains(kp=100.0, kd=20.0, weight=5.0)
+    arms: TaskGains = TaskGains(kp=100.0, kd=20.0, weight=1.0)
+    swing_foot: TaskGains = TaskGains(kp=400.0, kd=40.0, weight=10.0)
+    posture: TaskGains = TaskGains(kp=25.0, kd=10.0, weight=0.1)
+
+
+class Regularization(_Strict):
+    """Diagonal of Gamma in X^T Gamma X (paper eq. 16), per block of X = [qdd, u, lambda]."""
+
+    qdd: float = Field(1e-6, gt=0)
+    torque: float = Field(1e-6, gt=0)
+    wrench: float = Field(1e-6, gt=0)
+
+
+class Friction(_Strict):
+    mu: float = Field(0.7, gt=0, description="Coulomb friction coefficient (pyramid uses mu/sqrt(2), eqs. 4-5)")
+    gamma: float = Field(0.02, ge=0, description="torsional friction coefficient in metres (eq. 7)")
+    fz_min: float = Field(1.0, ge=0, description="minimum normal force per contact, N (eq. 6)")
+
+
+class RobotDescription(_Strict):
+    name: str
+    urdf: UrdfSource
+    base_link: str
+    actuated_joints: list[str] = Field(min_length=1)
+    contacts: list[ContactFrame] = Field(min_length=1)
+    torso_frame: str
+    hand_frames: dict[str, str] = Field(default_factory=dict, description="side -> frame, e.g. left: left_rubber_hand")
+    arm_joints: list[str] = Field(default_factory=list)
+    nominal_posture: dict[str, float] = Field(default_factory=dict, description="joint -> angle (rad); others 0")
+    friction: Friction = Friction()
+    gains: Gains = Gains()
+    regularization: Regularization = Regularization()
+    damping_gain: float = Field(2.0, gt=0, description="N m s/rad of the safe fallback command tau = -D qdot")
+
+    @field_validator("actuated_joints", "arm_joints")
+    @classmethod
+    def _unique(cls, v: list[str]) -> list[str]:
+        if len(set(v)) != len(v):
+            raise ValueError("joint names must be unique")
+        return v
+
+    @model_validator(mode="after")
+    def _consistent(self) -> "RobotDescription":
+        act = set(self.actuated_joints)
+        if missing := [j for j in self.arm_joints if j not in act]:
+            raise ValueError(f"arm_joints not in actuated_joints: {missing}")
+        if missing := [j for j in self.nominal_posture if j not in act]:
+            raise ValueError(f"nominal_posture names joints not in actuated_joints: {missing}")
+        names = [c.name for c in self.contacts]
+        if len(set(names)) != len(names):
+            raise ValueError("contact names must be unique")
+        return self
+
+    def contact(self, name: str) -> ContactFrame:
+        for c in self.contacts:
+            if c.name == name:
+                return c
+        raise KeyError(f"robot {self.name!r} has no contact {name!r}; known: {[c.name for c in self.contacts]}")
+
+
+def _format_validation(err: ValidationError, source: str) -> str:
+    lines = [f"invalid robot description {source}:"]
+    for e in err.errors():
+        loc = ".".join(str(p) for p in e["loc"]) or "<root>"
+        lines.append(f"  {loc}: {e['msg']}")
+    return "\n".join(lines)
+
+
+def available_robots() -> list[str]:
+    return sorted(p.stem for p in DESCRIPTION_DIR.glob("*.yaml"))
+
+
+def load_description(name_or_path: str | Path) -> RobotDescription:
+    """Load a robot description by bundled name (e.g. "g1") or from a YAML file path."""
+    path = Path(name_or_path)
+    if path.suffix not in (".yaml", ".yml"):
+        path = DESCRIPTION_DIR / f"{name_or_path}.yaml"
+        if not path.exists():
+            raise DescriptionError(f"unknown robot {str(name_or_path)!r}; available: {available_robots()} (or pass a YAML path)")
+    if not path.exists():
+        raise DescriptionError(f"robot description file not found: {path}")
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as e:
+        raise DescriptionError(f"malformed YAML in {path}: {e}") from e
+    if not isinstance(raw, dict):
+        raise DescriptionError(f"robot description {path} must be a mapping, got {type(raw).__name__}")
+    try:
+        return RobotDescription.model_validate(raw)
+    except ValidationError as e:
+        raise DescriptionError(_format_validation(e, str(path))) from e

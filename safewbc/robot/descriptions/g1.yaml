@@ -1,0 +1,83 @@
+# Unitree G1, 29 actuated joints, from the example-robot-data package.
+name: g1
+urdf:
+  package: example-robot-data
+  path: robots/g1_description/urdf/g1_29dof_rev_1_0.urdf
+base_link: pelvis
+actuated_joints:
+  - left_hip_pitch_joint
+  - left_hip_roll_joint
+  - left_hip_yaw_joint
+  - left_knee_joint
+  - left_ankle_pitch_joint
+  - left_ankle_roll_joint
+  - right_hip_pitch_joint
+  - right_hip_roll_joint
+  - right_hip_yaw_joint
+  - right_knee_joint
+  - right_ankle_pitch_joint
+  - right_ankle_roll_joint
+  - waist_yaw_joint
+  - waist_roll_joint
+  - waist_pitch_joint
+  - left_shoulder_pitch_joint
+  - left_shoulder_roll_joint
+  - left_shoulder_yaw_joint
+  - left_elbow_joint
+  - left_wrist_roll_joint
+  - left_wrist_pitch_joint
+  - left_wrist_yaw_joint
+  - right_shoulder_pitch_joint
+  - right_shoulder_roll_joint
+  - right_shoulder_yaw_joint
+  - right_elbow_joint
+  - right_wrist_roll_joint
+  - right_wrist_pitch_joint
+  - right_wrist_yaw_joint
+# Sole frames sit under the ankle-roll links at the height of the four collision spheres'
+# bottoms (z = -0.03 - 0.005); the rectangle spans the spheres (x -0.05..0.12, |y| <= 0.025).
+contacts:
+  - name: left_sole
+    parent_link: left_ankle_roll_link
+    offset: [0.035, 0.0, -0.035]
+    sole: {x_min: -0.085, x_max: 0.085, y_min: -0.025, y_max: 0.025}
+  - name: right_sole
+    parent_link: right_ankle_roll_link
+    offset: [0.035, 0.0, -0.035]
+    sole: {x_min: -0.085, x_max: 0.085, y_min: -0.025, y_max: 0.025}
+torso_frame: torso_link
+hand_frames:
+  left: left_rubber_hand
+  right: right_rubber_hand
+arm_joints:
+  - left_shoulder_pitch_joint
+  - left_shoulder_roll_joint
+  - left_shoulder_yaw_joint
+  - left_elbow_joint
+  - left_wrist_roll_joint
+  - left_wrist_pitch_joint
+  - left_wrist_yaw_joint
+  - right_shoulder_pitch_joint
+  - right_shoulder_roll_joint
+  - right_shoulder_yaw_joint
+  - right_elbow_joint
+  - right_wrist_roll_joint
+  - right_wrist_pitch_joint
+  - right_wrist_yaw_joint
+nominal_posture:
+  left_hip_pitch_joint: -0.1
+  left_knee_joint: 0.3
+  left_ankle_pitch_joint: -0.2
+  right_hip_pitch_joint: -0.1
+  right_knee_joint: 0.3
+  right_ankle_pitch_joint: -0.2
+  left_shoulder_pitch_joint: 0.2
+  left_shoulder_roll_joint: 0.2
+  left_elbow_joint: 0.6
+  right_shoulder_pitch_joint: 0.2
+  right_shoulder_roll_joint: -0.2
+  right_elbow_joint: 0.6
+friction:
+  mu: 0.7
+  gamma: 0.02
+  fz_min: 5.0

@@ -1,0 +1,114 @@
+"""Build the Pinocchio model and the MuJoCo model of one robot from the same URDF.
+
+Nothing is downloaded: the URDF comes from an installed data package (example-robot-data). The
+MuJoCo model is generated in memory from that URDF (free joint on the base, a floor, one torque
+motor per actuated joint with the URDF effort limit); sole frames of the description are added to
+both models (a Pinocchio operational frame and a MuJoCo site).
+"""
+
+from __future__ import annotations
+
+import functools
+import sysconfig
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+
+from .description import DescriptionError, RobotDescription
+
+FLOOR_GEOM = "floor"
+
+
+def _share_dir() -> Path:
+    """`<site-packages>/cmeel.prefix/share`, where example-robot-data installs its files."""
+    for key in ("purelib", "platlib"):
+        share = Path(sysconfig.get_paths()[key]) / "cmeel.prefix" / "share"
+        if share.is_dir():
+            return share
+    raise DescriptionError("example-robot-data is not installed (no cmeel.prefix/share in site-packages)")
+
+
+def urdf_path(desc: RobotDescription) -> Path:
+    path = _share_dir() / desc.urdf.package / desc.urdf.path
+    if not path.exists():
+        raise DescriptionError(f"robot {desc.name!r}: URDF not found at {path} (field urdf.path)")
+    return path
+
+
+@functools.lru_cache(maxsize=8)
+def _urdf_text_absolute(path: Path) -> str:
+    """URDF text with `package://` mesh URIs turned into absolute paths."""
+    return path.read_text().replace("package://", str(_share_dir()) + "/")
+
+
+@dataclass(frozen=True)
+class PinocchioRobot:
+    model: pin.Model
+    contact_frame_ids: tuple[int, ...]
+
+
+def build_pinocchio(desc: RobotDescription) -> PinocchioRobot:
+    """Free-flyer Pinocchio model with one operational frame per contact of the description."""
+    model = pin.buildModelFromUrdf(str(urdf_path(desc)), pin.JointModelFreeFlyer())
+    joint_names = set(model.names)
+    for j in desc.actuated_joints:
+        if j not in joint_names:
+            raise DescriptionError(f"robot {desc.name!r}: actuated joint {j!r} is not in the URDF")
+    for f in [desc.torso_frame, *desc.hand_frames.values()]:
+        if not model.existFrame(f):
+            raise DescriptionError(f"robot {desc.name!r}: frame {f!r} is not in the URDF")
+    ids = []
+    for c in desc.contacts:
+        if not model.existFrame(c.parent_link):
+            raise DescriptionError(f"robot {desc.name!r}: contact {c.name!r} parent_link {c.parent_link!r} is not in the URDF")
+        parent = model.frames[model.getFrameId(c.parent_link)]
+        placement = parent.placement * pin.SE3(np.eye(3), np.asarray(c.offset, dtype=float))
+        ids.append(model.addFrame(pin.Frame(c.name, parent.parentJoint, model.getFrameId(c.parent_link), placement, pin.FrameType.OP_FRAME)))
+    return PinocchioRobot(model=model, contact_frame_ids=tuple(ids))
+
+
+def build_mujoco_spec(desc: RobotDescription, timestep: float = 1e-3, floor_friction: float = 1.0) -> mujoco.MjSpec:
+    """MuJoCo spec generated from the URDF: free joint, floor, torque motors, sole sites.
+
+    Collisions: every robot geom collides with the floor only (contype 0 / conaffinity 1 on the
+    robot, contype 1 / conaffinity 0 on the floor).
+    """
+    text = _urdf_text_absolute(urdf_path(desc))
+    ext = '<mujoco><compiler fusestatic="false" strippath="false" discardvisual="true" balanceinertia="false"/></mujoco>'
+    text = text.replace("</robot>", ext + "</robot>", 1)
+    spec = mujoco.MjSpec.from_string(text)
+    spec.option.timestep = timestep
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    base = spec.body(desc.base_link)
+    if base is None:
+        raise DescriptionError(f"robot {desc.name!r}: base_link {desc.base_link!r} is not in the URDF")
+    base.add_freejoint(name="root")
+    for g in spec.geoms:
+        g.contype, g.conaffinity = 0, 1
+    spec.worldbody.add_geom(
+        name=FLOOR_GEOM, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05],
+        friction=[floor_friction, 0.005, 0.0001], contype=1, conaffinity=0,
+    )
+    for j in desc.actuated_joints:
+        spec.add_actuator(name=j, target=j, trntype=mujoco.mjtTrn.mjTRN_JOINT, gear=[1, 0, 0, 0, 0, 0])
+    for c in desc.contacts:
+        body = spec.body(c.parent_link)
+        body.add_site(name=c.name, pos=list(c.offset), size=[0.005, 0, 0])
+    return spec
+
+
+def build_mujoco(desc: RobotDescription, timestep: float = 1e-3, floor_friction: float = 1.0) -> mujoco.MjModel:
+    spec = build_mujoco_spec(desc, timestep, floor_friction)
+    model = spec.compile()
+    # Torque limits from the URDF efforts (jnt_actfrcrange) become the motors' control ranges.
+    for i, j in enumerate(desc.actuated_joints):
+        jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j)
+        lim = model.jnt_actfrcrange[jid]
+        if lim[1] <= lim[0]:
+            raise DescriptionError(f"robot {desc.name!r}: joint {j!r} has no effort limit in the URDF")
+        model.actuator_ctrlrange[i] = lim
+        model.actuator_ctrllimited[i] = 1
+    return model

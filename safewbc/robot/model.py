@@ -1,0 +1,128 @@
+"""The controller's rigid-body model: one Pinocchio model, updated once per control tick.
+
+`RobotModel.update(q, v)` runs the whole kinematic/dynamic pipeline once; everything a task,
+constraint or barrier needs afterwards (mass matrix, nonlinear effects, frame Jacobians and their
+drift terms J̇q̇, CoM quantities) is read from that cache, so a tick never repeats kinematics.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from .description import RobotDescription
+from .loader import build_pinocchio
+
+LOCAL = pin.ReferenceFrame.LOCAL
+WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+class RobotModel:
+    """Pinocchio model + data of a floating-base robot described by a `RobotDescription`."""
+
+    def __init__(self, desc: RobotDescription):
+        self.desc = desc
+        built = build_pinocchio(desc)
+        self.model: pin.Model = built.model
+        self.data: pin.Data = self.model.createData()
+        self.nq, self.nv = self.model.nq, self.model.nv
+        self.nu = len(desc.actuated_joints)
+        self.contact_frame_ids = {c.name: fid for c, fid in zip(desc.contacts, built.contact_frame_ids)}
+        self.actuated_v_index = np.array([self.model.joints[self.model.getJointId(j)].idx_v for j in desc.actuated_joints])
+        self.actuated_q_index = np.array([self.model.joints[self.model.getJointId(j)].idx_q for j in desc.actuated_joints])
+        self.torque_limit = np.asarray(self.model.effortLimit)[self.actuated_v_index].copy()
+        self.mass = float(sum(i.mass for i in self.model.inertias))
+        # B maps motor torques (description order) to generalized forces (paper eq. 1)
+        self.B = np.zeros((self.nv, self.nu))
+        self.B[self.actuated_v_index, np.arange(self.nu)] = 1.0
+        self._zero_v = np.zeros(self.nv)
+        self.q = pin.neutral(self.model)
+        self.v = np.zeros(self.nv)
+        self._cache: dict = {}
+
+    # --- indices and frames ---------------------------------------------------------------
+    def frame_id(self, name: str) -> int:
+        if name in self.contact_frame_ids:
+            return self.contact_frame_ids[name]
+        if not self.model.existFrame(name):
+            raise KeyError(f"robot {self.desc.name!r} has no frame {name!r}")
+        return self.model.getFrameId(name)
+
+    def joint_v_indices(self, joints: list[str]) -> np.ndarray:
+        out = []
+        for j in joints:
+            if not self.model.existJointName(j):
+                raise KeyError(f"robot {self.desc.name!r} has no joint {j!r}")
+            out.append(self.model.joints[self.model.getJointId(j)].idx_v)
+        return np.array(out, dtype=int)
+
+    def joint_q_indices(self, joints: list[str]) -> np.ndarray:
+        return self.joint_v_indices(joints) + 1  # one extra configuration coordinate (quaternion)
+
+    # --- nominal state ----------------------------------------------------------------------
+    def standing_configuration(self) -> np.ndarray:
+        """Nominal posture of the description, base lowered so the lowest sole touches z = 0."""
+        q = pin.neutral(self.model)
+        for j, val in self.desc.nominal_posture.items():
+            q[self.joint_q_indices([j])[0]] = val
+        pin.framesForwardKinematics(self.model, self.data, q)
+        q[2] -= min(self.data.oMf[fid].translation[2] for fid in self.contact_frame_ids.values())
+        return q
+
+    # --- per-tick update ----------------------------------------------------------------------
+    def update(self, q: np.ndarray, v: np.ndarray) -> None:
+        """Run the full pipeline once: M, h = C q̇ + G, joint Jacobians, CoM, drift accelerations."""
+        m, d = self.model, self.data
+        self.q, self.v = q, v
+        pin.computeAllTerms(m, d, q, v)          # M (upper triangle), nle, J, com, vcom, Jcom
+        pin.forwardKinematics(m, d, q, v, self._zero_v)  # accelerations at q̈ = 0 -> drift terms
+        pin.centerOfMass(m, d, pin.KinematicLevel.ACCELERATION, False)
+        pin.updateFramePlacements(m, d)
+        M = d.M
+        self.M = np.triu(M) + np.triu(M, 1).T
+        self.h = d.nle.copy()
+        self._cache.clear()
+
+    def com(self) -> np.ndarray:
+        return self.data.com[0]
+
+    def com_velocity(self) -> np.ndarray:
+        return self.data.vcom[0]
+
+    def com_jacobian(self) -> np.ndarray:
+        return self.data.Jcom
+
+    def com_drift(self) -> np.ndarray:
+        """J̇_com q̇ (CoM acceleration at q̈ = 0)."""
+        return self.data.acom[0]
+
+    def placement(self, fid: int) -> pin.SE3:
+        return self.data.oMf[fid]
+
+    def frame_jacobian(self, fid: int, ref=WORLD_ALIGNED) -> np.ndarray:
+        key = ("J", fid, ref)
+        J = self._cache.get(key)
+        if J is None:
+            J = pin.getFrameJacobian(self.model, self.data, fid, ref)
+            self._cache[key] = J
+        return J
+
+    def frame_drift(self, fid: int, ref=WORLD_ALIGNED) -> np.ndarray:
+        """J̇ q̇ of a frame: its acceleration at q̈ = 0.
+
+        LOCAL: spatial acceleration (derivative of the body twist; used for rigid contacts, eq. 3).
+        LOCAL_WORLD_ALIGNED: classical acceleration of the origin + angular acceleration, i.e. the
+        time derivative of [ṗ; ω] in world axes (used for task outputs, eq. 12).
+        """
+        key = ("dJ", fid, ref)
+        a = self._cache.get(key)
+        if a is None:
+            if ref == LOCAL:
+                a = pin.getFrameAcceleration(self.model, self.data, fid, LOCAL).vector
+            else:
+                a = pin.getFrameClassicalAcceleration(self.model, self.data, fid, ref).vector
+            self._cache[key] = a
+        return a
+
+    def frame_velocity(self, fid: int, ref=WORLD_ALIGNED) -> np.ndarray:
+        return pin.getFrameVelocity(self.model, self.data, fid, ref).vector
