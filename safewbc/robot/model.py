@@ -39,6 +39,9 @@ class RobotModel:
         self.q = pin.neutral(self.model)
         self.v = np.zeros(self.nv)
         self._cache: dict = {}
+        self.M = np.zeros((self.nv, self.nv))
+        pin.computeAllTerms(self.model, self.data, pin.randomConfiguration(self.model, -np.ones(self.nq), np.ones(self.nq)), np.ones(self.nv))
+        self._symmetric_M = bool(np.allclose(self.data.M, self.data.M.T))
 
     # --- indices and frames ---------------------------------------------------------------
     def frame_id(self, name: str) -> int:
@@ -78,8 +81,10 @@ class RobotModel:
         pin.forwardKinematics(m, d, q, v, self._zero_v)  # accelerations at q̈ = 0 -> drift terms
         pin.centerOfMass(m, d, pin.KinematicLevel.ACCELERATION, False)
         pin.updateFramePlacements(m, d)
-        M = d.M
-        self.M = np.triu(M) + np.triu(M, 1).T
+        if self._symmetric_M:
+            np.copyto(self.M, d.M)
+        else:  # Pinocchio versions whose crba fills only the upper triangle
+            self.M[:] = np.triu(d.M) + np.triu(d.M, 1).T
         self.h = d.nle.copy()
         self._cache.clear()
 

@@ -1,0 +1,178 @@
+"""Whole-body controller: state + task references -> motor torques, one QP per control tick.
+
+`WholeBodyController.compute(q, v, refs)` updates the model once, evaluates the tasks, assembles
+the contact constraints of the active domain (set of contacts in `refs.contacts`) and solves the
+QP of eq. (16). If the QP fails, the command is the defined safe command (joint damping,
+tau = -D q̇, clipped to the torque limits) and the output says so; NaN never leaves this class.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..robot.description import RobotDescription
+from ..robot.model import LOCAL, RobotModel
+from .contacts import contact_wrench_rows, support_polygon, world_wrench_map, zmp_from_wrench, zmp_rows
+from .qp import InverseDynamicsQP, QPSolution
+from .tasks import ComTask, EulerZYXTask, FramePoseTask, JointTask, Task
+
+
+@dataclass
+class TaskReference:
+    pos: np.ndarray
+    vel: np.ndarray | None = None
+    acc: np.ndarray | None = None
+
+
+@dataclass
+class References:
+    """Everything the planner decides for one tick."""
+
+    contacts: tuple[str, ...]
+    com: TaskReference
+    torso: TaskReference
+    arms: TaskReference | None = None
+    swing_foot: dict[str, tuple[TaskReference, np.ndarray]] = field(default_factory=dict)  # frame -> (pos ref, rotation)
+
+
+@dataclass
+class ControlOutput:
+    torque: np.ndarray
+    ok: bool
+    status: str
+    fallback: bool
+    qdd: np.ndarray
+    wrenches: np.ndarray
+    zmp: np.ndarray
+    iterations: int
+    dynamics_residual: float
+    timings_us: dict
+    task_errors: dict
+
+
+class _Domain:
+    """One contact configuration: its QP (fixed shape) and constant wrench-cone rows."""
+
+    def __init__(self, robot: RobotModel, desc: RobotDescription, contacts: tuple[str, ...]):
+        self.contacts = contacts
+        self.frame_ids = [robot.frame_id(c) for c in contacts]
+        self.soles = [desc.contact(c).sole for c in contacts]
+        nc = len(contacts)
+        self.n_lambda = 6 * nc
+        self.n_zmp = 4 * nc  # a convex hull of nc rectangles has at most 4 nc edges
+        blocks = [contact_wrench_rows(desc.friction, s) for s in self.soles]
+        self.n_cone = sum(len(b) for _, b in blocks)
+        self.rows = np.zeros((self.n_cone + self.n_zmp, self.n_lambda))
+        self.bounds = np.zeros(self.n_cone + self.n_zmp)
+        r = 0
+        for k, (R, b) in enumerate(blocks):
+            self.rows[r:r + len(b), 6 * k:6 * k + 6] = R
+            self.bounds[r:r + len(b)] = b
+            r += len(b)
+        self.J = np.zeros((self.n_lambda, robot.nv))
+        self.drift = np.zeros(self.n_lambda)
+        self._polygon_key: np.ndarray | None = None
+        self.polygon: np.ndarray | None = None
+        reg = desc.regularization
+        self.qp = InverseDynamicsQP(robot.nv, robot.nu, self.n_lambda, len(self.bounds), 0, robot.B,
+                                    robot.torque_limit, (reg.qdd, reg.torque, reg.wrench))
+
+    def update(self, robot: RobotModel) -> list:
+        poses = []
+        for k, fid in enumerate(self.frame_ids):
+            self.J[6 * k:6 * k + 6] = robot.frame_jacobian(fid, LOCAL)
+            self.drift[6 * k:6 * k + 6] = robot.frame_drift(fid, LOCAL)
+            oMf = robot.placement(fid)
+            poses.append((oMf.rotation, oMf.translation))
+        # support polygon (eqs. 9-10 on the real hull of all soles): recomputed when a sole moved
+        key = np.concatenate([p for _, p in poses] + [R[:, 0] for R, _ in poses])
+        if self._polygon_key is None or np.max(np.abs(key - self._polygon_key)) > 1e-3:
+            self._polygon_key = key
+            self.polygon = support_polygon(poses, self.soles)
+        self.origin = np.mean([p for _, p in poses], axis=0)
+        Z = zmp_rows(self.polygon, self.origin)
+        Z = np.vstack([Z, np.repeat(Z[-1:], self.n_zmp - len(Z), axis=0)])  # pad to a fixed shape
+        self.wrench_map = world_wrench_map(poses, self.origin)
+        self.rows[self.n_cone:] = Z @ self.wrench_map
+        return poses
+
+
+class WholeBodyController:
+    """The paper's task-space inverse-dynamics controller (Section III-A)."""
+
+    def __init__(self, desc: RobotDescription, robot: RobotModel | None = None):
+        self.desc = desc
+        self.robot = robot or RobotModel(desc)
+        g = desc.gains
+        r = self.robot
+        self.com_task = ComTask(g.com.kp, g.com.kd, g.com.weight)
+        self.torso_task = EulerZYXTask(r.frame_id(desc.torso_frame), g.torso.kp, g.torso.kd, g.torso.weight)
+        self.arm_task = JointTask(r, desc.arm_joints, g.arms.kp, g.arms.kd, g.arms.weight, "arms") if desc.arm_joints else None
+        posture_joints = [j for j in desc.actuated_joints if j not in desc.arm_joints]
+        self.posture_task = JointTask(r, posture_joints, g.posture.kp, g.posture.kd, g.posture.weight, "posture")
+        q0 = r.standing_configuration()
+        self.posture_task.set_reference(q0[self.posture_task.q_idx])
+        if self.arm_task:
+            self.arm_task.set_reference(q0[self.arm_task.q_idx])
+        self.swing_tasks = {c.name: FramePoseTask(r.frame_id(c.name), g.swing_foot.kp, g.swing_foot.kd, g.swing_foot.weight)
+                            for c in desc.contacts}
+        self._domains: dict[tuple[str, ...], _Domain] = {}
+        self.damping = desc.damping_gain
+        self.failures = 0
+
+    def domain(self, contacts: tuple[str, ...]) -> _Domain:
+        d = self._domains.get(contacts)
+        if d is None:
+            for c in contacts:
+                self.desc.contact(c)  # raises a clear KeyError for an unknown contact
+            d = self._domains[contacts] = _Domain(self.robot, self.desc, contacts)
+        return d
+
+    def safe_command(self, v: np.ndarray) -> np.ndarray:
+        """Joint damping, the defined fallback when no valid QP solution exists."""
+        r = self.robot
+        return np.clip(-self.damping * v[r.actuated_v_index], -r.torque_limit, r.torque_limit)
+
+    def active_tasks(self, refs: References) -> list[Task]:
+        tasks: list[Task] = [self.com_task, self.torso_task, self.posture_task]
+        if self.arm_task is not None:
+            tasks.append(self.arm_task)
+        tasks.extend(self.swing_tasks[f] for f in refs.swing_foot)
+        return tasks
+
+    def compute(self, q: np.ndarray, v: np.ndarray, refs: References) -> ControlOutput:
+        t0 = time.perf_counter()
+        r = self.robot
+        r.update(q, v)
+        t1 = time.perf_counter()
+        self.com_task.set_reference(refs.com.pos, refs.com.vel, refs.com.acc)
+        self.torso_task.set_reference(refs.torso.pos, refs.torso.vel, refs.torso.acc)
+        if refs.arms is not None and self.arm_task is not None:
+            self.arm_task.set_reference(refs.arms.pos, refs.arms.vel, refs.arms.acc)
+        for frame, (ref, rot) in refs.swing_foot.items():
+            self.swing_tasks[frame].set_pose_reference(ref.pos, rot, ref.vel, ref.acc)
+        tasks = self.active_tasks(refs)
+        terms = [t.compute(r) for t in tasks]
+        dom = self.domain(tuple(refs.contacts))
+        dom.update(r)
+        t2 = time.perf_counter()
+        sol: QPSolution = dom.qp.solve(r.M, r.h, dom.J, dom.drift, terms, dom.rows, dom.bounds)
+        t3 = time.perf_counter()
+        ok = sol.ok and sol.dynamics_residual < 1e-4 and bool(np.all(np.abs(sol.u) <= r.torque_limit * (1 + 1e-6) + 1e-6))
+        if ok:
+            torque = np.clip(sol.u, -r.torque_limit, r.torque_limit)
+            w = dom.wrench_map @ sol.lam
+            zmp = zmp_from_wrench(w, dom.origin) if w[2] > 1e-6 else np.full(2, np.nan)
+        else:
+            self.failures += 1
+            torque = self.safe_command(v)
+            zmp = np.full(2, np.nan)
+        timings = {"model": (t1 - t0) * 1e6, "assembly": (t2 - t1 + sol.assembly_s) * 1e6, "solve": sol.solve_s * 1e6,
+                   "total": (time.perf_counter() - t0) * 1e6}
+        errors = {t.name: t.error.copy() for t in tasks}
+        return ControlOutput(torque=torque, ok=ok, status=sol.status, fallback=not ok, qdd=sol.qdd, wrenches=sol.lam,
+                             zmp=zmp, iterations=sol.iterations, dynamics_residual=sol.dynamics_residual,
+                             timings_us=timings, task_errors=errors)

@@ -1,0 +1,137 @@
+"""Closed-loop measurements and the run summary, computed from the simulator's state.
+
+Physics is the judge: tracking errors use MuJoCo's CoM, body orientations and joint positions;
+the ZMP and friction margins use MuJoCo's contact forces — never the controller's λ.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .control.contacts import signed_distance_inside, support_polygon
+from .control.rotations import euler_zyx, wrap_angle
+from .robot.description import RobotDescription
+
+
+@dataclass
+class Sample:
+    t: float
+    com: np.ndarray
+    com_ref: np.ndarray
+    torso: np.ndarray
+    torso_ref: np.ndarray
+    arms: np.ndarray
+    arms_ref: np.ndarray
+    zmp: np.ndarray
+    zmp_margin: float
+    friction_margin: float
+    other_contacts: int
+    base_height: float
+    torque_ratio: float
+    qp_ok: bool
+    fallback: bool
+    tick_us: dict
+
+
+@dataclass
+class Recorder:
+    desc: RobotDescription
+    settle_s: float
+    samples: list[Sample] = field(default_factory=list)
+
+    def record(self, t, sim, refs, out, arm_q_idx, contacts: tuple[str, ...], torque_limit: np.ndarray) -> Sample:
+        """One sample from the simulator (`sim`), the references and the controller output."""
+        wrenches, points, others = sim.foot_contacts()
+        poses = [sim.site_pose(c)[::-1] for c in contacts]  # (R, p)
+        polygon = support_polygon(poses, [self.desc.contact(c).sole for c in contacts])
+        fz = sum(f[2] for _, f in points)
+        if fz > 1e-6:
+            cop = sum(p[:2] * f[2] for p, f in points) / fz
+            margin = signed_distance_inside(polygon, cop)
+        else:
+            cop, margin = np.full(2, np.nan), -np.inf
+        mu = self.desc.friction.mu
+        fric = np.inf
+        weight = 9.81 * sum(sim.model.body_mass)
+        for c in contacts:
+            w = wrenches[c]
+            if w[2] > 0.05 * weight:
+                fric = min(fric, mu - float(np.hypot(w[0], w[1])) / w[2])
+        q = sim.data.qpos
+        q_pin, _ = sim.state()
+        _, R_torso = sim.body_pose(self.desc.torso_frame)
+        s = Sample(
+            t=t, com=sim.com(), com_ref=refs.com.pos.copy(), torso=euler_zyx(R_torso), torso_ref=refs.torso.pos.copy(),
+            arms=q_pin[arm_q_idx].copy(), arms_ref=refs.arms.pos.copy() if refs.arms is not None else q_pin[arm_q_idx].copy(),
+            zmp=cop, zmp_margin=margin, friction_margin=fric, other_contacts=others, base_height=float(q[2]),
+            torque_ratio=float(np.max(np.abs(out.torque) / torque_limit)), qp_ok=out.ok, fallback=out.fallback,
+            tick_us=dict(out.timings_us),
+        )
+        self.samples.append(s)
+        return s
+
+
+def _num(x, nd=6):
+    """A finite float rounded, else None (JSON has no NaN/inf)."""
+    x = float(x)
+    return round(x, nd) if np.isfinite(x) else None
+
+
+def _err_stats(err: np.ndarray, per_axis: bool) -> dict:
+    if len(err) == 0:
+        return {"rmse": None, "max": None}
+    if per_axis:
+        return {"rmse": np.sqrt(np.mean(err**2, axis=0)).round(6).tolist(), "max": np.max(np.abs(err), axis=0).round(6).tolist()}
+    return {"rmse": round(float(np.sqrt(np.mean(err**2))), 6), "max": round(float(np.max(np.abs(err))), 6)}
+
+
+def summarize(rec: Recorder, scenario: str, robot: str, duration: float, fell: bool, qp_failures: int, extra: dict | None = None) -> dict:
+    S = [s for s in rec.samples if s.t >= rec.settle_s]
+    com = np.array([s.com - s.com_ref for s in S]).reshape(-1, 3)
+    torso = np.array([wrap_angle(s.torso - s.torso_ref) for s in S]).reshape(-1, 3)
+    arms = np.array([s.arms - s.arms_ref for s in S])
+    ticks = np.array([s.tick_us["total"] for s in rec.samples[5:]] or [np.nan])
+    split = {k: {"median": round(float(np.median([s.tick_us[k] for s in rec.samples[5:]])), 1),
+                 "p99": round(float(np.percentile([s.tick_us[k] for s in rec.samples[5:]], 99)), 1)}
+             for k in ("model", "assembly", "solve")} if len(rec.samples) > 5 else {}
+    summary = {
+        "scenario": scenario,
+        "robot": robot,
+        "duration_s": round(duration, 6),
+        "fell": bool(fell),
+        "tasks": {
+            "com": _err_stats(com, True),
+            "torso": _err_stats(torso, True),
+            "arms": _err_stats(arms.ravel(), False),
+        },
+        "zmp_margin_min_m": _num(min((s.zmp_margin for s in S), default=np.nan)),
+        "friction_margin_min": _num(min((s.friction_margin for s in S), default=np.nan)),
+        "qp_failures": int(qp_failures),
+        "fallback_ticks": int(sum(s.fallback for s in rec.samples)),
+        "torque_ratio_max": _num(max((s.torque_ratio for s in rec.samples), default=np.nan)),
+        "non_foot_floor_contacts": int(sum(s.other_contacts for s in rec.samples)),
+        "tick_us": {"median": _num(np.median(ticks), 1), "p99": _num(np.percentile(ticks, 99), 1), "split": split},
+        "barriers": {},
+        "metrics_from": "mujoco",
+        "metrics_start_s": rec.settle_s,
+    }
+    if extra:
+        summary.update(extra)
+    return summary
+
+
+def write_summary(summary: dict, out_dir: Path) -> Path:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path = out_dir / "summary.json"
+    path.write_text(json.dumps(summary, indent=2, allow_nan=False, default=_json_default))
+    return path
+
+
+def _json_default(o):
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    raise TypeError(f"not JSON serializable: {type(o)}")

@@ -1,0 +1,60 @@
+"""PNG plots of actual (MuJoCo) vs reference task outputs: the counterparts of paper Figs. 7-8."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .metrics import Recorder  # noqa: E402
+
+
+def _series(rec: Recorder, attr: str) -> np.ndarray:
+    return np.array([getattr(s, attr) for s in rec.samples])
+
+
+def _tracking_figure(t, actual, ref, labels, title, unit, path: Path) -> Path:
+    n = actual.shape[1]
+    fig, axes = plt.subplots(n, 1, figsize=(8, 2.2 * n), sharex=True, squeeze=False)
+    for i in range(n):
+        ax = axes[i, 0]
+        ax.plot(t, actual[:, i], "b-", lw=1.2, label="actual (MuJoCo)")
+        ax.plot(t, ref[:, i], "r--", lw=1.2, label="reference")
+        ax.set_ylabel(f"{labels[i]} [{unit}]")
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(loc="best", fontsize=8)
+    axes[0, 0].set_title(title)
+    axes[-1, 0].set_xlabel("time [s]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def write_plots(rec: Recorder, out_dir: Path, scenario: str) -> list[Path]:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    t = _series(rec, "t")
+    paths = [
+        _tracking_figure(t, _series(rec, "com"), _series(rec, "com_ref"), ["x", "y", "z"], f"{scenario}: CoM position", "m", out_dir / "com.png"),
+        _tracking_figure(t, _series(rec, "torso"), _series(rec, "torso_ref"), ["yaw", "pitch", "roll"], f"{scenario}: torso Euler ZYX", "rad", out_dir / "torso.png"),
+    ]
+    arms, arms_ref = _series(rec, "arms"), _series(rec, "arms_ref")
+    if arms.size:
+        k = min(4, arms.shape[1])
+        paths.append(_tracking_figure(t, arms[:, :k], arms_ref[:, :k], [f"arm {i}" for i in range(k)], f"{scenario}: left arm joints", "rad", out_dir / "arms.png"))
+    fig, ax = plt.subplots(figsize=(8, 2.5))
+    ax.plot(t, _series(rec, "zmp_margin"), "k-", lw=1)
+    ax.axhline(0, color="r", ls="--")
+    ax.set_ylabel("ZMP margin [m]")
+    ax.set_xlabel("time [s]")
+    ax.set_title(f"{scenario}: measured ZMP distance to the support polygon boundary (> 0 inside)")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out_dir / "zmp_margin.png", dpi=90)
+    plt.close(fig)
+    paths.append(out_dir / "zmp_margin.png")
+    return paths

@@ -1,0 +1,64 @@
+"""Single-process closed loop: planner -> controller -> MuJoCo, in lockstep.
+
+The three pieces meet only through small interfaces — `planner.references(t)`,
+`controller.compute(q, v, refs)`, `sim.state()/set_torque()/step()` — the same ones the Zenoh
+services wrap. The torque is held (zero-order hold) between control ticks.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .control.controller import WholeBodyController
+from .metrics import Recorder, summarize, write_summary
+from .robot.description import load_description
+from .scenarios.config import RunConfig
+from .scenarios.references import make_planner
+from .sim.mujoco_sim import MujocoSimulator
+
+
+@dataclass
+class RunResult:
+    summary: dict
+    recorder: Recorder
+    wall_s: float
+
+
+def run_scenario(cfg: RunConfig, out_dir: Path | None = None, plots: bool = True, progress=None) -> RunResult:
+    desc = load_description(cfg.robot)
+    ctrl = WholeBodyController(desc)
+    robot = ctrl.robot
+    planner = make_planner(cfg, robot)
+    sim = MujocoSimulator(desc, robot.model, cfg.sim_dt, cfg.floor_friction)
+    sim.reset(planner.q0)
+    rec = Recorder(desc, cfg.settle_s)
+    arm_q_idx = robot.joint_q_indices(desc.arm_joints) if desc.arm_joints else np.zeros(0, int)
+    n_ticks = int(round(cfg.duration * cfg.control_hz))
+    base0 = float(planner.q0[2])
+    fell = False
+    wall0 = time.perf_counter()
+    for k in range(n_ticks):
+        t = sim.time
+        q, v = sim.state()
+        refs = planner.references(t)
+        out = ctrl.compute(q, v, refs)
+        sim.set_torque(out.torque)
+        s = rec.record(t, sim, refs, out, arm_q_idx, refs.contacts, robot.torque_limit)
+        if s.other_contacts > 0 or s.base_height < 0.5 * base0:
+            fell = True
+            break
+        sim.step(cfg.decimation)
+        if progress is not None and k % 100 == 0:
+            progress(k / n_ticks)
+    summary = summarize(rec, cfg.scenario, desc.name, sim.time, fell, ctrl.failures,
+                        extra={"control_hz": cfg.control_hz, "sim_dt": cfg.sim_dt, "config": cfg.model_dump()})
+    if out_dir is not None:
+        write_summary(summary, out_dir)
+        if plots:
+            from .plots import write_plots
+            write_plots(rec, out_dir, cfg.scenario)
+    return RunResult(summary=summary, recorder=rec, wall_s=time.perf_counter() - wall0)

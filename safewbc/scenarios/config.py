@@ -1,0 +1,95 @@
+"""Scenario configurations: pydantic models with `--set key=value` overrides.
+
+Every scenario has common run settings (robot, duration, simulation and control rates, settling
+time) plus its own parameters. Unknown keys and out-of-range values are errors naming the field.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+
+class ConfigError(ValueError):
+    """A scenario name, key or value is invalid."""
+
+
+class RunConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid", validate_assignment=True)
+
+    scenario: str
+    robot: str = "g1"
+    duration: float = Field(20.0, gt=0, le=3600, description="simulated seconds")
+    sim_dt: float = Field(1e-3, gt=0, le=1e-3, description="MuJoCo time step, s (1 kHz or finer)")
+    control_hz: float = Field(500.0, gt=0, le=2000, description="controller rate; must divide the physics rate")
+    settle_s: float = Field(1.0, ge=0, description="settling time: references blend in, metrics start after")
+    floor_friction: float = Field(1.0, gt=0, description="MuJoCo floor friction (the controller uses the robot's mu)")
+
+    @model_validator(mode="after")
+    def _rates(self):
+        ratio = 1.0 / (self.sim_dt * self.control_hz)
+        if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
+            raise ValueError(f"control_hz ({self.control_hz}) must divide the physics rate 1/sim_dt ({1 / self.sim_dt:g} Hz)")
+        return self
+
+    @property
+    def decimation(self) -> int:
+        return int(round(1.0 / (self.sim_dt * self.control_hz)))
+
+
+class SquatConfig(RunConfig):
+    """Paper eq. (32) scaled by s = H0 / 1 m (H0: the robot's standing CoM height).
+
+    p_d(tau) = [x_c + s x_off, y_c, H0 - s depth (1 - e^-tau) + s amplitude sin(omega tau)],
+    (x_c, y_c) the centre between the soles, tau = t - start.
+    """
+
+    scenario: Literal["squat"] = "squat"
+    depth: float = Field(0.12, ge=0, le=0.3, description="paper 0.12 m for a 1 m CoM height")
+    amplitude: float = Field(0.03, ge=0, le=0.1, description="paper 0.03 m")
+    omega: float = Field(3.141592653589793, gt=0, le=20, description="rad/s; paper pi")
+    x_offset: float = Field(-0.02, ge=-0.1, le=0.1, description="paper -0.02 m")
+    nominal_height: float = Field(1.0, gt=0, description="CoM height the paper's numbers refer to (Digit), m")
+
+
+class BowConfig(RunConfig):
+    """Torso pitch triangle: 0 -> peak over `ramp_s`, back to 0 over `ramp_s` (paper IV-A)."""
+
+    scenario: Literal["bow"] = "bow"
+    duration: float = Field(8.0, gt=0, le=3600)
+    peak_pitch: float = Field(0.45, gt=-0.8, lt=0.8, description="rad")
+    ramp_s: float = Field(3.0, gt=0, description="seconds up (and down)")
+    com_height_ratio: float = Field(0.95, gt=0.7, le=1.05, description="paper z = 0.95 for a 1 m robot")
+
+
+SCENARIOS: dict[str, type[RunConfig]] = {"squat": SquatConfig, "bow": BowConfig}
+
+
+def _parse_value(text: str):
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError:
+        return text
+
+
+def make_config(scenario: str, overrides: list[str] | None = None, **fields) -> RunConfig:
+    """Build a scenario config from `key=value` strings (values parsed as YAML scalars)."""
+    if scenario not in SCENARIOS:
+        raise ConfigError(f"unknown scenario {scenario!r}; available: {sorted(SCENARIOS)}")
+    cls = SCENARIOS[scenario]
+    values = dict(fields)
+    for item in overrides or []:
+        if "=" not in item:
+            raise ConfigError(f"--set expects key=value, got {item!r}")
+        key, text = item.split("=", 1)
+        key = key.strip()
+        if key not in cls.model_fields or key == "scenario":
+            raise ConfigError(f"unknown key {key!r} for scenario {scenario!r}; known: {sorted(k for k in cls.model_fields if k != 'scenario')}")
+        values[key] = _parse_value(text)
+    try:
+        return cls(**values)
+    except ValidationError as e:
+        msgs = [f"{'.'.join(map(str, err['loc'])) or '<config>'}: {err['msg']}" for err in e.errors()]
+        raise ConfigError(f"invalid configuration for scenario {scenario!r}: " + "; ".join(msgs)) from e

@@ -1,0 +1,107 @@
+"""MuJoCo simulation of a described robot with torque actuation.
+
+The simulator speaks the controller's convention (Pinocchio q, v; torques in the description's
+actuated-joint order); `StateMap` does every conversion. Measurements used to judge a run (CoM,
+frame poses, contact wrenches, floor contacts) are read from MuJoCo's own data here, never from the
+controller.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+
+from ..robot.conventions import StateMap
+from ..robot.description import RobotDescription
+from ..robot.loader import FLOOR_GEOM, build_mujoco
+
+
+class MujocoSimulator:
+    def __init__(self, desc: RobotDescription, pin_model: pin.Model, timestep: float = 1e-3, floor_friction: float = 1.0):
+        self.desc = desc
+        self.model = build_mujoco(desc, timestep, floor_friction)
+        self.data = mujoco.MjData(self.model)
+        self.map = StateMap(pin_model, self.model, desc.actuated_joints)
+        self.timestep = timestep
+        m = self.model
+        self.floor_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, FLOOR_GEOM)
+        self.foot_body = {c.name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, c.parent_link) for c in desc.contacts}
+        self.site_id = {c.name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, c.name) for c in desc.contacts}
+        self.base_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, desc.base_link)
+        self.ctrl_low, self.ctrl_high = m.actuator_ctrlrange[:, 0].copy(), m.actuator_ctrlrange[:, 1].copy()
+        self._f6 = np.zeros(6)
+
+    # --- state -------------------------------------------------------------------------
+    def reset(self, q: np.ndarray, v: np.ndarray | None = None) -> None:
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[:] = self.map.qpos_from_q(q)
+        self.data.qvel[:] = self.map.qvel_from_v(q, np.zeros(self.model.nv) if v is None else v)
+        mujoco.mj_forward(self.model, self.data)
+
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    def state(self) -> tuple[np.ndarray, np.ndarray]:
+        q = self.map.q_from_qpos(self.data.qpos)
+        return q, self.map.v_from_qvel(q, self.data.qvel)
+
+    # --- actuation ---------------------------------------------------------------------
+    def set_torque(self, torque: np.ndarray) -> None:
+        if torque.shape != (self.model.nu,) or not np.all(np.isfinite(torque)):
+            raise ValueError(f"torque command must be {self.model.nu} finite numbers")
+        self.data.ctrl[self.map.ctrl_index_of_actuator] = torque
+
+    def set_external_force(self, body: str, force_world: np.ndarray) -> None:
+        bid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, body)
+        if bid < 0:
+            raise KeyError(f"no body {body!r}")
+        self.data.xfrc_applied[bid, :3] = force_world
+
+    def step(self, n: int = 1) -> None:
+        mujoco.mj_step(self.model, self.data, nstep=n)
+
+    # --- measurements ------------------------------------------------------------------
+    def com(self) -> np.ndarray:
+        return self.data.subtree_com[self.base_body].copy()
+
+    def body_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        bid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, name)
+        return self.data.xpos[bid].copy(), self.data.xmat[bid].reshape(3, 3).copy()
+
+    def site_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        sid = self.site_id[name]
+        return self.data.site_xpos[sid].copy(), self.data.site_xmat[sid].reshape(3, 3).copy()
+
+    def foot_contacts(self) -> tuple[dict[str, np.ndarray], list[tuple[np.ndarray, np.ndarray]], int]:
+        """Measured floor contacts.
+
+        Returns (per-contact world wrench [f; m about the sole site], list of (point, force)
+        world pairs for every floor contact on a foot, number of floor contacts on other bodies).
+        """
+        m, d = self.model, self.data
+        wrenches = {name: np.zeros(6) for name in self.foot_body}
+        body_to_name = {b: n for n, b in self.foot_body.items()}
+        points, others = [], 0
+        for i in range(d.ncon):
+            c = d.contact[i]
+            if c.geom1 == self.floor_id:
+                other, sign = c.geom2, 1.0
+            elif c.geom2 == self.floor_id:
+                other, sign = c.geom1, -1.0
+            else:
+                continue
+            mujoco.mj_contactForce(m, d, i, self._f6)
+            frame = c.frame.reshape(3, 3)
+            f_world = sign * frame.T @ self._f6[:3]  # force on the robot, world frame
+            name = body_to_name.get(int(m.geom_bodyid[other]))
+            if name is None:
+                others += 1
+                continue
+            p = c.pos.copy()
+            site = d.site_xpos[self.site_id[name]]
+            wrenches[name][:3] += f_world
+            wrenches[name][3:] += np.cross(p - site, f_world)
+            points.append((p, f_world))
+        return wrenches, points, others
