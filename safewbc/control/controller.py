@@ -143,9 +143,20 @@ class WholeBodyController:
         tasks.extend(self.swing_tasks[f] for f in refs.swing_foot)
         return tasks
 
+    def _fallback(self, v: np.ndarray, status: str, t0: float) -> ControlOutput:
+        self.failures += 1
+        vv = np.where(np.isfinite(v), v, 0.0)
+        nan = np.full(2, np.nan)
+        return ControlOutput(torque=self.safe_command(vv), ok=False, status=status, fallback=True, qdd=np.zeros(self.robot.nv),
+                             wrenches=np.zeros(0), zmp=nan, iterations=0, dynamics_residual=float("inf"),
+                             timings_us={"model": 0.0, "assembly": 0.0, "solve": 0.0, "total": (time.perf_counter() - t0) * 1e6},
+                             task_errors={})
+
     def compute(self, q: np.ndarray, v: np.ndarray, refs: References) -> ControlOutput:
         t0 = time.perf_counter()
         r = self.robot
+        if q.shape != (r.nq,) or v.shape != (r.nv,) or not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+            return self._fallback(v if v.shape == (r.nv,) else np.zeros(r.nv), "INVALID_STATE", t0)
         r.update(q, v)
         t1 = time.perf_counter()
         self.com_task.set_reference(refs.com.pos, refs.com.vel, refs.com.acc)

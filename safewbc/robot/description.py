@@ -72,7 +72,7 @@ class Gains(_Strict):
     torso: TaskGains = TaskGains(kp=100.0, kd=20.0, weight=5.0)
     arms: TaskGains = TaskGains(kp=100.0, kd=20.0, weight=1.0)
     swing_foot: TaskGains = TaskGains(kp=400.0, kd=40.0, weight=10.0)
-    posture: TaskGains = TaskGains(kp=25.0, kd=10.0, weight=0.1)
+    posture: TaskGains = TaskGains(kp=25.0, kd=10.0, weight=0.001)
 
 
 class Regularization(_Strict):

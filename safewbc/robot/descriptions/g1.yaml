@@ -81,3 +81,12 @@ friction:
   mu: 0.7
   gamma: 0.02
   fz_min: 5.0
+# PD output dynamics (eq. 15) and cost weights (eq. 16). The posture task only regularizes the
+# redundancy left by the other tasks; a larger weight fights the CoM task while squatting.
+gains:
+  com: {kp: 100.0, kd: 20.0, weight: 10.0}
+  torso: {kp: 100.0, kd: 20.0, weight: 5.0}
+  arms: {kp: 100.0, kd: 20.0, weight: 1.0}
+  swing_foot: {kp: 400.0, kd: 40.0, weight: 10.0}
+  posture: {kp: 25.0, kd: 10.0, weight: 0.001}
+damping_gain: 2.0

@@ -1,0 +1,127 @@
+"""`safewbc` command line.
+
+    safewbc run <scenario> [--duration S] [--out DIR] [--set key=value ...]
+    safewbc suite [--out DIR]          the main job: every experiment, with its acceptance checks
+    safewbc scenarios                  list scenarios and their parameters
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from .robot.description import DescriptionError
+from .scenarios.config import SCENARIOS, ConfigError, make_config
+
+# The experiment suite (the README's main job): scenario, overrides, acceptance checks.
+SUITE = [
+    ("squat", {"duration": 20.0}),
+    ("bow", {"duration": 8.0}),
+]
+
+
+def _progress(label: str):
+    def show(frac: float) -> None:
+        n = int(frac * 30)
+        sys.stderr.write(f"\r{label:8s} [{'#' * n}{'.' * (30 - n)}] {frac * 100:5.1f}%")
+        sys.stderr.flush()
+    return show
+
+
+def acceptance(summary: dict) -> list[tuple[str, bool, str]]:
+    """The issue's acceptance criteria for a summary: (name, passed, measured)."""
+    sc = summary["scenario"]
+    tasks = summary["tasks"]
+    checks = [
+        ("no fall", not summary["fell"], f"fell={summary['fell']}"),
+        ("zero QP failures", summary["qp_failures"] == 0, str(summary["qp_failures"])),
+        ("ZMP inside support polygon", (summary["zmp_margin_min_m"] or -1) > 0, f"min margin {summary['zmp_margin_min_m']} m"),
+        ("friction satisfied", (summary["friction_margin_min"] or -1) > 0, f"min margin {summary['friction_margin_min']}"),
+        ("torques within limits", (summary["torque_ratio_max"] or 2) <= 1.0, f"max |u|/limit {summary['torque_ratio_max']}"),
+    ]
+    com = tasks["com"]["rmse"] or [1, 1, 1]
+    torso = tasks["torso"]["rmse"] or [1, 1, 1]
+    if sc in ("squat",):
+        checks.append(("CoM RMSE <= 5 mm per axis", max(com) <= 0.005, f"{[round(c * 1e3, 2) for c in com]} mm"))
+        checks.append(("torso RMSE <= 0.02 rad", max(torso) <= 0.02, f"{torso} rad"))
+    if sc == "bow":
+        checks.append(("torso pitch RMSE <= 0.03 rad", torso[1] <= 0.03, f"{torso[1]} rad"))
+        checks.append(("CoM horizontal RMSE <= 1 cm", max(com[:2]) <= 0.01, f"{[round(c * 1e3, 2) for c in com[:2]]} mm"))
+    return checks
+
+
+def _print_summary(s: dict) -> bool:
+    print(f"\n== {s['scenario']} ({s['robot']}, {s['duration_s']:.1f} s simulated) ==")
+    ok = True
+    for name, passed, measured in acceptance(s):
+        ok &= passed
+        print(f"  [{'PASS' if passed else 'FAIL'}] {name:32s} {measured}")
+    t = s["tick_us"]
+    print(f"  controller tick: median {t['median']} us, p99 {t['p99']} us")
+    return ok
+
+
+def cmd_run(args) -> int:
+    from .runner import run_scenario
+
+    fields = {} if args.duration is None else {"duration": args.duration}
+    cfg = make_config(args.scenario, args.set, **fields)
+    out = Path(args.out or f"out/{args.scenario}")
+    res = run_scenario(cfg, out, progress=_progress(args.scenario))
+    sys.stderr.write("\n")
+    ok = _print_summary(res.summary)
+    print(f"  wrote {out / 'summary.json'} and plots ({res.wall_s:.1f} s wall)")
+    return 0 if ok else 1
+
+
+def cmd_suite(args) -> int:
+    from .runner import run_scenario
+
+    root = Path(args.out)
+    all_ok = True
+    results = {}
+    for name, fields in SUITE:
+        cfg = make_config(name, [], **fields)
+        res = run_scenario(cfg, root / name, progress=_progress(name))
+        sys.stderr.write("\n")
+        all_ok &= _print_summary(res.summary)
+        results[name] = {"passed": all(p for _, p, _ in acceptance(res.summary)), "summary": str(root / name / "summary.json")}
+    (root / "suite.json").write_text(json.dumps(results, indent=2))
+    print(f"\nsuite: {'ALL PASSED' if all_ok else 'SOME CHECKS FAILED'} -> {root}/")
+    return 0 if all_ok else 1
+
+
+def cmd_scenarios(_args) -> int:
+    for name, cls in SCENARIOS.items():
+        print(name)
+        for key, f in cls.model_fields.items():
+            if key != "scenario":
+                print(f"  {key} = {f.default!r}  {f.description or ''}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="safewbc", description="Safe whole-body task-space control (Paredes & Hereid) on MuJoCo")
+    sub = p.add_subparsers(dest="cmd", required=True)
+    r = sub.add_parser("run", help="run one scenario in one process")
+    r.add_argument("scenario")
+    r.add_argument("--duration", type=float, default=None, help="simulated seconds")
+    r.add_argument("--out", default=None, help="output directory (default out/<scenario>)")
+    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario parameter")
+    r.set_defaults(func=cmd_run)
+    s = sub.add_parser("suite", help="run every experiment and check its acceptance criteria")
+    s.add_argument("--out", default="out")
+    s.set_defaults(func=cmd_suite)
+    sub.add_parser("scenarios", help="list scenarios and parameters").set_defaults(func=cmd_scenarios)
+    args = p.parse_args(argv)
+    try:
+        return args.func(args)
+    except (ConfigError, DescriptionError) as e:
+        print(f"safewbc: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
