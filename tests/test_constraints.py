@@ -146,7 +146,7 @@ def test_failed_solve_falls_back_to_damping(g1_desc):
     v = np.full(r.nv, 0.1)
     r.update(q, v)
     refs = References(contacts=("left_sole", "right_sole"), com=TaskReference(r.com() + 0.05), torso=TaskReference(np.zeros(3)))
-    ctrl.domain(refs.contacts).qp._qp.settings.max_iter = 1
+    ctrl.domain(refs.contacts).qp.settings.max_iter = 1
     out = ctrl.compute(q, v, refs)
     assert not out.ok and out.fallback and out.status != "PROXQP_SOLVED"
     assert np.all(np.isfinite(out.torque))
@@ -165,3 +165,20 @@ def test_non_finite_state_never_reaches_the_solver(g1_desc):
     out = ctrl.compute(q, v, refs)
     assert out.fallback and out.status == "INVALID_STATE"
     assert np.all(np.isfinite(out.torque))
+
+
+def test_euler_zyx_kinematics_against_finite_differences():
+    from safewbc.control.rotations import (euler_rate_matrix, euler_rate_matrix_dot, euler_rate_matrix_inv, euler_zyx,
+                                           matrix_from_euler_zyx)
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        th = rng.uniform([-3, -1.2, -3], [3, 1.2, 3])
+        thd = rng.normal(size=3)
+        assert np.allclose(euler_zyx(matrix_from_euler_zyx(th)), th)
+        assert np.allclose(euler_rate_matrix_inv(th), np.linalg.inv(euler_rate_matrix(th)))
+        dt = 1e-6
+        R0, R1 = matrix_from_euler_zyx(th), matrix_from_euler_zyx(th + dt * thd)
+        omega = pin.log3(R1 @ R0.T) / dt                      # world angular velocity
+        assert np.allclose(euler_rate_matrix(th) @ thd, omega, atol=1e-5)
+        Ed = (euler_rate_matrix(th + dt * thd) - euler_rate_matrix(th)) / dt
+        assert np.allclose(euler_rate_matrix_dot(th, thd), Ed, atol=1e-5)

@@ -16,7 +16,7 @@ import numpy as np
 from ..robot.description import RobotDescription
 from ..robot.model import LOCAL, RobotModel
 from .contacts import contact_wrench_rows, support_polygon, world_wrench_map, zmp_from_wrench, zmp_rows
-from .qp import InverseDynamicsQP, QPSolution
+from .qp import QPSolution, make_qp
 from .tasks import ComTask, EulerZYXTask, FramePoseTask, JointTask, Task
 
 
@@ -56,7 +56,7 @@ class ControlOutput:
 class _Domain:
     """One contact configuration: its QP (fixed shape) and constant wrench-cone rows."""
 
-    def __init__(self, robot: RobotModel, desc: RobotDescription, contacts: tuple[str, ...]):
+    def __init__(self, robot: RobotModel, desc: RobotDescription, contacts: tuple[str, ...], formulation: str):
         self.contacts = contacts
         self.frame_ids = [robot.frame_id(c) for c in contacts]
         self.soles = [desc.contact(c).sole for c in contacts]
@@ -77,34 +77,36 @@ class _Domain:
         self._polygon_key: np.ndarray | None = None
         self.polygon: np.ndarray | None = None
         reg = desc.regularization
-        self.qp = InverseDynamicsQP(robot.nv, robot.nu, self.n_lambda, len(self.bounds), 0, robot.B,
-                                    robot.torque_limit, (reg.qdd, reg.torque, reg.wrench))
+        self.qp = make_qp(formulation, robot.nv, robot.nu, self.n_lambda, len(self.bounds), 0, robot.B,
+                          robot.torque_limit, (reg.qdd, reg.torque, reg.wrench))
 
-    def update(self, robot: RobotModel) -> list:
+    def update(self, robot: RobotModel) -> None:
+        """Contact Jacobians/drifts (eq. 3) and the ZMP rows (eqs. 8-10) at the current state."""
         poses = []
         for k, fid in enumerate(self.frame_ids):
             self.J[6 * k:6 * k + 6] = robot.frame_jacobian(fid, LOCAL)
             self.drift[6 * k:6 * k + 6] = robot.frame_drift(fid, LOCAL)
             oMf = robot.placement(fid)
             poses.append((oMf.rotation, oMf.translation))
-        # support polygon (eqs. 9-10 on the real hull of all soles): recomputed when a sole moved
+        # The support polygon is the real convex hull of all active soles; it and the ZMP rows on
+        # the world wrench are rebuilt only when a sole moved by more than 1 mm (or 1 mrad).
         key = np.concatenate([p for _, p in poses] + [R[:, 0] for R, _ in poses])
         if self._polygon_key is None or np.max(np.abs(key - self._polygon_key)) > 1e-3:
             self._polygon_key = key
             self.polygon = support_polygon(poses, self.soles)
-        self.origin = np.mean([p for _, p in poses], axis=0)
-        Z = zmp_rows(self.polygon, self.origin)
-        Z = np.vstack([Z, np.repeat(Z[-1:], self.n_zmp - len(Z), axis=0)])  # pad to a fixed shape
+            self.origin = np.mean([p for _, p in poses], axis=0)
+            Z = zmp_rows(self.polygon, self.origin)
+            self.zmp_world_rows = np.vstack([Z, np.repeat(Z[-1:], self.n_zmp - len(Z), axis=0)])  # fixed shape
         self.wrench_map = world_wrench_map(poses, self.origin)
-        self.rows[self.n_cone:] = Z @ self.wrench_map
-        return poses
+        np.matmul(self.zmp_world_rows, self.wrench_map, out=self.rows[self.n_cone:])
 
 
 class WholeBodyController:
     """The paper's task-space inverse-dynamics controller (Section III-A)."""
 
-    def __init__(self, desc: RobotDescription, robot: RobotModel | None = None):
+    def __init__(self, desc: RobotDescription, robot: RobotModel | None = None, formulation: str = "reduced"):
         self.desc = desc
+        self.formulation = formulation
         self.robot = robot or RobotModel(desc)
         g = desc.gains
         r = self.robot
@@ -128,7 +130,7 @@ class WholeBodyController:
         if d is None:
             for c in contacts:
                 self.desc.contact(c)  # raises a clear KeyError for an unknown contact
-            d = self._domains[contacts] = _Domain(self.robot, self.desc, contacts)
+            d = self._domains[contacts] = _Domain(self.robot, self.desc, contacts, self.formulation)
         return d
 
     def safe_command(self, v: np.ndarray) -> np.ndarray:

@@ -9,14 +9,22 @@ frame) and the forces of closed-chain constraints.
            l <= C X <= u                           wrench cones, CoP, ZMP, torque limits,
                                                     barrier rows on q̈        (4-10, 30)
 
+Two formulations of the same problem, with the same solution X:
+
+- `FullInverseDynamicsQP` hands eq. (16) to the solver as written, over all of X.
+- `ReducedInverseDynamicsQP` (the default) substitutes the actuated rows of (13), which give u
+  exactly as an affine function of the rest, u = M_a q̈ + h_a - J_aᵀ λ, and solves over
+  ξ = [q̈, λ]; the cost term Γ_u ||u||² and the torque limits become expressions in ξ, and X is
+  rebuilt from ξ. Only the unactuated rows of (13) (floating base, passive joints) remain as
+  equalities. Fewer variables and equalities make the solve several times faster.
+
 The solver object is created once per problem shape and warm-started from the previous solution.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import time
+from dataclasses import dataclass
 
 import numpy as np
 import proxsuite
@@ -25,13 +33,14 @@ from .tasks import TaskTerm
 
 INF = 1e20
 _SOLVED = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+FORMULATIONS = ("reduced", "full")
 
 
 @dataclass
 class QPSolution:
     ok: bool
     status: str
-    x: np.ndarray
+    x: np.ndarray          # X = [q̈, u, λ] in both formulations
     qdd: np.ndarray
     u: np.ndarray
     lam: np.ndarray
@@ -41,96 +50,191 @@ class QPSolution:
     solve_s: float
 
 
-class InverseDynamicsQP:
-    """Assembles and solves eq. (16) for a fixed problem shape.
+def add_task_costs(terms: list[TaskTerm], Hqq: np.ndarray, gq: np.ndarray) -> None:
+    """Σ w ||J q̈ + J̇q̇ - y*||²  ->  Hqq += w JᵀJ, gq += w Jᵀ(J̇q̇ - y*) (cost of eq. 16)."""
+    for t in terms:
+        e = t.drift - t.target
+        if t.J is None:
+            Hqq[t.indices, t.indices] += t.weight
+            gq[t.indices] += t.weight * e
+        else:
+            WJ = t.weight * t.J
+            Hqq += WJ.T @ t.J
+            gq += WJ.T @ e
 
-    Inequality rows, in order: `n_lambda_rows` rows on λ (given per tick), `nu` torque-limit rows
-    on u, then `n_qdd_rows` one-sided rows G q̈ >= lb on the accelerations (barriers, eq. 30).
-    """
+
+class _ProxQP:
+    """A dense ProxSuite QP of fixed shape, initialized once and warm-started afterwards."""
+
+    def __init__(self, n: int, n_eq: int, n_in: int, eps_abs: float, max_iter: int):
+        self.H = np.zeros((n, n))
+        self.g = np.zeros(n)
+        self.A = np.zeros((n_eq, n))
+        self.b = np.zeros(n_eq)
+        self.C = np.zeros((n_in, n))
+        self.l = np.full(n_in, -INF)
+        self.u = np.full(n_in, INF)
+        self.qp = proxsuite.proxqp.dense.QP(n, n_eq, n_in)
+        self.qp.settings.eps_abs = eps_abs
+        self.qp.settings.eps_rel = 0.0
+        self.qp.settings.max_iter = max_iter
+        self.qp.settings.verbose = False
+        self._initialized = False
+
+    def solve(self) -> tuple[bool, str, np.ndarray, int]:
+        qp = self.qp
+        if not self._initialized:
+            qp.init(self.H, self.g, self.A, self.b, self.C, self.l, self.u)
+            qp.solve()
+            # ProxSuite crashes if the warm start is requested before the first solve.
+            qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+            self._initialized = True
+        else:
+            qp.update(self.H, self.g, self.A, self.b, self.C, self.l, self.u, update_preconditioner=False)
+            qp.solve()
+        info = qp.results.info
+        x = qp.results.x
+        ok = info.status == _SOLVED and bool(np.all(np.isfinite(x)))
+        return ok, str(info.status).split(".")[-1], x, int(info.iter)
+
+
+class InverseDynamicsQPBase:
+    """Common interface of both formulations. Inequality rows: `n_lambda_rows` rows on λ given per tick (upper bounds,
+    `lambda_rows @ λ <= lambda_bounds`), the `nu` torque limits, and `n_qdd_rows` one-sided rows
+    `qdd_rows @ q̈ >= qdd_lower` (barriers, eq. 30)."""
 
     def __init__(self, nv: int, nu: int, n_lambda: int, n_lambda_rows: int, n_qdd_rows: int,
                  B: np.ndarray, torque_limit: np.ndarray, gamma: tuple[float, float, float],
                  eps_abs: float = 1e-7, max_iter: int = 200):
         self.nv, self.nu, self.nl = nv, nu, n_lambda
-        self.n = nv + nu + n_lambda
-        self.n_eq = nv + n_lambda
         self.n_lrows, self.n_qrows = n_lambda_rows, n_qdd_rows
-        self.n_in = n_lambda_rows + nu + n_qdd_rows
-        n = self.n
-        self.iu = slice(nv, nv + nu)
-        self.il = slice(nv + nu, n)
-        self.H = np.zeros((n, n))
-        self.g = np.zeros(n)
-        self.A = np.zeros((self.n_eq, n))
-        self.b = np.zeros(self.n_eq)
-        self.C = np.zeros((self.n_in, n))
-        self.l = np.full(self.n_in, -INF)
-        self.u = np.full(self.n_in, INF)
-        self.A[:nv, self.iu] = -B
+        self.torque_limit = np.asarray(torque_limit, dtype=float).copy()
+        self.gamma = gamma
+        self.eps_abs, self.max_iter = eps_abs, max_iter
+
+    def solve(self, M, h, J, drift, terms, lambda_rows, lambda_bounds, qdd_rows=None, qdd_lower=None) -> QPSolution:
+        raise NotImplementedError
+
+    @property
+    def settings(self):
+        return self._p.qp.settings
+
+
+class FullInverseDynamicsQP(InverseDynamicsQPBase):
+    """Eq. (16) over X = [q̈, u, λ] exactly as in the paper."""
+
+    def __init__(self, nv, nu, n_lambda, n_lambda_rows, n_qdd_rows, B, torque_limit, gamma, eps_abs=1e-7, max_iter=200):
+        super().__init__(nv, nu, n_lambda, n_lambda_rows, n_qdd_rows, B, torque_limit, gamma, eps_abs, max_iter)
+        n = nv + nu + n_lambda
+        self.iu, self.il = slice(nv, nv + nu), slice(nv + nu, n)
+        n_in = n_lambda_rows + nu + n_qdd_rows
+        p = self._p = _ProxQP(n, nv + n_lambda, n_in, eps_abs, max_iter)
+        p.A[:nv, self.iu] = -B
         r0 = n_lambda_rows
-        self.C[r0:r0 + nu, self.iu] = np.eye(nu)
-        self.l[r0:r0 + nu] = -torque_limit
-        self.u[r0:r0 + nu] = torque_limit
+        p.C[r0:r0 + nu, self.iu] = np.eye(nu)
+        p.l[r0:r0 + nu] = -self.torque_limit
+        p.u[r0:r0 + nu] = self.torque_limit
         self.gamma_diag = np.concatenate([np.full(nv, gamma[0]), np.full(nu, gamma[1]), np.full(n_lambda, gamma[2])])
         self._diag = np.arange(n)
-        self._qp = proxsuite.proxqp.dense.QP(n, self.n_eq, self.n_in)
-        self._qp.settings.eps_abs = eps_abs
-        self._qp.settings.eps_rel = 0.0
-        self._qp.settings.max_iter = max_iter
-        self._qp.settings.verbose = False
-        self._initialized = False
 
-    def solve(self, M: np.ndarray, h: np.ndarray, J: np.ndarray, drift: np.ndarray, terms: list[TaskTerm],
-              lambda_rows: np.ndarray, lambda_bounds: np.ndarray,
-              qdd_rows: np.ndarray | None = None, qdd_lower: np.ndarray | None = None) -> QPSolution:
+    def solve(self, M, h, J, drift, terms, lambda_rows, lambda_bounds, qdd_rows=None, qdd_lower=None) -> QPSolution:
         t0 = time.perf_counter()
-        nv, il = self.nv, self.il
-        H, g = self.H, self.g
-        # cost (16): tasks on q̈ + diagonal regularization Γ
-        H.fill(0.0)
-        g.fill(0.0)
-        Hqq = H[:nv, :nv]
-        gq = g[:nv]
-        for t in terms:
-            e = t.drift - t.target
-            if t.J is None:
-                Hqq[t.indices, t.indices] += t.weight
-                gq[t.indices] += t.weight * e
-            else:
-                WJ = t.weight * t.J
-                Hqq += WJ.T @ t.J
-                gq += WJ.T @ e
-        H[self._diag, self._diag] += self.gamma_diag
-        # equalities (13), (14)
-        A, b = self.A, self.b
-        A[:nv, :nv] = M
-        A[:nv, il] = -J.T
-        b[:nv] = -h
-        A[nv:, :nv] = J
-        b[nv:] = -drift
-        # inequalities
-        C = self.C
-        C[:self.n_lrows, il] = lambda_rows
-        self.u[:self.n_lrows] = lambda_bounds
+        nv, il, p = self.nv, self.il, self._p
+        p.H.fill(0.0)
+        p.g.fill(0.0)
+        add_task_costs(terms, p.H[:nv, :nv], p.g[:nv])
+        p.H[self._diag, self._diag] += self.gamma_diag
+        p.A[:nv, :nv] = M                      # (13)
+        p.A[:nv, il] = -J.T
+        p.b[:nv] = -h
+        p.A[nv:, :nv] = J                      # (14)
+        p.b[nv:] = -drift
+        p.C[:self.n_lrows, il] = lambda_rows
+        p.u[:self.n_lrows] = lambda_bounds
         if self.n_qrows:
             r0 = self.n_lrows + self.nu
-            C[r0:, :nv] = qdd_rows
-            self.l[r0:] = qdd_lower
-        qp = self._qp
+            p.C[r0:, :nv] = qdd_rows
+            p.l[r0:] = qdd_lower
         t1 = time.perf_counter()
-        if not self._initialized:
-            qp.init(H, g, A, b, C, self.l, self.u)
-            qp.solve()
-            qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
-            self._initialized = True
-        else:
-            qp.update(H, g, A, b, C, self.l, self.u, update_preconditioner=False)
-            qp.solve()
+        ok, status, x, it = p.solve()
         t2 = time.perf_counter()
-        info = qp.results.info
-        x = qp.results.x
-        ok = info.status == _SOLVED and bool(np.all(np.isfinite(x)))
-        resid = float(np.max(np.abs(A @ x - b))) if ok else float("inf")
-        return QPSolution(ok=ok, status=str(info.status).split(".")[-1], x=x.copy(), qdd=x[:nv].copy(),
-                          u=x[self.iu].copy(), lam=x[il].copy(), iterations=int(info.iter), dynamics_residual=resid,
-                          assembly_s=t1 - t0, solve_s=t2 - t1)
+        resid = float(np.max(np.abs(p.A @ x - p.b))) if ok else float("inf")
+        return QPSolution(ok, status, x.copy(), x[:nv].copy(), x[self.iu].copy(), x[il].copy(), it, resid, t1 - t0, t2 - t1)
+
+
+class ReducedInverseDynamicsQP(InverseDynamicsQPBase):
+    """Eq. (16) with u = M_a q̈ + h_a - J_aᵀ λ substituted (actuated rows of eq. 13).
+
+    Requires B to map each motor to one distinct generalized coordinate with unit gain (B's
+    actuated rows form the identity after row selection), which holds for joint motors.
+    """
+
+    def __init__(self, nv, nu, n_lambda, n_lambda_rows, n_qdd_rows, B, torque_limit, gamma, eps_abs=1e-7, max_iter=200):
+        super().__init__(nv, nu, n_lambda, n_lambda_rows, n_qdd_rows, B, torque_limit, gamma, eps_abs, max_iter)
+        rows, cols = np.nonzero(B)
+        if len(rows) != nu or sorted(cols) != list(range(nu)) or not np.allclose(B[rows, cols], 1.0):
+            raise ValueError("the reduced formulation needs one unit-gain motor per actuated coordinate; use formulation='full'")
+        order = np.argsort(cols)
+        self.act = rows[order]                                   # row of M driven by motor k
+        self.pas = np.setdiff1d(np.arange(nv), self.act)         # floating base and passive joints
+        n = nv + n_lambda
+        self.n_pas = len(self.pas)
+        n_in = n_lambda_rows + nu + n_qdd_rows
+        self._p = _ProxQP(n, self.n_pas + n_lambda, n_in, eps_abs, max_iter)
+        self.D = np.zeros((nu, n))                               # u = D ξ + h_a
+        self.gamma_diag = np.concatenate([np.full(nv, gamma[0]), np.full(n_lambda, gamma[2])])
+        self._diag = np.arange(n)
+        self._r_tau = slice(n_lambda_rows, n_lambda_rows + nu)
+        self.x = np.zeros(nv + nu + n_lambda)
+
+    def solve(self, M, h, J, drift, terms, lambda_rows, lambda_bounds, qdd_rows=None, qdd_lower=None) -> QPSolution:
+        t0 = time.perf_counter()
+        nv, p, D, act, pas, npas = self.nv, self._p, self.D, self.act, self.pas, self.n_pas
+        JT = J.T
+        D[:, :nv] = M[act]
+        D[:, nv:] = -JT[act]
+        h_a = h[act]
+        # cost: tasks on q̈, Γ on q̈ and λ, and Γ_u ||D ξ + h_a||²
+        gu = self.gamma[1]
+        np.multiply(D.T @ D, gu, out=p.H)
+        np.multiply(D.T @ h_a, gu, out=p.g)
+        add_task_costs(terms, p.H[:nv, :nv], p.g[:nv])
+        p.H[self._diag, self._diag] += self.gamma_diag
+        # unactuated rows of (13), then (14)
+        p.A[:npas, :nv] = M[pas]
+        p.A[:npas, nv:] = -JT[pas]
+        p.b[:npas] = -h[pas]
+        p.A[npas:, :nv] = J
+        p.b[npas:] = -drift
+        # inequalities: wrench rows on λ, torque limits on D ξ + h_a, barrier rows on q̈
+        p.C[:self.n_lrows, nv:] = lambda_rows
+        p.u[:self.n_lrows] = lambda_bounds
+        p.C[self._r_tau] = D
+        np.subtract(-self.torque_limit, h_a, out=p.l[self._r_tau])
+        np.subtract(self.torque_limit, h_a, out=p.u[self._r_tau])
+        if self.n_qrows:
+            r0 = self.n_lrows + self.nu
+            p.C[r0:, :nv] = qdd_rows
+            p.l[r0:] = qdd_lower
+        t1 = time.perf_counter()
+        ok, status, xi, it = p.solve()
+        t2 = time.perf_counter()
+        x = self.x
+        x[:nv] = xi[:nv]
+        x[nv + self.nu:] = xi[nv:]
+        u = D @ xi + h_a
+        x[nv:nv + self.nu] = u
+        resid = float(np.max(np.abs(p.A @ xi - p.b))) if ok else float("inf")
+        return QPSolution(ok, status, x.copy(), xi[:nv].copy(), u, xi[nv:].copy(), it, resid, t1 - t0, t2 - t1)
+
+
+# The paper's formulation under its plain name.
+InverseDynamicsQP = FullInverseDynamicsQP
+
+
+def make_qp(formulation: str, *args, **kwargs) -> InverseDynamicsQPBase:
+    if formulation == "reduced":
+        return ReducedInverseDynamicsQP(*args, **kwargs)
+    if formulation == "full":
+        return FullInverseDynamicsQP(*args, **kwargs)
+    raise ValueError(f"unknown QP formulation {formulation!r}; choose one of {FORMULATIONS}")

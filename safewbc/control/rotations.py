@@ -38,6 +38,14 @@ def euler_rate_matrix(theta) -> np.ndarray:
     return np.array([[0.0, -sy, cy * cp], [0.0, cy, sy * cp], [1.0, 0.0, -sp]])
 
 
+def euler_rate_matrix_inv(theta) -> np.ndarray:
+    """E(theta)^-1 in closed form: theta_dot = E^-1 omega_world."""
+    y, p, _ = theta
+    cy, sy, cp = math.cos(y), math.sin(y), math.cos(p)
+    tp = math.tan(p)
+    return np.array([[cy * tp, sy * tp, 1.0], [-sy, cy, 0.0], [cy / cp, sy / cp, 0.0]])
+
+
 def euler_rate_matrix_dot(theta, theta_dot) -> np.ndarray:
     y, p, _ = theta
     yd, pd, _ = theta_dot

@@ -16,7 +16,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..robot.model import WORLD_ALIGNED, RobotModel
-from .rotations import euler_rate_matrix, euler_rate_matrix_dot, euler_zyx, wrap_angle
+from .rotations import euler_rate_matrix_dot, euler_rate_matrix_inv, euler_zyx, wrap_angle
 
 
 class TaskTerm(NamedTuple):
@@ -90,7 +90,7 @@ class EulerZYXTask(Task):
         R = robot.placement(self.frame_id).rotation
         theta = euler_zyx(R)
         self.angles = theta
-        E_inv = np.linalg.inv(euler_rate_matrix(theta))
+        E_inv = euler_rate_matrix_inv(theta)
         J_omega = robot.frame_jacobian(self.frame_id, WORLD_ALIGNED)[3:]
         omega = J_omega @ robot.v
         theta_dot = E_inv @ omega
