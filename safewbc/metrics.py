@@ -35,12 +35,16 @@ class Sample:
     qp_ok: bool
     fallback: bool
     tick_us: dict
+    barrier_h: dict            # measured in MuJoCo, per barrier spec name
+    barrier_ctrl: dict         # the controller's per-tick barrier diagnostics (h, hdot, margin, slack)
 
 
 @dataclass
 class Recorder:
     desc: RobotDescription
     settle_s: float
+    specs: list = field(default_factory=list)
+    measured: object = None           # MeasuredBarriers
     samples: list[Sample] = field(default_factory=list)
 
     def record(self, t, sim, refs, out, arm_q_idx, contacts: tuple[str, ...], torque_limit: np.ndarray) -> Sample:
@@ -70,6 +74,8 @@ class Recorder:
             zmp=cop, zmp_margin=margin, friction_margin=fric, other_contacts=others, base_height=float(q[2]),
             torque_ratio=float(np.max(np.abs(out.torque) / torque_limit)), qp_ok=out.ok, fallback=out.fallback,
             tick_us=dict(out.timings_us),
+            barrier_h=self.measured.evaluate(sim.data) if self.measured is not None else {},
+            barrier_ctrl=out.barriers,
         )
         self.samples.append(s)
         return s
@@ -119,9 +125,46 @@ def summarize(rec: Recorder, scenario: str, robot: str, duration: float, fell: b
         "metrics_from": "mujoco",
         "metrics_start_s": rec.settle_s,
     }
+    summary["barriers"] = _barrier_summary(rec)
+    away = _com_tracking_away_from_floor(rec, S)
+    if away:
+        summary["tasks"]["com_away_from_floor"] = away
     if extra:
         summary.update(extra)
     return summary
+
+
+def _com_tracking_away_from_floor(rec: Recorder, S: list[Sample], clearance: float = 0.02) -> dict | None:
+    """CoM tracking over the samples whose reference stays `clearance` above an enforced CoM floor."""
+    floors = [s.min for s in rec.specs if s.type == "com_height" and s.enforce and s.min is not None]
+    if not floors:
+        return None
+    floor = max(floors)
+    err = np.array([s.com - s.com_ref for s in S if s.com_ref[2] >= floor + clearance]).reshape(-1, 3)
+    return {**_err_stats(err, True), "reference_above_floor_by_m": clearance, "samples": len(err)}
+
+
+def _barrier_summary(rec: Recorder) -> dict:
+    """Per barrier: minimum h measured in MuJoCo over the whole run, when, and slack use."""
+    out = {}
+    for spec in rec.specs:
+        hs = [(s.barrier_h[spec.name], s.t) for s in rec.samples if spec.name in s.barrier_h]
+        if not hs:
+            continue
+        h_min, t_min = min(hs)
+        slacks = [d["slack"] for s in rec.samples for n, d in s.barrier_ctrl.items() if n == spec.name or n.startswith(spec.name + "/")]
+        out[spec.name] = {
+            "type": spec.type,
+            "enforced": spec.enforce,
+            "mode": spec.mode,
+            "h_min": _num(h_min),
+            "t_min_s": _num(t_min, 4),
+            "h_final": _num(hs[-1][0]),
+            "slack_max": _num(max(slacks, default=0.0), 9),
+            "slack_ticks": int(sum(x > 1e-9 for x in slacks)),
+            "measured_in": "mujoco",
+        }
+    return out
 
 
 def write_summary(summary: dict, out_dir: Path) -> Path:

@@ -35,6 +35,34 @@ def _tracking_figure(t, actual, ref, labels, title, unit, path: Path) -> Path:
     return path
 
 
+def _barrier_figure(rec: Recorder, t, path: Path, scenario: str) -> Path:
+    """Measured h(x(t)) of every barrier against the safe-set boundary h = 0 (Figs. 9, 12)."""
+    n = len(rec.specs)
+    fig, axes = plt.subplots(n, 1, figsize=(8, 2.4 * n), sharex=True, squeeze=False)
+    for ax, spec in zip(axes[:, 0], rec.specs):
+        h = np.array([s.barrier_h.get(spec.name, np.nan) for s in rec.samples])
+        label = f"{spec.name} ({'enforced' if spec.enforce else 'observed'})"
+        style = "b-" if spec.enforce else "g-"
+        if spec.type == "frame_position":  # plot the position itself against its threshold (Fig. 9)
+            limit = spec.max if spec.max is not None else spec.min
+            y = limit - h if spec.max is not None else limit + h
+            ax.plot(t, y, style, lw=1.2, label=label)
+            ax.axhline(limit, color="r", ls="--", lw=1, label=f"threshold {limit:g} m")
+            ax.set_ylabel(f"{spec.frame} {spec.axis} [m]\n(in {spec.relative_to or 'world'})", fontsize=8)
+        else:
+            ax.plot(t, h, style, lw=1.2, label=label)
+            ax.axhline(0.0, color="r", ls="--", lw=1, label="boundary h = 0")
+            ax.set_ylabel("h (MuJoCo)")
+        ax.legend(loc="best", fontsize=8)
+        ax.grid(alpha=0.3)
+    axes[0, 0].set_title(f"{scenario}: barrier values measured in MuJoCo")
+    axes[-1, 0].set_xlabel("time [s]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
 def write_plots(rec: Recorder, out_dir: Path, scenario: str) -> list[Path]:
     out_dir.mkdir(parents=True, exist_ok=True)
     t = _series(rec, "t")
@@ -44,8 +72,12 @@ def write_plots(rec: Recorder, out_dir: Path, scenario: str) -> list[Path]:
     ]
     arms, arms_ref = _series(rec, "arms"), _series(rec, "arms_ref")
     if arms.size:
-        k = min(4, arms.shape[1])
-        paths.append(_tracking_figure(t, arms[:, :k], arms_ref[:, :k], [f"arm {i}" for i in range(k)], f"{scenario}: left arm joints", "rad", out_dir / "arms.png"))
+        names = rec.desc.arm_joints
+        moving = [i for i in range(arms_ref.shape[1]) if np.ptp(arms_ref[:, i]) > 1e-6][:4] or list(range(min(4, arms.shape[1])))
+        short = [names[i].replace("_joint", "") for i in moving]
+        paths.append(_tracking_figure(t, arms[:, moving], arms_ref[:, moving], short, f"{scenario}: arm joints (Fig. 10)", "rad", out_dir / "arms.png"))
+    if rec.specs:
+        paths.append(_barrier_figure(rec, t, out_dir / "barriers.png", scenario))
     fig, ax = plt.subplots(figsize=(8, 2.5))
     ax.plot(t, _series(rec, "zmp_margin"), "k-", lw=1)
     ax.axhline(0, color="r", ls="--")

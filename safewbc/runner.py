@@ -18,6 +18,7 @@ from .metrics import Recorder, summarize, write_summary
 from .robot.description import load_description
 from .scenarios.config import RunConfig
 from .scenarios.references import make_planner
+from .safety.measured_barriers import MeasuredBarriers
 from .sim.mujoco_sim import MujocoSimulator
 
 
@@ -30,12 +31,15 @@ class RunResult:
 
 def run_scenario(cfg: RunConfig, out_dir: Path | None = None, plots: bool = True, progress=None) -> RunResult:
     desc = load_description(cfg.robot)
-    ctrl = WholeBodyController(desc)
+    ctrl = WholeBodyController(desc, formulation=cfg.formulation)
+    planner = make_planner(cfg, ctrl.robot)
+    specs = cfg.effective_barriers(float(planner.com0[2]))
+    ctrl = WholeBodyController(desc, robot=ctrl.robot, formulation=cfg.formulation, barriers=specs)
     robot = ctrl.robot
-    planner = make_planner(cfg, robot)
     sim = MujocoSimulator(desc, robot.model, cfg.sim_dt, cfg.floor_friction)
     sim.reset(planner.q0)
-    rec = Recorder(desc, cfg.settle_s)
+    measured = MeasuredBarriers(sim.model, specs, desc.torso_frame, desc.base_link, desc.actuated_joints)
+    rec = Recorder(desc, cfg.settle_s, specs=specs, measured=measured)
     arm_q_idx = robot.joint_q_indices(desc.arm_joints) if desc.arm_joints else np.zeros(0, int)
     n_ticks = int(round(cfg.duration * cfg.control_hz))
     base0 = float(planner.q0[2])
@@ -55,7 +59,8 @@ def run_scenario(cfg: RunConfig, out_dir: Path | None = None, plots: bool = True
         if progress is not None and k % 100 == 0:
             progress(k / n_ticks)
     summary = summarize(rec, cfg.scenario, desc.name, sim.time, fell, ctrl.failures,
-                        extra={"control_hz": cfg.control_hz, "sim_dt": cfg.sim_dt, "config": cfg.model_dump()})
+                        extra={"control_hz": cfg.control_hz, "sim_dt": cfg.sim_dt, "formulation": cfg.formulation,
+                               "barrier_events": list(ctrl.barrier_log), "config": cfg.model_dump(mode="json")})
     if out_dir is not None:
         write_summary(summary, out_dir)
         if plots:

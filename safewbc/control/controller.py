@@ -2,8 +2,10 @@
 
 `WholeBodyController.compute(q, v, refs)` updates the model once, evaluates the tasks, assembles
 the contact constraints of the active domain (set of contacts in `refs.contacts`) and solves the
-QP of eq. (16). If the QP fails, the command is the defined safe command (joint damping,
-tau = -D q̇, clipped to the torque limits) and the output says so; NaN never leaves this class.
+QP of eq. (16) with the A-ECBF rows (30) of the barriers enabled in this domain. If the QP fails,
+the command is the defined safe command (joint damping, tau = -D q̇, clipped to the torque limits)
+and the output says so — naming the binding barriers when hard barriers made it infeasible; NaN
+never leaves this class.
 """
 
 from __future__ import annotations
@@ -15,6 +17,8 @@ import numpy as np
 
 from ..robot.description import RobotDescription
 from ..robot.model import LOCAL, RobotModel
+from .barriers import (Barrier, BarrierState, TheoremOneError, auto_poles, build_barriers, check_theorem1,
+                       ecbf_gains)
 from .contacts import contact_wrench_rows, support_polygon, world_wrench_map, zmp_from_wrench, zmp_rows
 from .qp import QPSolution, make_qp
 from .tasks import ComTask, EulerZYXTask, FramePoseTask, JointTask, Task
@@ -51,13 +55,41 @@ class ControlOutput:
     dynamics_residual: float
     timings_us: dict
     task_errors: dict
+    barriers: dict = field(default_factory=dict)   # name -> {"h", "hdot", "margin", "slack"}
+    binding: list = field(default_factory=list)     # barriers that made a failed solve infeasible
+
+
+@dataclass
+class BarrierInstance:
+    """A configured barrier with its poles, gains K_α and activation bookkeeping."""
+
+    spec: object
+    barrier: Barrier
+    poles: list
+    gains: np.ndarray
+    active: bool = False
+    state: BarrierState | None = None
+
+    @property
+    def name(self) -> str:
+        return self.barrier.name
+
+
+def domain_label(contacts: tuple[str, ...]) -> str:
+    return "double" if len(contacts) >= 2 else "single"
 
 
 class _Domain:
     """One contact configuration: its QP (fixed shape) and constant wrench-cone rows."""
 
-    def __init__(self, robot: RobotModel, desc: RobotDescription, contacts: tuple[str, ...], formulation: str):
+    def __init__(self, robot: RobotModel, desc: RobotDescription, contacts: tuple[str, ...], formulation: str,
+                 barriers: list[BarrierInstance]):
         self.contacts = contacts
+        self.label = domain_label(contacts)
+        self.barriers = [b for b in barriers if b.spec.enforce and self.label in b.spec.domains]
+        nb = len(self.barriers)
+        self.G = np.zeros((nb, robot.nv))
+        self.lower = np.zeros(nb)
         self.frame_ids = [robot.frame_id(c) for c in contacts]
         self.soles = [desc.contact(c).sole for c in contacts]
         nc = len(contacts)
@@ -77,8 +109,20 @@ class _Domain:
         self._polygon_key: np.ndarray | None = None
         self.polygon: np.ndarray | None = None
         reg = desc.regularization
-        self.qp = make_qp(formulation, robot.nv, robot.nu, self.n_lambda, len(self.bounds), 0, robot.B,
-                          robot.torque_limit, (reg.qdd, reg.torque, reg.wrench))
+        self.gamma = (reg.qdd, reg.torque, reg.wrench)
+        self.formulation = formulation
+        soft = [b.spec.mode == "soft" for b in self.barriers]
+        weights = [b.spec.slack_weight for b in self.barriers if b.spec.mode == "soft"]
+        self.qp = make_qp(formulation, robot.nv, robot.nu, self.n_lambda, len(self.bounds), nb, robot.B,
+                          robot.torque_limit, self.gamma, soft=soft, slack_weight=max(weights, default=1e6))
+        self._diagnostic_qp = None
+
+    def diagnostic_qp(self, robot: RobotModel):
+        """The same problem with every barrier soft: its slacks name the barriers that bind."""
+        if self._diagnostic_qp is None:
+            self._diagnostic_qp = make_qp(self.formulation, robot.nv, robot.nu, self.n_lambda, len(self.bounds), len(self.barriers),
+                                          robot.B, robot.torque_limit, self.gamma, soft=[True] * len(self.barriers))
+        return self._diagnostic_qp
 
     def update(self, robot: RobotModel) -> None:
         """Contact Jacobians/drifts (eq. 3) and the ZMP rows (eqs. 8-10) at the current state."""
@@ -104,10 +148,14 @@ class _Domain:
 class WholeBodyController:
     """The paper's task-space inverse-dynamics controller (Section III-A)."""
 
-    def __init__(self, desc: RobotDescription, robot: RobotModel | None = None, formulation: str = "reduced"):
+    def __init__(self, desc: RobotDescription, robot: RobotModel | None = None, formulation: str = "reduced",
+                 barriers=()):
         self.desc = desc
         self.formulation = formulation
         self.robot = robot or RobotModel(desc)
+        self.barriers = [BarrierInstance(spec, b, spec.default_poles(), ecbf_gains(spec.default_poles()))
+                         for spec, b in build_barriers(barriers, self.robot)]
+        self.barrier_log: list[str] = []  # activation events (poles used, Theorem-1 adjustments)
         g = desc.gains
         r = self.robot
         self.com_task = ComTask(g.com.kp, g.com.kd, g.com.weight)
@@ -130,7 +178,7 @@ class WholeBodyController:
         if d is None:
             for c in contacts:
                 self.desc.contact(c)  # raises a clear KeyError for an unknown contact
-            d = self._domains[contacts] = _Domain(self.robot, self.desc, contacts, self.formulation)
+            d = self._domains[contacts] = _Domain(self.robot, self.desc, contacts, self.formulation, self.barriers)
         return d
 
     def safe_command(self, v: np.ndarray) -> np.ndarray:
@@ -171,10 +219,12 @@ class WholeBodyController:
         terms = [t.compute(r) for t in tasks]
         dom = self.domain(tuple(refs.contacts))
         dom.update(r)
+        self._update_barriers(dom)
         t2 = time.perf_counter()
-        sol: QPSolution = dom.qp.solve(r.M, r.h, dom.J, dom.drift, terms, dom.rows, dom.bounds)
-        t3 = time.perf_counter()
+        sol: QPSolution = dom.qp.solve(r.M, r.h, dom.J, dom.drift, terms, dom.rows, dom.bounds, dom.G, dom.lower)
         ok = sol.ok and sol.dynamics_residual < 1e-4 and bool(np.all(np.abs(sol.u) <= r.torque_limit * (1 + 1e-6) + 1e-6))
+        binding = [] if ok else self._binding_barriers(dom, terms)
+        status = sol.status if not binding else f"{sol.status}; binding barriers: {', '.join(binding)}"
         if ok:
             torque = np.clip(sol.u, -r.torque_limit, r.torque_limit)
             w = dom.wrench_map @ sol.lam
@@ -186,6 +236,50 @@ class WholeBodyController:
         timings = {"model": (t1 - t0) * 1e6, "assembly": (t2 - t1 + sol.assembly_s) * 1e6, "solve": sol.solve_s * 1e6,
                    "total": (time.perf_counter() - t0) * 1e6}
         errors = {t.name: t.error.copy() for t in tasks}
-        return ControlOutput(torque=torque, ok=ok, status=sol.status, fallback=not ok, qdd=sol.qdd, wrenches=sol.lam,
+        diag = {}
+        for i, b in enumerate(dom.barriers):
+            st = b.state
+            margin = float(dom.G[i] @ sol.qdd - dom.lower[i]) if ok else float("nan")  # (30): >= 0 when held
+            diag[b.name] = {"h": float(st.eta[0]), "hdot": float(st.eta[1]) if len(st.eta) > 1 else float(st.F + st.G @ sol.qdd),
+                            "margin": margin, "slack": float(sol.slack[i])}
+        return ControlOutput(torque=torque, ok=ok, status=status, fallback=not ok, qdd=sol.qdd, wrenches=sol.lam,
                              zmp=zmp, iterations=sol.iterations, dynamics_residual=sol.dynamics_residual,
-                             timings_us=timings, task_errors=errors)
+                             timings_us=timings, task_errors=errors, barriers=diag, binding=binding)
+
+    def _update_barriers(self, dom: _Domain) -> None:
+        """Evaluate the domain's barriers; check Theorem 1 for those becoming active (eq. 26)."""
+        active = set()
+        for i, b in enumerate(dom.barriers):
+            st = b.barrier.evaluate(self.robot)
+            if not b.active:
+                self._activate(b, st)
+            b.state = st
+            dom.G[i] = st.G
+            dom.lower[i] = -b.gains @ st.eta - st.F     # (30): G q̈ >= -K_α η - F
+            active.add(id(b))
+        for b in self.barriers:
+            if id(b) not in active:
+                b.active = False
+
+    def _activate(self, b: BarrierInstance, st: BarrierState) -> None:
+        poles = b.spec.default_poles()
+        try:
+            check_theorem1(b.name, st.eta, poles)
+        except TheoremOneError:
+            if not b.spec.auto_poles or st.eta[0] < 0:
+                raise
+            fixed = auto_poles(st.eta, poles)
+            self.barrier_log.append(f"barrier {b.name!r}: poles {poles} -> {[round(p, 4) for p in fixed]} (Theorem 1, auto_poles)")
+            poles = fixed
+        b.poles, b.gains, b.active = poles, ecbf_gains(poles), True
+
+    def _binding_barriers(self, dom: _Domain, terms) -> list[str]:
+        """After a failed solve: which hard barriers make the problem infeasible (slack > 0 when soft)."""
+        hard = [i for i, b in enumerate(dom.barriers) if b.spec.mode == "hard"]
+        if not hard:
+            return []
+        r = self.robot
+        sol = dom.diagnostic_qp(r).solve(r.M, r.h, dom.J, dom.drift, terms, dom.rows, dom.bounds, dom.G, dom.lower)
+        if not sol.ok:
+            return []
+        return [dom.barriers[i].name for i in hard if sol.slack[i] > 1e-6]

@@ -48,6 +48,7 @@ class QPSolution:
     dynamics_residual: float
     assembly_s: float
     solve_s: float
+    slack: np.ndarray      # per barrier row (0 for hard rows)
 
 
 def add_task_costs(terms: list[TaskTerm], Hqq: np.ndarray, gq: np.ndarray) -> None:
@@ -101,16 +102,43 @@ class _ProxQP:
 class InverseDynamicsQPBase:
     """Common interface of both formulations. Inequality rows: `n_lambda_rows` rows on λ given per tick (upper bounds,
     `lambda_rows @ λ <= lambda_bounds`), the `nu` torque limits, and `n_qdd_rows` one-sided rows
-    `qdd_rows @ q̈ >= qdd_lower` (barriers, eq. 30)."""
+    `qdd_rows @ q̈ >= qdd_lower` (barriers, eq. 30).
+
+    Soft barrier rows (`soft[i]` True) get a slack s_i >= 0, `qdd_rows[i] @ q̈ + s_i >= qdd_lower[i]`,
+    with the cost `slack_weight * s_i²`; the slacks are the last variables and are reported."""
 
     def __init__(self, nv: int, nu: int, n_lambda: int, n_lambda_rows: int, n_qdd_rows: int,
                  B: np.ndarray, torque_limit: np.ndarray, gamma: tuple[float, float, float],
-                 eps_abs: float = 1e-7, max_iter: int = 200):
+                 eps_abs: float = 1e-7, max_iter: int = 200, soft=None, slack_weight: float = 1e6):
         self.nv, self.nu, self.nl = nv, nu, n_lambda
         self.n_lrows, self.n_qrows = n_lambda_rows, n_qdd_rows
         self.torque_limit = np.asarray(torque_limit, dtype=float).copy()
         self.gamma = gamma
         self.eps_abs, self.max_iter = eps_abs, max_iter
+        self.soft = np.zeros(n_qdd_rows, bool) if soft is None else np.asarray(soft, bool)
+        if self.soft.shape != (n_qdd_rows,):
+            raise ValueError("soft must flag each barrier row")
+        self.n_slack = int(self.soft.sum())
+        self.slack_weight = float(slack_weight)
+        self._slack_of_row = np.flatnonzero(self.soft)
+
+    def _setup_slack(self, p: "_ProxQP", n_main: int) -> None:
+        """Slack columns after the n_main variables; rows s >= 0 after every other row."""
+        if not self.n_slack:
+            return
+        r0 = self.n_lrows + self.nu
+        cols = n_main + np.arange(self.n_slack)
+        p.C[r0 + self._slack_of_row, cols] = 1.0
+        rs = r0 + self.n_qrows + np.arange(self.n_slack)
+        p.C[rs, cols] = 1.0
+        p.l[rs] = 0.0
+        self._slack_cols = cols
+
+    def _slack_values(self, x: np.ndarray) -> np.ndarray:
+        out = np.zeros(self.n_qrows)
+        if self.n_slack:
+            out[self._slack_of_row] = x[self._slack_cols]
+        return out
 
     def solve(self, M, h, J, drift, terms, lambda_rows, lambda_bounds, qdd_rows=None, qdd_lower=None) -> QPSolution:
         raise NotImplementedError
@@ -123,18 +151,22 @@ class InverseDynamicsQPBase:
 class FullInverseDynamicsQP(InverseDynamicsQPBase):
     """Eq. (16) over X = [q̈, u, λ] exactly as in the paper."""
 
-    def __init__(self, nv, nu, n_lambda, n_lambda_rows, n_qdd_rows, B, torque_limit, gamma, eps_abs=1e-7, max_iter=200):
-        super().__init__(nv, nu, n_lambda, n_lambda_rows, n_qdd_rows, B, torque_limit, gamma, eps_abs, max_iter)
-        n = nv + nu + n_lambda
-        self.iu, self.il = slice(nv, nv + nu), slice(nv + nu, n)
-        n_in = n_lambda_rows + nu + n_qdd_rows
+    def __init__(self, nv, nu, n_lambda, n_lambda_rows, n_qdd_rows, B, torque_limit, gamma, eps_abs=1e-7, max_iter=200,
+                 soft=None, slack_weight=1e6):
+        super().__init__(nv, nu, n_lambda, n_lambda_rows, n_qdd_rows, B, torque_limit, gamma, eps_abs, max_iter, soft, slack_weight)
+        nx = nv + nu + n_lambda
+        n = nx + self.n_slack
+        self.iu, self.il = slice(nv, nv + nu), slice(nv + nu, nx)
+        n_in = n_lambda_rows + nu + n_qdd_rows + self.n_slack
         p = self._p = _ProxQP(n, nv + n_lambda, n_in, eps_abs, max_iter)
+        self._setup_slack(p, nx)
         p.A[:nv, self.iu] = -B
         r0 = n_lambda_rows
         p.C[r0:r0 + nu, self.iu] = np.eye(nu)
         p.l[r0:r0 + nu] = -self.torque_limit
         p.u[r0:r0 + nu] = self.torque_limit
-        self.gamma_diag = np.concatenate([np.full(nv, gamma[0]), np.full(nu, gamma[1]), np.full(n_lambda, gamma[2])])
+        self.gamma_diag = np.concatenate([np.full(nv, gamma[0]), np.full(nu, gamma[1]), np.full(n_lambda, gamma[2]),
+                                          np.full(self.n_slack, self.slack_weight)])
         self._diag = np.arange(n)
 
     def solve(self, M, h, J, drift, terms, lambda_rows, lambda_bounds, qdd_rows=None, qdd_lower=None) -> QPSolution:
@@ -153,13 +185,15 @@ class FullInverseDynamicsQP(InverseDynamicsQPBase):
         p.u[:self.n_lrows] = lambda_bounds
         if self.n_qrows:
             r0 = self.n_lrows + self.nu
-            p.C[r0:, :nv] = qdd_rows
-            p.l[r0:] = qdd_lower
+            p.C[r0:r0 + self.n_qrows, :nv] = qdd_rows
+            p.l[r0:r0 + self.n_qrows] = qdd_lower
         t1 = time.perf_counter()
         ok, status, x, it = p.solve()
         t2 = time.perf_counter()
         resid = float(np.max(np.abs(p.A @ x - p.b))) if ok else float("inf")
-        return QPSolution(ok, status, x.copy(), x[:nv].copy(), x[self.iu].copy(), x[il].copy(), it, resid, t1 - t0, t2 - t1)
+        nx = self.il.stop
+        return QPSolution(ok, status, x[:nx].copy(), x[:nv].copy(), x[self.iu].copy(), x[il].copy(), it, resid, t1 - t0, t2 - t1,
+                          self._slack_values(x))
 
 
 class ReducedInverseDynamicsQP(InverseDynamicsQPBase):
@@ -169,20 +203,23 @@ class ReducedInverseDynamicsQP(InverseDynamicsQPBase):
     actuated rows form the identity after row selection), which holds for joint motors.
     """
 
-    def __init__(self, nv, nu, n_lambda, n_lambda_rows, n_qdd_rows, B, torque_limit, gamma, eps_abs=1e-7, max_iter=200):
-        super().__init__(nv, nu, n_lambda, n_lambda_rows, n_qdd_rows, B, torque_limit, gamma, eps_abs, max_iter)
+    def __init__(self, nv, nu, n_lambda, n_lambda_rows, n_qdd_rows, B, torque_limit, gamma, eps_abs=1e-7, max_iter=200,
+                 soft=None, slack_weight=1e6):
+        super().__init__(nv, nu, n_lambda, n_lambda_rows, n_qdd_rows, B, torque_limit, gamma, eps_abs, max_iter, soft, slack_weight)
         rows, cols = np.nonzero(B)
         if len(rows) != nu or sorted(cols) != list(range(nu)) or not np.allclose(B[rows, cols], 1.0):
             raise ValueError("the reduced formulation needs one unit-gain motor per actuated coordinate; use formulation='full'")
         order = np.argsort(cols)
         self.act = rows[order]                                   # row of M driven by motor k
         self.pas = np.setdiff1d(np.arange(nv), self.act)         # floating base and passive joints
-        n = nv + n_lambda
+        nxi = nv + n_lambda
+        n = nxi + self.n_slack
         self.n_pas = len(self.pas)
-        n_in = n_lambda_rows + nu + n_qdd_rows
+        n_in = n_lambda_rows + nu + n_qdd_rows + self.n_slack
         self._p = _ProxQP(n, self.n_pas + n_lambda, n_in, eps_abs, max_iter)
-        self.D = np.zeros((nu, n))                               # u = D ξ + h_a
-        self.gamma_diag = np.concatenate([np.full(nv, gamma[0]), np.full(n_lambda, gamma[2])])
+        self._setup_slack(self._p, nxi)
+        self.D = np.zeros((nu, n))                               # u = D ξ + h_a (slack columns stay 0)
+        self.gamma_diag = np.concatenate([np.full(nv, gamma[0]), np.full(n_lambda, gamma[2]), np.full(self.n_slack, self.slack_weight)])
         self._diag = np.arange(n)
         self._r_tau = slice(n_lambda_rows, n_lambda_rows + nu)
         self.x = np.zeros(nv + nu + n_lambda)
@@ -191,8 +228,9 @@ class ReducedInverseDynamicsQP(InverseDynamicsQPBase):
         t0 = time.perf_counter()
         nv, p, D, act, pas, npas = self.nv, self._p, self.D, self.act, self.pas, self.n_pas
         JT = J.T
+        nxi = nv + self.nl
         D[:, :nv] = M[act]
-        D[:, nv:] = -JT[act]
+        D[:, nv:nxi] = -JT[act]
         h_a = h[act]
         # cost: tasks on q̈, Γ on q̈ and λ, and Γ_u ||D ξ + h_a||²
         gu = self.gamma[1]
@@ -202,30 +240,31 @@ class ReducedInverseDynamicsQP(InverseDynamicsQPBase):
         p.H[self._diag, self._diag] += self.gamma_diag
         # unactuated rows of (13), then (14)
         p.A[:npas, :nv] = M[pas]
-        p.A[:npas, nv:] = -JT[pas]
+        p.A[:npas, nv:nxi] = -JT[pas]
         p.b[:npas] = -h[pas]
         p.A[npas:, :nv] = J
         p.b[npas:] = -drift
         # inequalities: wrench rows on λ, torque limits on D ξ + h_a, barrier rows on q̈
-        p.C[:self.n_lrows, nv:] = lambda_rows
+        p.C[:self.n_lrows, nv:nxi] = lambda_rows
         p.u[:self.n_lrows] = lambda_bounds
         p.C[self._r_tau] = D
         np.subtract(-self.torque_limit, h_a, out=p.l[self._r_tau])
         np.subtract(self.torque_limit, h_a, out=p.u[self._r_tau])
         if self.n_qrows:
             r0 = self.n_lrows + self.nu
-            p.C[r0:, :nv] = qdd_rows
-            p.l[r0:] = qdd_lower
+            p.C[r0:r0 + self.n_qrows, :nv] = qdd_rows
+            p.l[r0:r0 + self.n_qrows] = qdd_lower
         t1 = time.perf_counter()
         ok, status, xi, it = p.solve()
         t2 = time.perf_counter()
         x = self.x
         x[:nv] = xi[:nv]
-        x[nv + self.nu:] = xi[nv:]
+        x[nv + self.nu:] = xi[nv:nxi]
         u = D @ xi + h_a
         x[nv:nv + self.nu] = u
         resid = float(np.max(np.abs(p.A @ xi - p.b))) if ok else float("inf")
-        return QPSolution(ok, status, x.copy(), xi[:nv].copy(), u, xi[nv:].copy(), it, resid, t1 - t0, t2 - t1)
+        return QPSolution(ok, status, x.copy(), xi[:nv].copy(), u, xi[nv:nxi].copy(), it, resid, t1 - t0, t2 - t1,
+                          self._slack_values(xi))
 
 
 # The paper's formulation under its plain name.

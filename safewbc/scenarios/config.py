@@ -11,6 +11,8 @@ from typing import Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from ..barrier_specs import BarrierSpec
+
 
 class ConfigError(ValueError):
     """A scenario name, key or value is invalid."""
@@ -26,6 +28,29 @@ class RunConfig(BaseModel):
     control_hz: float = Field(500.0, gt=0, le=2000, description="controller rate; must divide the physics rate")
     settle_s: float = Field(1.0, ge=0, description="settling time: references blend in, metrics start after")
     floor_friction: float = Field(1.0, gt=0, description="MuJoCo floor friction (the controller uses the robot's mu)")
+    formulation: Literal["reduced", "full"] = Field("reduced", description="QP formulation (same solution; reduced is faster)")
+    barriers: list[BarrierSpec] | None = Field(None, description="safe sets; None = the scenario's defaults")
+    disabled_barriers: list[str] = Field(default_factory=list, description="names of barriers to leave out")
+
+    def default_barriers(self, standing_com_z: float) -> list:
+        """The scenario's safe sets; `standing_com_z` is the robot's standing CoM height (m)."""
+        return []
+
+    def effective_barriers(self, standing_com_z: float = 0.0) -> list:
+        """The barriers of this run: explicit list or the scenario's defaults, minus disabled ones."""
+        specs = self.default_barriers(standing_com_z) if self.barriers is None else list(self.barriers)
+        names = {b.name for b in specs}
+        if unknown := [n for n in self.disabled_barriers if n not in names]:
+            raise ValueError(f"disabled_barriers names unknown barriers {unknown}; configured: {sorted(names)}")
+        return [b for b in specs if b.name not in self.disabled_barriers]
+
+    @model_validator(mode="after")
+    def _barrier_names(self):
+        specs = self.effective_barriers()
+        names = [b.name for b in specs]
+        if len(set(names)) != len(names):
+            raise ValueError(f"barrier names must be unique, got {names}")
+        return self
 
     @model_validator(mode="after")
     def _rates(self):
@@ -64,7 +89,47 @@ class BowConfig(RunConfig):
     com_height_ratio: float = Field(0.95, gt=0.7, le=1.05, description="paper z = 0.95 for a 1 m robot")
 
 
-SCENARIOS: dict[str, type[RunConfig]] = {"squat": SquatConfig, "bow": BowConfig}
+class SquatComFloorConfig(SquatConfig):
+    """The squat with a CoM-height floor (barrier) set above the reference's lowest point."""
+
+    scenario: Literal["squat_com_floor"] = "squat_com_floor"
+    floor_drop: float = Field(0.085, gt=0, le=0.3, description="CoM floor this far below the standing CoM height, m")
+
+    def default_barriers(self, standing_com_z: float) -> list:
+        from ..barrier_specs import ComHeightSpec
+        return [ComHeightSpec(name="com_floor", min=standing_com_z - self.floor_drop)]
+
+
+class ArmsConfig(RunConfig):
+    """Arm motion with a fist-height limit (paper IV-B, eq. 33) on G1.
+
+    Both arms get the same sinusoid (period 10 s as in the paper) on shoulder pitch and elbow; on
+    G1 these joints have mirror-symmetric axes, so equal angles are the mirrored motion. Only the
+    left fist carries the barrier h = fist_limit - p_z^L >= 0 (p_z in the torso frame); the right
+    fist's h is observed (measured, not enforced).
+    """
+
+    scenario: Literal["arms"] = "arms"
+    duration: float = Field(30.0, gt=0, le=3600)
+    period: float = Field(10.0, gt=0, description="s; paper sin(pi tau / 5)")
+    shoulder_pitch_amplitude: float = Field(-0.6, ge=-1.5, le=1.5, description="rad (negative raises the arm forward)")
+    elbow_amplitude: float = Field(-0.4, ge=-1.0, le=1.0, description="rad")
+    fist_frame_left: str = "left_rubber_hand"
+    fist_frame_right: str = "right_rubber_hand"
+    base_frame: str = "torso_link"
+    fist_limit: float = Field(0.07, description="m: p_z^L <= fist_limit in the base frame (the paper's -c)")
+
+    def default_barriers(self, standing_com_z: float) -> list:
+        from ..barrier_specs import FramePositionSpec
+        return [
+            FramePositionSpec(name="left_fist_height", frame=self.fist_frame_left, relative_to=self.base_frame, axis="z", max=self.fist_limit),
+            FramePositionSpec(name="right_fist_height", frame=self.fist_frame_right, relative_to=self.base_frame, axis="z",
+                              max=self.fist_limit, enforce=False),
+        ]
+
+
+SCENARIOS: dict[str, type[RunConfig]] = {"squat": SquatConfig, "bow": BowConfig, "squat_com_floor": SquatComFloorConfig,
+                                         "arms": ArmsConfig}
 
 
 def _parse_value(text: str):

@@ -13,7 +13,7 @@ import numpy as np
 
 from ..control.controller import References, TaskReference
 from ..robot.model import RobotModel
-from .config import BowConfig, RunConfig, SquatConfig
+from .config import ArmsConfig, BowConfig, RunConfig, SquatConfig
 
 
 def smoothstep5(x: float) -> tuple[float, float, float]:
@@ -55,9 +55,12 @@ class ScenarioPlanner:
     def torso_reference(self, t: float) -> TaskReference:
         return TaskReference(np.zeros(3), np.zeros(3), np.zeros(3))
 
+    def arms_reference(self, t: float) -> TaskReference:
+        return TaskReference(self.arms0, np.zeros_like(self.arms0), np.zeros_like(self.arms0))
+
     def references(self, t: float) -> References:
         return References(contacts=self.contacts, com=self.com_reference(t), torso=self.torso_reference(t),
-                          arms=TaskReference(self.arms0, np.zeros_like(self.arms0), np.zeros_like(self.arms0)))
+                          arms=self.arms_reference(t))
 
 
 class SquatPlanner(ScenarioPlanner):
@@ -111,7 +114,35 @@ class BowPlanner(ScenarioPlanner):
         return TaskReference(np.array([0.0, pitch, 0.0]), np.array([0.0, pitch_d, 0.0]), np.zeros(3))
 
 
-PLANNERS = {"squat": SquatPlanner, "bow": BowPlanner}
+class ArmsPlanner(ScenarioPlanner):
+    """Paper IV-B on G1: shoulder pitch and elbow of both arms follow q0 + A sin(2 pi tau / period);
+    CoM held over the support centre, torso upright."""
+
+    cfg: ArmsConfig
+
+    def __init__(self, cfg: ArmsConfig, robot: RobotModel):
+        super().__init__(cfg, robot)
+        c = self.support_center
+        self.com_goal = np.array([c[0], c[1], self.com0[2]])
+        arm = robot.desc.arm_joints
+        self.amplitude = np.zeros(len(arm))
+        for i, j in enumerate(arm):
+            if j.endswith("shoulder_pitch_joint"):
+                self.amplitude[i] = cfg.shoulder_pitch_amplitude
+            elif j.endswith("elbow_joint"):
+                self.amplitude[i] = cfg.elbow_amplitude
+
+    def com_reference(self, t: float) -> TaskReference:
+        return self._blend(t, self.com0, self.com_goal)
+
+    def arms_reference(self, t: float) -> TaskReference:
+        tau = max(0.0, t - self.cfg.settle_s)
+        w = 2 * math.pi / self.cfg.period
+        s, c = math.sin(w * tau), math.cos(w * tau)
+        return TaskReference(self.arms0 + self.amplitude * s, self.amplitude * w * c, -self.amplitude * w * w * s)
+
+
+PLANNERS = {"squat": SquatPlanner, "bow": BowPlanner, "squat_com_floor": SquatPlanner, "arms": ArmsPlanner}
 
 
 def make_planner(cfg: RunConfig, robot: RobotModel) -> ScenarioPlanner:

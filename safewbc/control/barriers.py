@@ -1,0 +1,345 @@
+"""Acceleration-based exponential control barrier functions, A-ECBF (paper Section III-B).
+
+A barrier keeps the safe set C = {x : h(x) >= 0} (18) forward invariant. It has a relative degree
+r, the stacked state η = [h, ḣ, ..., h^(r-1)] (20) and the affine form of its r-th derivative in
+the joint accelerations
+
+    h^(r) = F(x) + G(x) q̈                                                       (28)
+
+It enters the QP as the linear inequality  G q̈ >= -K_α η - F  (30), where K_α places the poles
+-p_1..-p_r of η̇ = (F_b - G_b K_α) η (21): K_α holds the coefficients of Π (s + p_i).
+
+Every barrier class has one job: `evaluate(robot) -> BarrierState(eta, F, G)` from the model
+updated for this tick. Gains come from `ecbf_gains` and Theorem 1 is checked by `check_theorem1`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+import pinocchio as pin
+
+from ..robot.model import WORLD_ALIGNED, RobotModel
+
+
+class BarrierState(NamedTuple):
+    eta: np.ndarray      # [h, ḣ, ..., h^(r-1)]   (20)
+    F: float             # h^(r) = F + G q̈       (28)
+    G: np.ndarray        # (nv,)
+
+
+class TheoremOneError(ValueError):
+    """Poles that violate Theorem 1 (eq. 26) for a barrier at its activation state."""
+
+
+def ecbf_gains(poles) -> np.ndarray:
+    """K_α = [k_0, ..., k_{r-1}] with s^r + k_{r-1} s^{r-1} + ... + k_0 = Π (s + p_i)."""
+    coeffs = np.poly(-np.asarray(poles, dtype=float)).real  # highest power first, leading 1
+    return coeffs[1:][::-1].copy()
+
+
+def b_family(eta: np.ndarray, poles) -> np.ndarray:
+    """B_0 .. B_{r-1} of eqs. (24)-(25) at a state, from η (state-only members of the family).
+
+    B_i = Ḃ_{i-1} + p_i B_{i-1}, so B_i = Σ_j c_ij h^(j) with c the coefficients of
+    Π_{k<=i} (s + p_k); B_i for i < r involves only η.
+    """
+    r = len(eta)
+    out = np.zeros(r)
+    poly = np.array([1.0])  # coefficients, highest power first
+    for i in range(r):
+        if i > 0:
+            poly = np.polymul(poly, [1.0, poles[i - 1]])
+        # poly has degree i: Σ_j poly[i - j] h^(j)
+        out[i] = sum(poly[i - j] * eta[j] for j in range(i + 1))
+    return out
+
+
+def theorem1_lower_bounds(eta: np.ndarray, poles) -> list[float]:
+    """p_i >= -Ḃ_{i-1}(x0) / B_{i-1}(x0) for i = 1..r-1 (eq. 26). For i = r the bound involves
+    h^(r), i.e. the control; it is what the QP constraint (30) itself enforces."""
+    B = b_family(eta, poles)
+    bounds = []
+    for i in range(1, len(eta)):
+        B_prev = B[i - 1]
+        B_dot_prev = _b_dot(eta, poles, i - 1)
+        if B_prev > 0:
+            bounds.append(-B_dot_prev / B_prev)
+        else:
+            bounds.append(math.inf if B_dot_prev < 0 else -math.inf)
+    return bounds
+
+
+def _b_dot(eta: np.ndarray, poles, i: int) -> float:
+    """Ḃ_i from η: B_i = Σ_j c_j h^(j) -> Ḃ_i = Σ_j c_j h^(j+1) (needs j+1 < r)."""
+    poly = np.array([1.0])
+    for k in range(i):
+        poly = np.polymul(poly, [1.0, poles[k]])
+    return float(sum(poly[i - j] * eta[j + 1] for j in range(i + 1)))
+
+
+def check_theorem1(name: str, eta: np.ndarray, poles) -> None:
+    """Raise TheoremOneError naming the barrier and the violated bound (eq. 26)."""
+    poles = list(map(float, poles))
+    if len(poles) != len(eta):
+        raise TheoremOneError(f"barrier {name!r}: relative degree {len(eta)} needs {len(eta)} poles, got {len(poles)}")
+    for i, p in enumerate(poles, start=1):
+        if not p > 0:
+            raise TheoremOneError(f"barrier {name!r}: pole p_{i} = {p} must be > 0 (Theorem 1, eq. 26)")
+    if eta[0] < 0:
+        raise TheoremOneError(f"barrier {name!r}: h(x0) = {eta[0]:.6g} < 0, the initial state is outside the safe set")
+    for i, lb in enumerate(theorem1_lower_bounds(eta, poles), start=1):
+        if poles[i - 1] < lb:
+            raise TheoremOneError(
+                f"barrier {name!r}: pole p_{i} = {poles[i - 1]:.6g} violates Theorem 1 (eq. 26): "
+                f"p_{i} >= -dB_{i - 1}/B_{i - 1} = {lb:.6g} at the activation state")
+
+
+def auto_poles(eta: np.ndarray, poles, margin: float = 1e-3) -> list[float]:
+    """Smallest change to `poles` that satisfies Theorem 1: raise p_i to its bound (+ margin)."""
+    out = [max(float(p), margin) for p in poles]
+    for i in range(1, len(eta)):
+        lb = theorem1_lower_bounds(eta, out)[i - 1]
+        if not math.isfinite(lb):
+            raise TheoremOneError(f"no pole satisfies Theorem 1 at this state (B_{i - 1} = 0 with dB_{i - 1} < 0)")
+        if out[i - 1] < lb:
+            out[i - 1] = lb + margin
+    return out
+
+
+# --- barrier types -------------------------------------------------------------------------
+
+def _skew(w):
+    return np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
+
+
+class Barrier:
+    """Base: a named scalar safe set with relative degree `relative_degree`."""
+
+    relative_degree = 2
+
+    def __init__(self, name: str):
+        self.name = name
+
+    def evaluate(self, robot: RobotModel) -> BarrierState:
+        raise NotImplementedError
+
+
+_AXES = {"x": 0, "y": 1, "z": 2}
+
+
+class FrameAxisBarrier(Barrier):
+    """Position of frame A along an axis of frame B (or the world), bounded on one side.
+
+    y = e · (p_A - p_B), e = R_B e_axis;  h = sign (y - limit) with sign = +1 for a lower bound
+    (y >= limit) and -1 for an upper bound (y <= limit). The paper's fist height (33) is A = fist,
+    B = torso, axis z, upper bound; the swing-foot clearance of IV-D is A = swing foot, B = stance
+    foot, axis y. With d = p_A - p_B and ω the angular velocity of B:
+
+        ẏ = e·ḋ + (ω × e)·d
+        ÿ = e·(J_A - J_B) q̈ + (e × d)·J_ω q̈                                     (G)
+            + e·(a_A - a_B) + (e × d)·ω̇_0 + d·(ω × (ω × e)) + 2 (ω × e)·ḋ      (F)
+    """
+
+    def __init__(self, name: str, frame_a: int, frame_b: int | None, axis: str, limit: float, upper: bool):
+        super().__init__(name)
+        self.fa, self.fb = frame_a, frame_b
+        self.axis = _AXES[axis]
+        self.limit = float(limit)
+        self.sign = -1.0 if upper else 1.0
+
+    def evaluate(self, robot: RobotModel) -> BarrierState:
+        JA = robot.frame_jacobian(self.fa, WORLD_ALIGNED)
+        aA = robot.frame_drift(self.fa, WORLD_ALIGNED)
+        pA = robot.placement(self.fa).translation
+        vA = JA[:3] @ robot.v
+        if self.fb is None:
+            e = np.zeros(3)
+            e[self.axis] = 1.0
+            y, yd = e @ pA, e @ vA
+            G = e @ JA[:3]
+            F = e @ aA[:3]
+        else:
+            JB = robot.frame_jacobian(self.fb, WORLD_ALIGNED)
+            aB = robot.frame_drift(self.fb, WORLD_ALIGNED)
+            oMb = robot.placement(self.fb)
+            e = oMb.rotation[:, self.axis]
+            d = pA - oMb.translation
+            dd = vA - JB[:3] @ robot.v
+            w = JB[3:] @ robot.v
+            we = np.cross(w, e)
+            exd = np.cross(e, d)
+            y = e @ d
+            yd = e @ dd + we @ d
+            G = e @ (JA[:3] - JB[:3]) + exd @ JB[3:]
+            F = e @ (aA[:3] - aB[:3]) + exd @ aB[3:] + d @ np.cross(w, we) + 2 * we @ dd
+        s = self.sign
+        return BarrierState(np.array([s * (y - self.limit), s * yd]), float(s * F), s * G)
+
+
+class ComHeightBarrier(Barrier):
+    """h = c_z - z_min (lower) or z_max - c_z (upper); h¨ = ±(J̇_com q̇ + J_com q̈)_z (after eq. 30)."""
+
+    def __init__(self, name: str, limit: float, upper: bool):
+        super().__init__(name)
+        self.limit = float(limit)
+        self.sign = -1.0 if upper else 1.0
+
+    def evaluate(self, robot: RobotModel) -> BarrierState:
+        s = self.sign
+        return BarrierState(np.array([s * (robot.com()[2] - self.limit), s * robot.com_velocity()[2]]),
+                            float(s * robot.com_drift()[2]), s * robot.com_jacobian()[2])
+
+
+class TiltBarrier(Barrier):
+    """Tilt of a frame's z axis from the vertical below `max_tilt`: h = u_z - cos(max_tilt),
+    u = R e_z. ü = ω̇ × u + ω × (ω × u) -> G = (u × e_z)ᵀ J_ω, F = (u × e_z)·ω̇_0 + [ω × (ω × u)]_z."""
+
+    def __init__(self, name: str, frame: int, max_tilt: float):
+        super().__init__(name)
+        self.frame = frame
+        self.cos_max = math.cos(max_tilt)
+
+    def evaluate(self, robot: RobotModel) -> BarrierState:
+        u = robot.placement(self.frame).rotation[:, 2]
+        J = robot.frame_jacobian(self.frame, WORLD_ALIGNED)[3:]
+        w = J @ robot.v
+        c = np.array([u[1], -u[0], 0.0])  # u × e_z
+        hd = np.cross(w, u)[2]
+        F = c @ robot.frame_drift(self.frame, WORLD_ALIGNED)[3:] + np.cross(w, np.cross(w, u))[2]
+        return BarrierState(np.array([u[2] - self.cos_max, hd]), float(F), c @ J)
+
+
+class JointLimitBarrier(Barrier):
+    """h = q_max - q_j (upper) or q_j - q_min (lower); h¨ = ∓ q̈_j (F = 0)."""
+
+    def __init__(self, name: str, robot: RobotModel, joint: str, limit: float, upper: bool):
+        super().__init__(name)
+        self.vi = int(robot.joint_v_indices([joint])[0])
+        self.qi = self.vi + 1
+        self.limit = float(limit)
+        self.sign = -1.0 if upper else 1.0
+        self.G = np.zeros(robot.nv)
+        self.G[self.vi] = self.sign
+
+    def evaluate(self, robot: RobotModel) -> BarrierState:
+        s = self.sign
+        return BarrierState(np.array([s * (robot.q[self.qi] - self.limit), s * robot.v[self.vi]]), 0.0, self.G)
+
+
+class AngularMomentumBarrier(Barrier):
+    """Centroidal angular momentum bound, relative degree 1: h = L_max² - |k|², k = A_G,ω v.
+
+    ḣ = -2 kᵀ (A_G,ω q̈ + Ȧ_G,ω v) -> F = -2 kᵀ Ȧ_G,ω v, G = -2 kᵀ A_G,ω.
+    """
+
+    relative_degree = 1
+
+    def __init__(self, name: str, max_norm: float):
+        super().__init__(name)
+        self.max_sq = float(max_norm) ** 2
+
+    def evaluate(self, robot: RobotModel) -> BarrierState:
+        m, d = robot.model, robot.data
+        pin.computeCentroidalMapTimeVariation(m, d, robot.q, robot.v)
+        Ag = d.Ag[3:]
+        k = Ag @ robot.v
+        F = -2.0 * k @ (d.dAg[3:] @ robot.v)
+        return BarrierState(np.array([self.max_sq - k @ k]), float(F), -2.0 * k @ Ag)
+
+
+class SphereDistanceBarrier(Barrier):
+    """Self-collision: spheres of radii r_a, r_b at points fixed on two frames stay apart.
+
+    h = |d| - (r_a + r_b + margin), d = p_a - p_b, n = d/|d|:
+    ḣ = n·ḋ;  ḧ = n·(J_a - J_b) q̈ + n·(a_a - a_b) + (|ḋ|² - (n·ḋ)²)/|d|.
+    A capsule pair is represented by spheres along its axis (several barriers).
+    """
+
+    def __init__(self, name: str, frame_a: int, frame_b: int, radius_a: float, radius_b: float, margin: float = 0.0):
+        super().__init__(name)
+        self.fa, self.fb = frame_a, frame_b
+        self.clearance = float(radius_a + radius_b + margin)
+
+    def evaluate(self, robot: RobotModel) -> BarrierState:
+        JA = robot.frame_jacobian(self.fa, WORLD_ALIGNED)[:3]
+        JB = robot.frame_jacobian(self.fb, WORLD_ALIGNED)[:3]
+        d = robot.placement(self.fa).translation - robot.placement(self.fb).translation
+        dist = float(np.linalg.norm(d))
+        n = d / dist
+        dd = (JA - JB) @ robot.v
+        nd = n @ dd
+        F = n @ (robot.frame_drift(self.fa, WORLD_ALIGNED)[:3] - robot.frame_drift(self.fb, WORLD_ALIGNED)[:3]) + (dd @ dd - nd * nd) / dist
+        return BarrierState(np.array([dist - self.clearance, nd]), float(F), n @ (JA - JB))
+
+
+@dataclass
+class BarrierRow:
+    """One barrier as a QP row: G q̈ >= -K_α η - F (30), with bookkeeping for diagnostics."""
+
+    barrier: Barrier
+    gains: np.ndarray
+    soft: bool
+    state: BarrierState | None = None
+
+    def lower_bound(self) -> float:
+        s = self.state
+        return float(-self.gains @ s.eta - s.F)
+
+
+# --- from configuration ---------------------------------------------------------------------
+
+class BarrierConfigError(ValueError):
+    """A barrier spec names something the robot does not have."""
+
+
+def _frame(robot: RobotModel, spec, name: str | None) -> int | None:
+    if name is None:
+        return None
+    try:
+        return robot.frame_id(name)
+    except KeyError:
+        raise BarrierConfigError(f"barrier {spec.name!r}: unknown frame {name!r} on robot {robot.desc.name!r}") from None
+
+
+def build_barriers(specs, robot: RobotModel) -> list[tuple[object, Barrier]]:
+    """Barrier objects for a list of `BarrierSpec`s; joint_limits expands to one per joint bound."""
+    out = []
+    for spec in specs:
+        t = spec.type
+        if t == "frame_position":
+            upper = spec.max is not None
+            b = FrameAxisBarrier(spec.name, _frame(robot, spec, spec.frame), _frame(robot, spec, spec.relative_to), spec.axis,
+                                 spec.max if upper else spec.min, upper)
+            out.append((spec, b))
+        elif t == "frame_distance":
+            b = FrameAxisBarrier(spec.name, _frame(robot, spec, spec.frame), _frame(robot, spec, spec.from_frame), spec.axis,
+                                 spec.side * spec.min, upper=spec.side < 0)
+            out.append((spec, b))
+        elif t == "com_height":
+            upper = spec.max is not None
+            out.append((spec, ComHeightBarrier(spec.name, spec.max if upper else spec.min, upper)))
+        elif t == "torso_tilt":
+            out.append((spec, TiltBarrier(spec.name, _frame(robot, spec, spec.frame or robot.desc.torso_frame), spec.max_tilt)))
+        elif t == "joint_limits":
+            joints = robot.desc.actuated_joints if spec.joints == "all" else spec.joints
+            for j in joints:
+                if not robot.model.existJointName(j):
+                    raise BarrierConfigError(f"barrier {spec.name!r}: unknown joint {j!r} on robot {robot.desc.name!r}")
+                jid = robot.model.getJointId(j)
+                iq = robot.model.joints[jid].idx_q
+                lo = float(robot.model.lowerPositionLimit[iq]) + spec.margin
+                hi = float(robot.model.upperPositionLimit[iq]) - spec.margin
+                out.append((spec, JointLimitBarrier(f"{spec.name}/{j}/upper", robot, j, hi, upper=True)))
+                out.append((spec, JointLimitBarrier(f"{spec.name}/{j}/lower", robot, j, lo, upper=False)))
+        elif t == "angular_momentum":
+            out.append((spec, AngularMomentumBarrier(spec.name, spec.max_norm)))
+        elif t == "self_collision":
+            out.append((spec, SphereDistanceBarrier(spec.name, _frame(robot, spec, spec.frame_a), _frame(robot, spec, spec.frame_b),
+                                                    spec.radius_a, spec.radius_b, spec.margin)))
+        else:  # pragma: no cover - the discriminated union rejects unknown types first
+            raise BarrierConfigError(f"unknown barrier type {t!r}")
+    return out

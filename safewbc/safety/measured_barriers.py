@@ -1,0 +1,97 @@
+"""Barrier values h evaluated from a MuJoCo state — a code path independent of the controller.
+
+The controller evaluates its barriers with Pinocchio (`control/barriers.py`); this module reads
+the same safe sets (`BarrierSpec`) from MuJoCo's own kinematics (xpos/xmat, site poses,
+subtree CoM and angular momentum, qpos and joint ranges). Used by the run summary and by the
+safety monitor, so a wrong controller barrier cannot hide a violation.
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+
+_AXES = {"x": 0, "y": 1, "z": 2}
+
+
+class MeasuredBarriers:
+    """h for each spec from (MjModel, MjData) after mj_forward / mj_step."""
+
+    def __init__(self, model: mujoco.MjModel, specs, torso_frame: str, root_body: str, actuated_joints: list[str]):
+        self.model = model
+        self.specs = list(specs)
+        self.torso = torso_frame
+        self.root = self._id(mujoco.mjtObj.mjOBJ_BODY, root_body, "root body")
+        self.actuated = actuated_joints
+        for s in self.specs:  # fail early on names MuJoCo does not know
+            for attr in ("frame", "relative_to", "from_frame", "frame_a", "frame_b"):
+                name = getattr(s, attr, None)
+                if name is not None:
+                    self._pose_source(name)
+
+    def _id(self, kind, name: str, what: str) -> int:
+        i = mujoco.mj_name2id(self.model, kind, name)
+        if i < 0:
+            raise ValueError(f"MuJoCo model has no {what} {name!r}")
+        return i
+
+    def _pose_source(self, name: str) -> tuple[str, int]:
+        b = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, name)
+        if b >= 0:
+            return "body", b
+        s = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, name)
+        if s >= 0:
+            return "site", s
+        raise ValueError(f"MuJoCo model has no body or site {name!r}")
+
+    def _pose(self, data, name: str) -> tuple[np.ndarray, np.ndarray]:
+        kind, i = self._pose_source(name)
+        if kind == "body":
+            return data.xpos[i], data.xmat[i].reshape(3, 3)
+        return data.site_xpos[i], data.site_xmat[i].reshape(3, 3)
+
+    def _axis_position(self, data, frame: str, ref: str | None, axis: str) -> float:
+        p, _ = self._pose(data, frame)
+        if ref is None:
+            return float(p[_AXES[axis]])
+        pb, Rb = self._pose(data, ref)
+        return float(Rb[:, _AXES[axis]] @ (p - pb))
+
+    def evaluate(self, data: mujoco.MjData) -> dict[str, float]:
+        out = {}
+        m = self.model
+        for s in self.specs:
+            t = s.type
+            if t == "frame_position":
+                y = self._axis_position(data, s.frame, s.relative_to, s.axis)
+                h = (s.max - y) if s.max is not None else (y - s.min)
+            elif t == "frame_distance":
+                h = s.side * self._axis_position(data, s.frame, s.from_frame, s.axis) - s.min
+            elif t == "com_height":
+                z = float(data.subtree_com[self.root][2])
+                h = (s.max - z) if s.max is not None else (z - s.min)
+            elif t == "torso_tilt":
+                _, R = self._pose(data, s.frame or self.torso)
+                h = float(R[2, 2]) - math.cos(s.max_tilt)
+            elif t == "joint_limits":
+                joints = self.actuated if s.joints == "all" else s.joints
+                h = math.inf
+                for j in joints:
+                    jid = self._id(mujoco.mjtObj.mjOBJ_JOINT, j, "joint")
+                    q = float(data.qpos[m.jnt_qposadr[jid]])
+                    lo, hi = m.jnt_range[jid]
+                    h = min(h, q - (lo + s.margin), (hi - s.margin) - q)
+            elif t == "angular_momentum":
+                mujoco.mj_subtreeVel(m, data)
+                k = data.subtree_angmom[self.root]
+                h = s.max_norm**2 - float(k @ k)
+            elif t == "self_collision":
+                pa, _ = self._pose(data, s.frame_a)
+                pb, _ = self._pose(data, s.frame_b)
+                h = float(np.linalg.norm(pa - pb)) - (s.radius_a + s.radius_b + s.margin)
+            else:  # pragma: no cover
+                raise ValueError(f"unknown barrier type {t!r}")
+            out[s.name] = h
+        return out
