@@ -80,21 +80,45 @@ class _ProxQP:
         self.qp.settings.eps_rel = 0.0
         self.qp.settings.max_iter = max_iter
         self.qp.settings.verbose = False
+        # ProxSuite's default infeasibility thresholds (1e-4) declare feasible, strictly convex
+        # problems of this size infeasible (seen with warm starts, rank-deficient loop rows and
+        # Γ = 1e-6 < eps_dual_inf); a truly infeasible problem still ends at max_iter.
+        self.qp.settings.eps_primal_inf = 1e-12
+        self.qp.settings.eps_dual_inf = 1e-12
         self._initialized = False
+        self.retries = 0
 
     def solve(self) -> tuple[bool, str, np.ndarray, int]:
+        """Warm-started solve; if it fails, one cold retry (fresh preconditioner, no initial guess).
+
+        ProxSuite's infeasibility test can fire on a feasible problem when the warm start and the
+        stale preconditioner meet a changed problem; the retry tells the two apart. The returned
+        status says when the retry was needed."""
         qp = self.qp
-        if not self._initialized:
-            qp.init(self.H, self.g, self.A, self.b, self.C, self.l, self.u)
-            qp.solve()
-            # ProxSuite crashes if the warm start is requested before the first solve.
-            qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
-            self._initialized = True
-        else:
+        if self._initialized:
             qp.update(self.H, self.g, self.A, self.b, self.C, self.l, self.u, update_preconditioner=False)
             qp.solve()
-        info = qp.results.info
-        x = qp.results.x
+            ok, status, x, it = self._result()
+            if ok:
+                return ok, status, x, it
+            first = status
+        else:
+            first = None
+        qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.NO_INITIAL_GUESS
+        qp.init(self.H, self.g, self.A, self.b, self.C, self.l, self.u)
+        qp.solve()
+        # ProxSuite crashes if the warm start is requested before the first solve.
+        qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+        self._initialized = True
+        ok, status, x, it = self._result()
+        if first is not None:
+            self.retries += 1
+            status = f"{status} (cold retry after {first})"
+        return ok, status, x, it
+
+    def _result(self) -> tuple[bool, str, np.ndarray, int]:
+        info = self.qp.results.info
+        x = self.qp.results.x
         ok = info.status == _SOLVED and bool(np.all(np.isfinite(x)))
         return ok, str(info.status).split(".")[-1], x, int(info.iter)
 

@@ -97,6 +97,14 @@ class StateMap:
         qvel[self.mj_qvel_of_pin] = v[6:]
         return qvel
 
+    def a_from_qacc(self, q: np.ndarray, v: np.ndarray, qacc: np.ndarray) -> np.ndarray:
+        """Pinocchio v̇ from MuJoCo qacc: v̇_lin = Rᵀ qacc_lin - ω × v_lin (frame-rotation term)."""
+        a = np.empty(self.nv)
+        a[0:3] = self.base_rotation(q).T @ qacc[0:3] - np.cross(v[3:6], v[0:3])
+        a[3:6] = qacc[3:6]
+        a[6:] = qacc[self.mj_qvel_of_pin]
+        return a
+
     def velocity_map(self, q: np.ndarray) -> np.ndarray:
         """T(q) with qvel = T v (also tau_pin = T^T tau_mj)."""
         T = np.zeros((self.nv, self.nv))
