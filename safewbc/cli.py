@@ -1,8 +1,13 @@
 """`safewbc` command line.
 
-    safewbc run <scenario> [--duration S] [--out DIR] [--set key=value ...]
-    safewbc suite [--out DIR]          the main job: every experiment, with its acceptance checks
-    safewbc scenarios                  list scenarios and their parameters
+    safewbc run <scenario> [--duration S] [--out DIR] [--set key=value ...]     one process
+    safewbc launch <scenario> [--mode lockstep|realtime] [--duration S] [--out DIR] [--set ...]
+                                       the four services over Zenoh, logged to DIR/run.mcap
+    safewbc report <file.mcap> [--out DIR]   summary.json and plots from a log alone
+    safewbc recover <in.mcap> <out.mcap>     rebuild a valid MCAP from a log cut by a crash
+    safewbc router [--listen ENDPOINT]       a Zenoh router (multi-machine deployments)
+    safewbc suite [--out DIR] [--local]      the main job: every experiment, with its acceptance checks
+    safewbc scenarios                        list scenarios and their parameters
 """
 
 from __future__ import annotations
@@ -93,6 +98,73 @@ def cmd_suite(args) -> int:
     return 0 if all_ok else 1
 
 
+def cmd_launch(args) -> int:
+    from .launch import Launch
+    from .stack import StackConfig
+
+    fields = {} if args.duration is None else {"duration": args.duration}
+    cfg = make_config(args.scenario, args.set, **fields)
+    stack = StackConfig(scenario=args.scenario, run=cfg.model_dump(mode="json", exclude={"scenario"}), mode=args.mode,
+                        robot=cfg.robot, wbc_disabled_barriers=args.wbc_disable_barrier)
+    out = Path(args.out or f"out/launch-{args.scenario}")
+    rc = Launch(stack, out, router=args.router, progress=not args.quiet).run()
+    mcap = out / "run.mcap"
+    if not mcap.exists():
+        print(f"safewbc: error: no log written ({mcap})", file=sys.stderr)
+        return rc or 1
+    from .report import build_report
+    summary = build_report(mcap, out)
+    ok = _print_summary(summary)
+    loop = summary.get("loop", {})
+    if "state_to_command_us" in loop:
+        lat = loop["state_to_command_us"]
+        print(f"  loop ({loop.get('mode')}): state->command median {lat['median']:.0f} us, p99 {lat['p99']:.0f} us, "
+              f"max {lat['max']:.0f} us; late commands {loop.get('late_commands')} ({100 * loop.get('late_share', 0):.2f} %)")
+    print(f"  wrote {mcap}, {out / 'summary.json'} and plots")
+    return rc or (0 if ok else 1)
+
+
+def cmd_report(args) -> int:
+    from .report import ReportError, build_report
+
+    out = Path(args.out or Path(args.mcap).parent)
+    try:
+        summary = build_report(args.mcap, out)
+    except ReportError as e:
+        print(f"safewbc: error: {e}", file=sys.stderr)
+        return 2
+    _print_summary(summary)
+    print(f"  wrote {out / 'summary.json'} and plots")
+    return 0
+
+
+def cmd_recover(args) -> int:
+    from .mcap_log import recover
+
+    stats = recover(args.src, args.dst)
+    print(f"recovered {stats['messages']} messages on {stats['channels']} channels -> {args.dst}")
+    return 0
+
+
+def cmd_router(args) -> int:
+    import threading
+
+    import zenoh
+
+    from .transport import zenoh_config
+
+    cfg = zenoh_config("router", listen=args.listen or ["tcp/0.0.0.0:7447"])
+    session = zenoh.open(cfg)
+    print(f"zenoh router {session.zid()} listening on {args.listen or ['tcp/0.0.0.0:7447']} (Ctrl-C to stop)", flush=True)
+    stop = threading.Event()
+    import signal
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    stop.wait()
+    session.close()
+    return 0
+
+
 def cmd_scenarios(_args) -> int:
     for name, cls in SCENARIOS.items():
         print(name)
@@ -115,6 +187,28 @@ def main(argv: list[str] | None = None) -> int:
     s.add_argument("--out", default="out")
     s.set_defaults(func=cmd_suite)
     sub.add_parser("scenarios", help="list scenarios and parameters").set_defaults(func=cmd_scenarios)
+    la = sub.add_parser("launch", help="run a scenario through the four Zenoh services")
+    la.add_argument("scenario")
+    la.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep")
+    la.add_argument("--duration", type=float, default=None)
+    la.add_argument("--out", default=None, help="output directory (default out/launch-<scenario>)")
+    la.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    la.add_argument("--router", default=None, help="connect all services as clients of this Zenoh router endpoint")
+    la.add_argument("--wbc-disable-barrier", action="append", default=[], metavar="NAME",
+                    help="fault injection: the wbc leaves this barrier out (the monitor still checks it)")
+    la.add_argument("--quiet", action="store_true", help="no progress bar")
+    la.set_defaults(func=cmd_launch)
+    rp = sub.add_parser("report", help="summary and plots from an MCAP log")
+    rp.add_argument("mcap")
+    rp.add_argument("--out", default=None)
+    rp.set_defaults(func=cmd_report)
+    rc = sub.add_parser("recover", help="rebuild a valid MCAP from a log cut by a crash")
+    rc.add_argument("src")
+    rc.add_argument("dst")
+    rc.set_defaults(func=cmd_recover)
+    ro = sub.add_parser("router", help="run a Zenoh router")
+    ro.add_argument("--listen", action="append", default=[])
+    ro.set_defaults(func=cmd_router)
     args = p.parse_args(argv)
     try:
         return args.func(args)

@@ -47,38 +47,70 @@ class Recorder:
     measured: object = None           # MeasuredBarriers
     samples: list[Sample] = field(default_factory=list)
 
-    def record(self, t, sim, refs, out, arm_q_idx, contacts: tuple[str, ...], torque_limit: np.ndarray) -> Sample:
-        """One sample from the simulator (`sim`), the references and the controller output."""
-        wrenches, points, others = sim.foot_contacts()
-        poses = [sim.site_pose(c)[::-1] for c in contacts]  # (R, p)
+    def __post_init__(self):
+        self._arm_qpos: np.ndarray | None = None
+        self._torso_body: int | None = None
+
+    def record(self, t: float, model, data, wrenches: dict[str, np.ndarray], other_contacts: int, contacts: tuple[str, ...],
+               com_ref, torso_ref, arms_ref, torque: np.ndarray, torque_limit: np.ndarray, ok: bool, fallback: bool,
+               tick_us: dict, barrier_ctrl: dict) -> Sample:
+        """One sample from a MuJoCo state (`model`, `data` with kinematics computed) and the
+        measured per-foot wrenches (world frame, about each sole site) — the same inputs whether
+        they come from the in-process simulator or from a logged `RobotState`."""
+        import mujoco
+
+        if self._arm_qpos is None:
+            self._arm_qpos = np.array([model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j)]
+                                       for j in self.desc.arm_joints], dtype=int)
+            self._torso_body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, self.desc.torso_frame)
+            self._root_body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, self.desc.base_link)
+            self._site = {c.name: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, c.name) for c in self.desc.contacts}
+        poses = [(data.site_xmat[self._site[c]].reshape(3, 3), data.site_xpos[self._site[c]]) for c in contacts]
         polygon = support_polygon(poses, [self.desc.contact(c).sole for c in contacts])
-        fz = sum(f[2] for _, f in points)
-        if fz > 1e-6:
-            cop = sum(p[:2] * f[2] for p, f in points) / fz
+        cop, margin = measured_cop(wrenches, {c: data.site_xpos[self._site[c]] for c in wrenches})
+        if cop is not None:
             margin = signed_distance_inside(polygon, cop)
         else:
             cop, margin = np.full(2, np.nan), -np.inf
         mu = self.desc.friction.mu
         fric = np.inf
-        weight = 9.81 * sum(sim.model.body_mass)
+        weight = 9.81 * float(np.sum(model.body_mass))
         for c in contacts:
             w = wrenches[c]
             if w[2] > 0.05 * weight:
                 fric = min(fric, mu - float(np.hypot(w[0], w[1])) / w[2])
-        q = sim.data.qpos
-        q_pin, _ = sim.state()
-        _, R_torso = sim.body_pose(self.desc.torso_frame)
+        arms = data.qpos[self._arm_qpos].copy()
         s = Sample(
-            t=t, com=sim.com(), com_ref=refs.com.pos.copy(), torso=euler_zyx(R_torso), torso_ref=refs.torso.pos.copy(),
-            arms=q_pin[arm_q_idx].copy(), arms_ref=refs.arms.pos.copy() if refs.arms is not None else q_pin[arm_q_idx].copy(),
-            zmp=cop, zmp_margin=margin, friction_margin=fric, other_contacts=others, base_height=float(q[2]),
-            torque_ratio=float(np.max(np.abs(out.torque) / torque_limit)), qp_ok=out.ok, fallback=out.fallback,
-            tick_us=dict(out.timings_us),
-            barrier_h=self.measured.evaluate(sim.data) if self.measured is not None else {},
-            barrier_ctrl=out.barriers,
+            t=t, com=data.subtree_com[self._root_body].copy(), com_ref=np.array(com_ref, float),
+            torso=euler_zyx(data.xmat[self._torso_body].reshape(3, 3)), torso_ref=np.array(torso_ref, float),
+            arms=arms, arms_ref=np.array(arms_ref, float) if arms_ref is not None else arms.copy(),
+            zmp=cop, zmp_margin=margin, friction_margin=fric, other_contacts=int(other_contacts), base_height=float(data.qpos[2]),
+            torque_ratio=float(np.max(np.abs(torque) / torque_limit)), qp_ok=bool(ok), fallback=bool(fallback),
+            tick_us=dict(tick_us),
+            barrier_h=self.measured.evaluate(data) if self.measured is not None else {},
+            barrier_ctrl=barrier_ctrl,
         )
         self.samples.append(s)
         return s
+
+
+def measured_cop(wrenches: dict[str, np.ndarray], sites: dict[str, np.ndarray], min_fz: float = 1e-6):
+    """Centre of pressure (= ZMP on flat ground) of measured per-foot wrenches (world frame,
+    moments about each foot's sole site): the total wrench about the mean site, then
+    p = o + (-M_y, M_x) / F_z. None when the feet carry no load."""
+    names = [n for n in wrenches if n in sites]
+    if not names:
+        return None, None
+    o = np.mean([sites[n] for n in names], axis=0)
+    F = np.zeros(3)
+    M = np.zeros(3)
+    for n in names:
+        w = np.asarray(wrenches[n])
+        F += w[:3]
+        M += w[3:] + np.cross(sites[n] - o, w[:3])
+    if F[2] <= min_fz:
+        return None, None
+    return o[:2] + np.array([-M[1], M[0]]) / F[2], None
 
 
 def _num(x, nd=6):

@@ -22,6 +22,13 @@ from .safety.measured_barriers import MeasuredBarriers
 from .sim.mujoco_sim import MujocoSimulator
 
 
+def apply_pushes(sim: MujocoSimulator, pushes, t: float) -> None:
+    """Set the external forces of the scenario's pushes active at time t (zero otherwise)."""
+    for p in pushes:
+        active = p.t <= t < p.t + p.duration
+        sim.set_external_force(p.body, np.asarray(p.force) if active else np.zeros(3))
+
+
 @dataclass
 class RunResult:
     summary: dict
@@ -40,7 +47,6 @@ def run_scenario(cfg: RunConfig, out_dir: Path | None = None, plots: bool = True
     sim.reset(planner.q0)
     measured = MeasuredBarriers(sim.model, specs, desc.torso_frame, desc.base_link, desc.actuated_joints)
     rec = Recorder(desc, cfg.settle_s, specs=specs, measured=measured)
-    arm_q_idx = robot.joint_q_indices(desc.arm_joints) if desc.arm_joints else np.zeros(0, int)
     n_ticks = int(round(cfg.duration * cfg.control_hz))
     base0 = float(planner.q0[2])
     fell = False
@@ -51,7 +57,11 @@ def run_scenario(cfg: RunConfig, out_dir: Path | None = None, plots: bool = True
         refs = planner.references(t)
         out = ctrl.compute(q, v, refs)
         sim.set_torque(out.torque)
-        s = rec.record(t, sim, refs, out, arm_q_idx, refs.contacts, robot.torque_limit)
+        apply_pushes(sim, cfg.pushes, t)
+        wrenches, _, others = sim.foot_contacts()
+        s = rec.record(t, sim.model, sim.data, wrenches, others, refs.contacts, refs.com.pos, refs.torso.pos,
+                       refs.arms.pos if refs.arms is not None else None, out.torque, robot.torque_limit, out.ok,
+                       out.fallback, out.timings_us, out.barriers)
         if s.other_contacts > 0 or s.base_height < 0.5 * base0:
             fell = True
             break

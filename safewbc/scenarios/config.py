@@ -18,6 +18,16 @@ class ConfigError(ValueError):
     """A scenario name, key or value is invalid."""
 
 
+class PushSpec(BaseModel):
+    """An external force on a body during [t, t + duration) (scenario event applied by the simulator)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    t: float = Field(ge=0)
+    duration: float = Field(gt=0, le=5)
+    force: tuple[float, float, float] = Field(description="N, world frame")
+    body: str = "torso_link"
+
+
 class RunConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", validate_assignment=True)
 
@@ -31,6 +41,7 @@ class RunConfig(BaseModel):
     formulation: Literal["reduced", "full"] = Field("reduced", description="QP formulation (same solution; reduced is faster)")
     barriers: list[BarrierSpec] | None = Field(None, description="safe sets; None = the scenario's defaults")
     disabled_barriers: list[str] = Field(default_factory=list, description="names of barriers to leave out")
+    pushes: list[PushSpec] = Field(default_factory=list, description="external pushes applied by the simulator")
 
     def default_barriers(self, standing_com_z: float) -> list:
         """The scenario's safe sets; `standing_com_z` is the robot's standing CoM height (m)."""

@@ -60,7 +60,17 @@ class MujocoSimulator:
         self.data.xfrc_applied[bid, :3] = force_world
 
     def step(self, n: int = 1) -> None:
+        """Advance n physics steps, then bring positions, CoM and velocities in `data` up to the new
+        state (mj_step leaves them at the state before integration), so every measurement read
+        afterwards refers to the state the controller will see."""
         mujoco.mj_step(self.model, self.data, nstep=n)
+        self.sync_kinematics()
+
+    def sync_kinematics(self) -> None:
+        m, d = self.model, self.data
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_comVel(m, d)
 
     # --- measurements ------------------------------------------------------------------
     def com(self) -> np.ndarray:

@@ -1,0 +1,183 @@
+"""`safewbc launch`: the four services as separate OS processes over Zenoh, one MCAP log.
+
+Embedded default (no broker): every service is a Zenoh peer listening on its own free loopback
+port and connecting to the others' explicit endpoints, multicast scouting off. With
+`--router ENDPOINT` the services are Zenoh clients of that router instead.
+
+Sequence: write run.json and per-service Zenoh configs -> start the safety monitor (the logger)
+-> start sim, planner, wbc -> wait for all liveliness tokens -> publish the run configuration ->
+progress until the sim reports `done` -> SIGTERM everyone (MCAP finalized) -> rebuild the summary
+and plots from the log alone (`safewbc report`). Ctrl-C / SIGTERM are forwarded the same way.
+Exit code: non-zero if any service failed.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+from .stack import StackConfig, write_stack
+from .transport import Node, zenoh_config
+
+SERVICES = ("safety_monitor", "sim", "planner", "wbc")
+
+
+def free_ports(n: int) -> list[int]:
+    socks, ports = [], []
+    for _ in range(n):
+        s = socket.socket()
+        s.bind(("127.0.0.1", 0))
+        socks.append(s)
+        ports.append(s.getsockname()[1])
+    for s in socks:
+        s.close()
+    return ports
+
+
+def peer_configs(out: Path, names: list[str]) -> dict[str, Path]:
+    """One json5 file per participant: peer mode, own loopback listener, connect to all others."""
+    ports = dict(zip(names, free_ports(len(names))))
+    paths = {}
+    for n in names:
+        cfg = {
+            "mode": "peer",
+            "listen": {"endpoints": [f"tcp/127.0.0.1:{ports[n]}"]},
+            "connect": {"endpoints": [f"tcp/127.0.0.1:{ports[m]}" for m in names if m != n]},
+            "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": True}},
+        }
+        p = out / "zenoh" / f"{n}.json5"
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_text(json.dumps(cfg, indent=2))
+        paths[n] = p
+    return paths
+
+
+def client_configs(out: Path, names: list[str], router: str) -> dict[str, Path]:
+    paths = {}
+    for n in names:
+        cfg = {"mode": "client", "connect": {"endpoints": [router]}, "scouting": {"multicast": {"enabled": False}}}
+        p = out / "zenoh" / f"{n}.json5"
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_text(json.dumps(cfg, indent=2))
+        paths[n] = p
+    return paths
+
+
+class Launch:
+    def __init__(self, stack: StackConfig, out: Path, router: str | None = None, progress: bool = True,
+                 extra_env: dict | None = None):
+        self.stack, self.out, self.router, self.show_progress = stack, out, router, progress
+        self.procs: dict[str, subprocess.Popen] = {}
+        self.alive: dict[str, bool] = {}
+        self.done = threading.Event()
+        self.done_detail: dict = {}
+        self.sim_t = 0.0
+        self.interrupted = False
+        self.env = dict(os.environ, PYTHONUNBUFFERED="1", **(extra_env or {}))
+
+    def start(self, name: str, cfg_path: Path) -> None:
+        log = open(self.out / "logs" / f"{name}.log", "wb")
+        cmd = [sys.executable, "-m", f"services.{name}", "--stack", str(self.out / "run.json"), "--zenoh-config", str(cfg_path)]
+        self.procs[name] = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=self.env, start_new_session=True)
+
+    def _on_event(self, msg, _raw) -> None:
+        if msg.service == "sim" and msg.event == "done":
+            try:
+                self.done_detail = json.loads(msg.detail)
+            except ValueError:
+                self.done_detail = {"detail": msg.detail}
+            self.done.set()
+
+    def _wait_alive(self, names, timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if all(self.alive.get(n) for n in names):
+                return True
+            if any(self.procs[n].poll() is not None for n in names if n in self.procs):
+                return False
+            time.sleep(0.05)
+        return False
+
+    def run(self) -> int:
+        out = self.out
+        (out / "logs").mkdir(parents=True, exist_ok=True)
+        self.stack.mcap_path = str((out / "run.mcap").resolve())
+        write_stack(self.stack, out / "run.json")
+        names = [*SERVICES, "launcher"]
+        cfgs = client_configs(out, names, self.router) if self.router else peer_configs(out, names)
+        node = Node("launcher", self.stack.robot, zenoh_config(config_file=cfgs["launcher"]))
+        node.watch_liveliness(lambda s, up: self.alive.__setitem__(s, up))
+        node.subscribe("events", self._on_event)
+        node.subscribe("state", lambda m, _r: setattr(self, "sim_t", m.header.t), check_order=False)
+        old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+
+        def on_signal(signum, _frame):
+            self.interrupted = True
+            self.done.set()
+
+        for s in old:
+            signal.signal(s, on_signal)
+        rc = 0
+        try:
+            self.start("safety_monitor", cfgs["safety_monitor"])
+            if not self._wait_alive(["safety_monitor"], self.stack.start_timeout_s):
+                raise RuntimeError("the safety monitor did not come up (see logs/safety_monitor.log)")
+            cfg = node.publisher("config")
+            cfg.put(0.0, scenario=self.stack.scenario, mode=self.stack.mode, config=self.stack.model_dump(mode="json"))
+            for n in ("sim", "planner", "wbc"):
+                self.start(n, cfgs[n])
+            if not self._wait_alive(list(SERVICES), self.stack.start_timeout_s):
+                dead = [n for n, p in self.procs.items() if p.poll() is not None]
+                raise RuntimeError(f"services not alive (exited: {dead}); see {out / 'logs'}")
+            duration = float(self.stack.run.get("duration", 0) or self.stack.run_config().duration)
+            while not self.done.wait(0.25):
+                if self.show_progress:
+                    frac = min(1.0, self.sim_t / duration) if duration else 0
+                    n = int(frac * 30)
+                    sys.stderr.write(f"\r{self.stack.scenario:8s} [{'#' * n}{'.' * (30 - n)}] {self.sim_t:6.2f}/{duration:.1f} s")
+                    sys.stderr.flush()
+                crashed = [n for n, p in self.procs.items() if p.poll() not in (None, 0)]
+                if crashed:
+                    sys.stderr.write(f"\nservice(s) failed: {crashed}\n")
+                    break
+            if self.show_progress:
+                sys.stderr.write("\n")
+        except RuntimeError as e:
+            sys.stderr.write(f"launch: {e}\n")
+            rc = 1
+        finally:
+            rc = max(rc, self.shutdown())
+            node.close()
+            for s, h in old.items():
+                signal.signal(s, h)
+        if self.interrupted:
+            sys.stderr.write("launch: interrupted; services stopped, log finalized\n")
+            return 130 if rc == 0 else rc
+        return rc
+
+    def shutdown(self, timeout: float = 15.0) -> int:
+        """SIGTERM every service (the monitor last, so it logs the others' stop events), then wait."""
+        order = [n for n in ("wbc", "planner", "sim") if n in self.procs] + (["safety_monitor"] if "safety_monitor" in self.procs else [])
+        rc = 0
+        for n in order:
+            p = self.procs[n]
+            if p.poll() is None:
+                p.send_signal(signal.SIGTERM)
+            try:
+                p.wait(timeout)
+            except subprocess.TimeoutExpired:
+                sys.stderr.write(f"launch: {n} did not stop in {timeout} s; killing\n")
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait()
+                rc = 1
+            if p.returncode not in (0, -signal.SIGTERM):
+                sys.stderr.write(f"launch: {n} exited with code {p.returncode} (see logs/{n}.log)\n")
+                rc = 1
+        return rc

@@ -1,0 +1,128 @@
+"""`safewbc report run.mcap`: the summary and plots of a distributed run, from the log alone.
+
+The run configuration, the measured states (q, contact wrenches), the references, the commands
+and the controller's diagnostics are all in the log; measured quantities are recomputed from the
+logged q with MuJoCo's kinematics, through the same `Recorder` as the single-process runner, so
+both produce the same summary for the same trajectory.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from schemas import EStop, GatewayStatus, RobotState, RunConfigMsg, SafetyStatus, ServiceEvent, TaskReferences, TorqueCommand, WbcDiagnostics
+
+from .mcap_log import messages_by_topic
+from .metrics import Recorder, summarize, write_summary
+from .robot.conventions import StateMap
+from .robot.description import load_description
+from .robot.loader import build_mujoco
+from .robot.model import RobotModel
+from .safety.measured_barriers import MeasuredBarriers
+from .scenarios.references import make_planner
+from .stack import StackConfig
+
+
+class ReportError(ValueError):
+    pass
+
+
+def _parse(rows, model):
+    out = []
+    for _, raw in rows:
+        try:
+            out.append(model.model_validate_json(raw))
+        except ValueError:
+            pass
+    return out
+
+
+def build_report(mcap_path: str | Path, out_dir: str | Path | None = None, plots: bool = True) -> dict:
+    mcap_path = Path(mcap_path)
+    if not mcap_path.exists():
+        raise ReportError(f"no such log: {mcap_path}")
+    by_topic = messages_by_topic(mcap_path)
+    robot_name = None
+    for t in by_topic:
+        if t.startswith("safewbc/") and t.endswith("/config"):
+            robot_name = t.split("/")[1]
+    if robot_name is None:
+        raise ReportError(f"{mcap_path}: no run configuration in the log")
+    k = lambda name: f"safewbc/{robot_name}/{name}"  # noqa: E731
+    cfg_msgs = _parse(by_topic.get(k("config"), []), RunConfigMsg)
+    if not cfg_msgs:
+        raise ReportError(f"{mcap_path}: unreadable run configuration")
+    stack = StackConfig.model_validate(cfg_msgs[-1].config)
+    cfg = stack.run_config()
+    desc = load_description(cfg.robot)
+    robot = RobotModel(desc)
+    standing_z = float(make_planner(cfg, robot).com0[2])
+    specs = cfg.effective_barriers(standing_z)
+    mj = build_mujoco(desc, cfg.sim_dt)
+    data = mujoco.MjData(mj)
+    smap = StateMap(robot.model, mj, desc.actuated_joints)
+    rec = Recorder(desc, cfg.settle_s, specs=specs,
+                   measured=MeasuredBarriers(mj, specs, desc.torso_frame, desc.base_link, desc.actuated_joints))
+
+    states = _parse(by_topic.get(k("state"), []), RobotState)
+    refs = {m.tick: m for m in _parse(by_topic.get(k("references"), []), TaskReferences)}
+    cmds = {m.tick: m for m in _parse(by_topic.get(k("command"), []), TorqueCommand)}
+    diags = {m.tick: m for m in _parse(by_topic.get(k("diagnostics"), []), WbcDiagnostics)}
+    events = _parse(by_topic.get(k("events"), []), ServiceEvent)
+    statuses = _parse(by_topic.get(k("safety/status"), []), SafetyStatus)
+    gateway = _parse(by_topic.get(k("gateway/status"), []), GatewayStatus)
+    estops = _parse(by_topic.get(k("safety/estop"), []), EStop)
+    if not states:
+        raise ReportError(f"{mcap_path}: no robot states in the log")
+
+    failures = 0
+    for st in states:
+        r, c, dg = refs.get(st.tick), cmds.get(st.tick), diags.get(st.tick)
+        if r is None or c is None:
+            continue  # a tick without an answer (e.g. after the wbc died) has nothing to score
+        q = np.asarray(st.q)
+        data.qpos[:] = smap.qpos_from_q(q)
+        data.qvel[:] = smap.qvel_from_v(q, np.asarray(st.v))
+        mujoco.mj_kinematics(mj, data)
+        mujoco.mj_comPos(mj, data)
+        mujoco.mj_comVel(mj, data)
+        wrenches = {name: np.asarray(w) for name, w in st.wrenches.items()}
+        ok = dg.ok if dg is not None else c.ok
+        failures += 0 if ok else 1
+        tick_us = dg.timings_us if dg is not None else {"model": 0.0, "assembly": 0.0, "solve": 0.0, "total": 0.0}
+        bctrl = {n: {kk: (float("nan") if vv is None else vv) for kk, vv in b.model_dump().items()}
+                 for n, b in (dg.barriers.items() if dg is not None else [])}
+        rec.record(st.header.t, mj, data, wrenches, st.other_contacts, tuple(r.contacts), r.com.pos, r.torso.pos,
+                   r.arms.pos if r.arms is not None else None, np.asarray(c.torque), robot.torque_limit, ok, c.fallback,
+                   tick_us, bctrl)
+
+    done = [e for e in events if e.service == "sim" and e.event == "done"]
+    loop = json.loads(done[-1].detail) if done else {}
+    fell = loop.get("end") == "fell"
+    duration = done[-1].header.t if done else states[-1].header.t
+    summary = summarize(rec, cfg.scenario, desc.name, duration, fell, failures, extra={
+        "control_hz": cfg.control_hz, "sim_dt": cfg.sim_dt, "formulation": cfg.formulation,
+        "mode": stack.mode, "source": str(mcap_path),
+        "loop": loop,
+        "messages": {t.split("/", 2)[-1]: len(v) for t, v in by_topic.items()},
+        "safety": {
+            "status_messages": len(statuses),
+            "violations_reported": sum(1 for s in statuses if not s.ok),
+            "estops": [e.reason for e in estops],
+            "gateway_modes": sorted({g.mode for g in gateway}),
+            "damping_reasons": sorted({g.reason for g in gateway if g.mode == "damping"}),
+        },
+        "service_events": [f"{e.service}:{e.event}" + (f" ({e.detail[:120]})" if e.detail and e.event != "done" else "") for e in events],
+        "config": cfg.model_dump(mode="json"),
+    })
+    if out_dir is not None:
+        out = Path(out_dir)
+        write_summary(summary, out)
+        if plots:
+            from .plots import write_plots
+            write_plots(rec, out, cfg.scenario)
+    return summary

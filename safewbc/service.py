@@ -1,0 +1,72 @@
+"""Common entry point of the services: arguments, logging, signals, Zenoh node, lifecycle events.
+
+    python -m services.<name> --stack run.json [--zenoh-config cfg.json5 | --listen EP --connect EP ...]
+
+SIGTERM / SIGINT set a stop event; the service leaves its loop, publishes a `stop` event and
+closes its Zenoh session on every exit path (a session left open can hang the process).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+import threading
+from typing import Callable
+
+from .stack import StackConfig, load_stack
+from .transport import Node, zenoh_config
+
+
+def service_main(name: str, run: Callable[[Node, StackConfig, threading.Event, argparse.Namespace], int],
+                 extra_args: Callable[[argparse.ArgumentParser], None] | None = None, argv=None) -> int:
+    p = argparse.ArgumentParser(prog=f"services.{name}", description=f"safewbc {name} service")
+    p.add_argument("--stack", required=True, help="run configuration JSON written by `safewbc launch` (run.json)")
+    p.add_argument("--zenoh-config", default=None, help="Zenoh json5 config (else loopback peer from --listen/--connect)")
+    p.add_argument("--mode", default="peer", choices=["peer", "client"], help="Zenoh mode without --zenoh-config")
+    p.add_argument("--listen", action="append", default=[], help="Zenoh listen endpoint, e.g. tcp/127.0.0.1:7447")
+    p.add_argument("--connect", action="append", default=[], help="Zenoh connect endpoint")
+    p.add_argument("--log-level", default="INFO")
+    if extra_args:
+        extra_args(p)
+    args = p.parse_args(argv)
+    logging.basicConfig(level=args.log_level.upper(), format=f"%(asctime)s {name} %(levelname)s %(message)s")
+    log = logging.getLogger(f"safewbc.{name}")
+    stop = threading.Event()
+
+    def on_signal(signum, _frame):
+        log.info("signal %d: stopping", signum)
+        stop.set()
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    try:
+        stack = load_stack(args.stack)
+    except Exception as e:
+        log.error("%s", e)
+        return 2
+    node = Node(name, stack.robot, zenoh_config(args.mode, args.listen, args.connect, args.zenoh_config))
+    events = node.publisher("events")
+    rc = 1
+    try:
+        events.put(0.0, service=name, event="start", detail="")
+        rc = run(node, stack, stop, args)
+    except Exception as e:  # report, then exit non-zero
+        log.exception("failed")
+        try:
+            events.put(0.0, service=name, event="error", detail=f"{type(e).__name__}: {e}"[:2000])
+        except Exception:
+            pass
+        rc = 1
+    finally:
+        try:
+            events.put(0.0, service=name, event="stop", detail=f"exit code {rc}")
+        except Exception:
+            pass
+        node.close()
+    return rc
+
+
+def run_as_main(name: str, run, extra_args=None) -> None:
+    sys.exit(service_main(name, run, extra_args))

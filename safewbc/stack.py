@@ -1,0 +1,59 @@
+"""Configuration of one distributed run, shared by the launcher and the four services.
+
+The launcher writes it as JSON (`run.json`); every service reads the same file. A service started
+by hand on another machine gets the same file and its own Zenoh config.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from .scenarios.config import ConfigError, RunConfig, make_config
+
+
+class MonitorConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    status_hz: float = Field(50.0, gt=0, le=1000)
+    barrier_tolerance: float = Field(0.002, ge=0, description="h below -tolerance is a violation")
+    zmp_tolerance: float = Field(0.005, ge=0, description="m outside the measured support polygon")
+    friction_tolerance: float = Field(0.05, ge=0, description="friction margin below -tolerance")
+    estop_after_ms: float = Field(40.0, ge=0, description="a violation persisting this long (robot time) triggers the e-stop")
+    mcap_chunk_bytes: int = Field(64 * 1024, ge=1024, description="small chunks bound what a killed logger can lose")
+
+
+class StackConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    scenario: str
+    run: dict = Field(description="the scenario configuration (RunConfig fields)")
+    mode: Literal["lockstep", "realtime"] = "lockstep"
+    robot: str = "g1"
+    start_timeout_s: float = Field(60.0, gt=0)
+    command_timeout_s: float = Field(5.0, gt=0, description="lockstep: longest wait for the command of a tick")
+    stale_command_periods: float = Field(3.0, gt=0, description="realtime watchdog: command older than this many control periods")
+    damping_ramp_s: float = Field(0.02, gt=0, description="torque ramp into damping mode (no torque spikes)")
+    mcap_path: str = "run.mcap"
+    monitor: MonitorConfig = MonitorConfig()
+    wbc_disabled_barriers: list[str] = Field(default_factory=list, description="fault injection: barriers the wbc leaves out")
+
+    def run_config(self) -> RunConfig:
+        return make_config(self.scenario, [], **self.run)
+
+
+def load_stack(path: str | Path) -> StackConfig:
+    try:
+        stack = StackConfig.model_validate_json(Path(path).read_text())
+        stack.run_config()
+        return stack
+    except (OSError, ValidationError, ConfigError) as e:
+        raise ConfigError(f"invalid stack configuration {path}: {e}") from e
+
+
+def write_stack(stack: StackConfig, path: str | Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(stack.model_dump(mode="json"), indent=2))
+    return path

@@ -1,0 +1,192 @@
+"""Zenoh plumbing shared by the services: sessions, validated pub/sub, liveliness, clean close.
+
+A `Node` is one service's Zenoh session. `node.publisher("state")` stamps and serializes
+messages of the topic's model; `node.subscribe("state", callback)` validates every sample
+(JSON, schema version, pydantic model, order, age) and drops bad ones with a counted, logged
+reason instead of raising — a service never crashes on input. The raw bytes of every valid
+sample are passed along so the logger can record exactly what crossed the wire.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import threading
+import time
+from collections import Counter
+from pathlib import Path
+from typing import Callable
+
+import zenoh
+from pydantic import ValidationError
+
+from schemas import SCHEMA_VERSION, TOPICS, Header, key, liveliness_key
+
+log = logging.getLogger("safewbc.transport")
+
+DROP_REASONS = ("malformed", "wrong_schema", "wrong_version", "out_of_order", "stale")
+
+
+def zenoh_config(mode: str = "peer", listen: list[str] | None = None, connect: list[str] | None = None,
+                 config_file: str | Path | None = None) -> zenoh.Config:
+    """A Zenoh config: from a file (json5) if given, else loopback peers without multicast scouting."""
+    if config_file is not None:
+        return zenoh.Config.from_file(str(config_file))
+    cfg = zenoh.Config()
+    cfg.insert_json5("mode", json.dumps(mode))
+    cfg.insert_json5("listen/endpoints", json.dumps(listen or []))
+    cfg.insert_json5("connect/endpoints", json.dumps(connect or []))
+    cfg.insert_json5("scouting/multicast/enabled", "false")
+    return cfg
+
+
+class Node:
+    """One service's Zenoh session with validated publishers and subscribers."""
+
+    def __init__(self, name: str, robot: str, config: zenoh.Config):
+        self.name, self.robot = name, robot
+        self.session = zenoh.open(config)
+        self.rejected: Counter = Counter()
+        self._seq: dict[str, int] = {}
+        self._last_seq: dict[tuple[str, str], int] = {}
+        self._lock = threading.Lock()
+        self._undeclare: list = []
+        self._token = None
+        self._closed = False
+
+    # --- publishing --------------------------------------------------------------------
+    def header(self, topic: str, t: float) -> Header:
+        seq = self._seq.get(topic, 0)
+        self._seq[topic] = seq + 1
+        return Header(seq=seq, stamp_ns=time.time_ns(), t=max(0.0, float(t)), source=self.name)
+
+    def publisher(self, topic: str) -> "Pub":
+        if topic not in TOPICS:
+            raise KeyError(f"unknown topic {topic!r}; registry: {sorted(TOPICS)}")
+        pub = self.session.declare_publisher(key(self.robot, topic), congestion_control=zenoh.CongestionControl.BLOCK,
+                                             express=True)
+        self._undeclare.append(pub)
+        return Pub(self, topic, pub)
+
+    # --- subscribing -------------------------------------------------------------------
+    def subscribe(self, topic: str, callback: Callable, *, check_order: bool = True, max_age_s: float | None = None):
+        """Validated subscription: `callback(msg, raw_bytes)` for each good sample."""
+        spec = TOPICS[topic]
+        model = spec.model
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            raw = sample.payload.to_bytes()
+            msg = self.validate(topic, model, raw, check_order, max_age_s)
+            if msg is not None:
+                try:
+                    callback(msg, raw)
+                except Exception:  # a handler bug must not kill the Zenoh thread silently
+                    log.exception("%s: handler for %s failed", self.name, topic)
+                    self.rejected["handler_error"] += 1
+
+        sub = self.session.declare_subscriber(key(self.robot, topic), on_sample)
+        self._undeclare.append(sub)
+        return sub
+
+    def subscribe_raw(self, key_expr: str, callback: Callable[[str, bytes], None]):
+        """Unvalidated subscription (the logger records raw bytes and validates separately)."""
+        sub = self.session.declare_subscriber(key_expr, lambda s: callback(str(s.key_expr), s.payload.to_bytes()))
+        self._undeclare.append(sub)
+        return sub
+
+    def validate(self, topic: str, model, raw: bytes, check_order: bool = True, max_age_s: float | None = None):
+        """The message, or None after counting and logging why it was dropped."""
+        msg, reason, detail = self.check(topic, model, raw, check_order, max_age_s)
+        if msg is None:
+            return self._drop(topic, reason, detail)
+        return msg
+
+    def check(self, topic: str, model, raw: bytes, check_order: bool = True, max_age_s: float | None = None):
+        """(message, None, None) for a good sample, else (None, reason, detail); counts nothing."""
+        try:
+            obj = json.loads(raw)
+        except (ValueError, UnicodeDecodeError):
+            return None, "malformed", "not JSON"
+        if not isinstance(obj, dict) or not isinstance(obj.get("header"), dict):
+            return None, "wrong_schema", "no header"
+        version = obj["header"].get("schema_version")
+        if version != SCHEMA_VERSION:
+            return None, "wrong_version", f"schema_version {version!r} != {SCHEMA_VERSION}"
+        try:
+            msg = model.model_validate(obj)
+        except ValidationError as e:
+            first = e.errors()[0]
+            return None, "wrong_schema", f"{'.'.join(map(str, first['loc']))}: {first['msg']}"
+        h = msg.header
+        if check_order:
+            k = (topic, h.source)
+            with self._lock:
+                last = self._last_seq.get(k)
+                if last is not None and h.seq <= last and h.seq != 0:  # seq 0: the sender restarted
+                    return None, "out_of_order", f"seq {h.seq} after {last}"
+                self._last_seq[k] = h.seq
+        if max_age_s is not None:
+            age = (time.time_ns() - h.stamp_ns) * 1e-9
+            if age > max_age_s:
+                return None, "stale", f"{age * 1e3:.1f} ms old"
+        return msg, None, None
+
+    def drop(self, topic: str, reason: str, detail: str) -> None:
+        """Count and log a dropped input (also for checks done by the service itself)."""
+        return self._drop(topic, reason, detail)
+
+    def _drop(self, topic: str, reason: str, detail: str) -> None:
+        with self._lock:
+            self.rejected[reason] += 1
+            n = self.rejected[reason]
+        if n <= 5 or n % 1000 == 0:
+            log.warning("%s: dropped %s message (%s: %s) [%d so far]", self.name, topic, reason, detail, n)
+        return None
+
+    # --- liveliness --------------------------------------------------------------------
+    def announce(self) -> None:
+        """Declare this service's liveliness token (after its subscribers, so peers that see it
+        can rely on those subscriptions)."""
+        self._token = self.session.liveliness().declare_token(liveliness_key(self.robot, self.name))
+
+    def watch_liveliness(self, callback: Callable[[str, bool], None]):
+        """`callback(service, alive)` for every token appearing/disappearing (and those present)."""
+        prefix = liveliness_key(self.robot, "")
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            service = str(sample.key_expr)[len(prefix):]
+            callback(service, sample.kind == zenoh.SampleKind.PUT)
+
+        sub = self.session.liveliness().declare_subscriber(prefix + "*", on_sample, history=True)
+        self._undeclare.append(sub)
+        return sub
+
+    # --- shutdown ----------------------------------------------------------------------
+    def close(self) -> None:
+        """Undeclare everything and close the session (a session left open can hang the exit)."""
+        if self._closed:
+            return
+        self._closed = True
+        for ent in reversed(self._undeclare):
+            try:
+                ent.undeclare()
+            except Exception:  # already gone
+                pass
+        if self._token is not None:
+            try:
+                self._token.undeclare()
+            except Exception:
+                pass
+        self.session.close()
+
+
+class Pub:
+    def __init__(self, node: Node, topic: str, pub):
+        self.node, self.topic, self.pub = node, topic, pub
+        self.model = TOPICS[topic].model
+
+    def put(self, t: float, **fields) -> bytes:
+        msg = self.model(header=self.node.header(self.topic, t), **fields)
+        raw = msg.model_dump_json().encode()
+        self.pub.put(raw)
+        return raw

@@ -1,0 +1,222 @@
+"""Messages exchanged over Zenoh. Encoding: JSON (pydantic `model_dump_json`), UTF-8.
+
+Why JSON: validation dominates either way (~5 µs per message with pydantic, against 250-500 µs
+of Zenoh latency on loopback), the bytes logged to MCAP are exactly what crossed the wire, and
+Foxglove reads `json` messages with the `jsonschema` schemas generated from these models.
+Non-finite floats are not valid JSON and are rejected on both ends (a NaN is a bad message).
+
+Every message carries a `header`: schema version, the sender's monotonic sequence number, the
+sender's wall-clock send time and the simulated/robot time it refers to.
+
+Conventions (gateway contract): q = [base position (world, m), base quaternion (x, y, z, w),
+joint angles (rad) in the robot description's Pinocchio order]; v = [base linear velocity (base
+frame, m/s), base angular velocity (base frame, rad/s), joint velocities (rad/s)]; torques in N m
+in the description's `actuated_joints` order; wrenches [fx, fy, fz, mx, my, mz] in the world
+frame, moments about the contact (sole) frame origin, on the robot.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+SCHEMA_VERSION = 1
+
+FloatList = list[float]
+
+
+class _Msg(BaseModel):
+    model_config = ConfigDict(extra="forbid", ser_json_inf_nan="null")
+
+
+class Header(_Msg):
+    schema_version: Literal[1] = SCHEMA_VERSION
+    seq: int = Field(ge=0, description="sender's monotonic sequence number")
+    stamp_ns: int = Field(ge=0, description="sender wall clock at send, ns since epoch")
+    t: float = Field(ge=0, description="robot/simulation time the content refers to, s")
+    source: str = Field(min_length=1, max_length=64)
+
+
+def _finite(values, name: str):
+    for x in values:
+        if not math.isfinite(x):
+            raise ValueError(f"{name} must be finite")
+    return values
+
+
+class RobotState(_Msg):
+    """sim/gateway -> all, every control period."""
+
+    header: Header
+    tick: int = Field(ge=0, description="control tick index")
+    q: FloatList
+    v: FloatList
+    wrenches: dict[str, FloatList] = Field(description="measured contact wrench per contact frame (world frame, about the sole origin)")
+    other_contacts: int = Field(0, ge=0, description="floor contacts on bodies other than the feet")
+    mode: Literal["torque", "damping"] = "torque"
+
+    @field_validator("q", "v")
+    @classmethod
+    def _fin(cls, v, info):
+        return _finite(v, info.field_name)
+
+    @field_validator("wrenches")
+    @classmethod
+    def _w(cls, v):
+        for k, w in v.items():
+            if len(w) != 6:
+                raise ValueError(f"wrench {k!r} must have 6 entries")
+            _finite(w, f"wrench {k}")
+        return v
+
+
+class TaskRef(_Msg):
+    pos: FloatList
+    vel: FloatList
+    acc: FloatList
+
+    @field_validator("pos", "vel", "acc")
+    @classmethod
+    def _fin(cls, v, info):
+        return _finite(v, info.field_name)
+
+
+class SwingFootRef(_Msg):
+    frame: str
+    ref: TaskRef
+    rotation: FloatList = Field(min_length=9, max_length=9, description="row-major 3x3 desired orientation")
+
+
+class TaskReferences(_Msg):
+    """planner -> wbc, one per state (lockstep) or per control period."""
+
+    header: Header
+    tick: int = Field(ge=0)
+    contacts: list[str] = Field(min_length=1)
+    com: TaskRef
+    torso: TaskRef
+    arms: TaskRef | None = None
+    swing_feet: list[SwingFootRef] = Field(default_factory=list)
+
+
+class TorqueCommand(_Msg):
+    """wbc -> sim/gateway, one per state."""
+
+    header: Header
+    tick: int = Field(ge=0, description="tick of the state this command answers")
+    torque: FloatList
+    ok: bool
+    fallback: bool
+
+    @field_validator("torque")
+    @classmethod
+    def _fin(cls, v):
+        return _finite(v, "torque")
+
+
+class BarrierDiag(_Msg):
+    h: float | None
+    hdot: float | None
+    margin: float | None
+    slack: float | None
+
+
+class WbcDiagnostics(_Msg):
+    """wbc -> log/monitor, one per tick: what the controller believed and how long it took."""
+
+    header: Header
+    tick: int = Field(ge=0)
+    status: str
+    ok: bool
+    fallback: bool
+    iterations: int
+    dynamics_residual: float | None
+    timings_us: dict[str, float]
+    barriers: dict[str, BarrierDiag] = Field(default_factory=dict)
+    binding: list[str] = Field(default_factory=list)
+    wrenches: FloatList = Field(default_factory=list, description="QP contact wrenches λ (contact frames)")
+    zmp: FloatList = Field(default_factory=list, description="ZMP of the QP wrenches (world xy); empty if undefined")
+    task_errors: dict[str, FloatList] = Field(default_factory=dict)
+    rejected: dict[str, int] = Field(default_factory=dict, description="inputs dropped so far, by reason")
+
+
+class SafetyStatus(_Msg):
+    """safety_monitor -> all, at a steady rate: safety judged from measurements only."""
+
+    header: Header
+    ok: bool
+    violations: list[str]
+    barriers: dict[str, float] = Field(description="h evaluated from the measured state (monitor's own kinematics)")
+    zmp_margin: float | None = Field(description="m, > 0 inside the measured support polygon; None if unloaded or not checked")
+    zmp_enforced: bool = True
+    cop_margins: dict[str, float] = Field(default_factory=dict)
+    friction_margin: float | None
+    torque_ratio: float | None = Field(description="max |u| / limit of the latest command")
+    last_state_age_ms: float | None
+    rejected: dict[str, int] = Field(default_factory=dict)
+
+
+class EStop(_Msg):
+    """safety_monitor -> sim/gateway: damp now; latched until re-armed."""
+
+    header: Header
+    reason: str
+
+
+class GatewayStatus(_Msg):
+    """sim/gateway -> all: actuation mode and why it changed; loop timing counters."""
+
+    header: Header
+    mode: Literal["torque", "damping"]
+    reason: str
+    late_commands: int = 0
+    commands_applied: int = 0
+    rejected: dict[str, int] = Field(default_factory=dict)
+
+
+class Rearm(_Msg):
+    """operator -> sim/gateway: leave damping mode and accept torque commands again."""
+
+    header: Header
+    reason: str = "operator"
+
+
+class ServiceEvent(_Msg):
+    """any service -> log: lifecycle (start, ready, stop, error) with a free-form detail."""
+
+    header: Header
+    service: str
+    event: Literal["start", "ready", "stop", "error", "done"]
+    detail: str = ""
+
+
+class RunConfigMsg(_Msg):
+    """launcher -> log: the run configuration (scenario config as JSON)."""
+
+    header: Header
+    scenario: str
+    mode: Literal["lockstep", "realtime"]
+    config: dict
+
+
+class VelocityCommand(_Msg):
+    """operator/joystick -> planner: desired walking velocity (walking issue)."""
+
+    header: Header
+    vx: float
+    vy: float
+    yaw_rate: float
+
+    @field_validator("vx", "vy", "yaw_rate")
+    @classmethod
+    def _fin(cls, v, info):
+        if not math.isfinite(v):
+            raise ValueError(f"{info.field_name} must be finite")
+        return v
+
+
+__all__ = ["SCHEMA_VERSION", "Header", "RobotState", "TaskRef", "SwingFootRef", "TaskReferences", "TorqueCommand",
+           "BarrierDiag", "WbcDiagnostics", "SafetyStatus", "EStop", "GatewayStatus", "Rearm", "ServiceEvent",
+           "RunConfigMsg", "VelocityCommand"]

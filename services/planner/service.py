@@ -1,0 +1,59 @@
+"""The planner service: task references and the contact schedule, one message per state.
+
+It answers the state of tick k with the references for that state's time (and, for walking,
+from the measured state). The reference generators live in `safewbc.scenarios`.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+
+import numpy as np
+
+from safewbc.robot.description import load_description
+from safewbc.robot.model import RobotModel
+from safewbc.scenarios.references import make_planner
+from safewbc.stack import StackConfig
+from safewbc.transport import Node
+
+log = logging.getLogger("safewbc.planner")
+
+
+def _task_ref(r) -> dict:
+    z = np.zeros_like(np.asarray(r.pos, float))
+    return {"pos": np.asarray(r.pos, float).tolist(), "vel": (z if r.vel is None else np.asarray(r.vel)).tolist(),
+            "acc": (z if r.acc is None else np.asarray(r.acc)).tolist()}
+
+
+class PlannerService:
+    def __init__(self, node: Node, stack: StackConfig, stop: threading.Event):
+        self.node, self.stack, self.stop = node, stack, stop
+        cfg = stack.run_config()
+        self.robot = RobotModel(load_description(cfg.robot))
+        self.planner = make_planner(cfg, self.robot)
+        self.states: queue.Queue = queue.Queue()
+        self.p_refs = node.publisher("references")
+        node.subscribe("state", lambda msg, _raw: self.states.put(msg))
+        node.announce()
+
+    def run(self) -> int:
+        while not self.stop.is_set():
+            try:
+                msg = self.states.get(timeout=0.1)
+            except queue.Empty:
+                continue
+            if self.stack.mode == "realtime":
+                while not self.states.empty():
+                    msg = self.states.get_nowait()
+            refs = self.planner.references(msg.header.t)
+            swing = [{"frame": f, "ref": _task_ref(r), "rotation": np.asarray(rot).ravel().tolist()} for f, (r, rot) in refs.swing_foot.items()]
+            self.p_refs.put(msg.header.t, tick=msg.tick, contacts=list(refs.contacts), com=_task_ref(refs.com),
+                            torso=_task_ref(refs.torso), arms=_task_ref(refs.arms) if refs.arms is not None else None,
+                            swing_feet=swing)
+        return 0
+
+
+def run(node: Node, stack: StackConfig, stop: threading.Event, _args) -> int:
+    return PlannerService(node, stack, stop).run()

@@ -1,0 +1,198 @@
+"""The safety monitor: judges safety from what the robot measures, and logs the wire to MCAP.
+
+Independent of the controller's beliefs and code: barrier values h come from the measured state
+through MuJoCo's kinematics (`safewbc.safety.measured_barriers`, not the controller's Pinocchio
+barriers); the ZMP, per-foot CoP and friction from the measured contact wrenches against the
+support polygon of the loaded feet; torque limits from the commands actually sent. It publishes
+`safety/status` at a steady rate and `safety/estop` when a violation persists longer than
+`estop_after_ms` of robot time. Every sample under `safewbc/<robot>/**` is written to the MCAP log
+(raw bytes), invalid ones to the `_rejected` channel, liveliness changes as `events`.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import threading
+import time
+
+import mujoco
+import numpy as np
+
+from safewbc.control.contacts import signed_distance_inside, support_polygon
+from safewbc.mcap_log import McapLogger
+from safewbc.metrics import measured_cop
+from safewbc.robot.conventions import StateMap
+from safewbc.robot.description import load_description
+from safewbc.robot.loader import build_mujoco, build_pinocchio
+from safewbc.safety.measured_barriers import MeasuredBarriers
+from safewbc.scenarios.references import make_planner
+from safewbc.robot.model import RobotModel
+from safewbc.stack import StackConfig
+from safewbc.transport import Node
+from schemas import TOPICS
+from schemas.topics import topic_of_key
+
+log = logging.getLogger("safewbc.safety_monitor")
+
+
+class SafetyChecker:
+    """Measured-state safety checks with persistence (robot time)."""
+
+    def __init__(self, stack: StackConfig):
+        cfg = stack.run_config()
+        self.mon = stack.monitor
+        self.desc = load_description(cfg.robot)
+        self.model = build_mujoco(self.desc, cfg.sim_dt)
+        self.data = mujoco.MjData(self.model)
+        self.map = StateMap(build_pinocchio(self.desc).model, self.model, self.desc.actuated_joints)
+        standing_z = float(make_planner(cfg, RobotModel(self.desc)).com0[2])
+        self.specs = cfg.effective_barriers(standing_z)
+        self.measured = MeasuredBarriers(self.model, self.specs, self.desc.torso_frame, self.desc.base_link, self.desc.actuated_joints)
+        self.site = {c.name: mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, c.name) for c in self.desc.contacts}
+        self.weight = 9.81 * float(np.sum(self.model.body_mass))
+        self.limit = np.abs(self.model.actuator_ctrlrange[:, 1])  # actuator order
+        self.ctrl_index = self.map.ctrl_index_of_actuator
+        self.passive_ankle = bool(getattr(cfg, "passive_ankle", False))
+        self.violation_since: float | None = None
+        self.status: dict = {"ok": True, "violations": [], "barriers": {}, "zmp_margin": None, "cop_margins": {},
+                             "friction_margin": None, "torque_ratio": None}
+        self.last_state_wall: float | None = None
+        self.checks = 0
+
+    def on_command(self, torque: list[float]) -> None:
+        u = np.asarray(torque)
+        if u.shape == self.ctrl_index.shape:
+            self.status["torque_ratio"] = float(np.max(np.abs(u) / self.limit[self.ctrl_index]))
+
+    def on_state(self, msg) -> bool:
+        """Evaluate one measured state; True when the e-stop condition is reached."""
+        if len(msg.q) != self.model.nq or len(msg.v) != self.model.nv:
+            return False
+        q = np.asarray(msg.q)
+        m, d = self.model, self.data
+        d.qpos[:] = self.map.qpos_from_q(q)
+        d.qvel[:] = self.map.qvel_from_v(q, np.asarray(msg.v))
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_comVel(m, d)
+        self.last_state_wall = time.monotonic()
+        self.checks += 1
+        violations = []
+        hs = self.measured.evaluate(d)
+        loaded = [c for c, w in msg.wrenches.items() if c in self.site and w[2] > 0.05 * self.weight]
+        domain = "double" if len(loaded) >= 2 else "single"
+        for s in self.specs:
+            if s.enforce and domain in s.domains and hs[s.name] < -self.mon.barrier_tolerance:
+                violations.append(f"barrier {s.name}: h = {hs[s.name]:.4f}")
+        zmp_margin, cop_margins, fric = None, {}, None
+        if loaded:
+            poses = [(d.site_xmat[self.site[c]].reshape(3, 3), d.site_xpos[self.site[c]]) for c in loaded]
+            wr = {c: np.asarray(msg.wrenches[c]) for c in loaded}
+            cop, _ = measured_cop(wr, {c: d.site_xpos[self.site[c]] for c in loaded})
+            if cop is not None:
+                zmp_margin = signed_distance_inside(support_polygon(poses, [self.desc.contact(c).sole for c in loaded]), cop)
+                if zmp_margin < -self.mon.zmp_tolerance and not self.passive_ankle:
+                    violations.append(f"ZMP outside support polygon by {-zmp_margin:.4f} m")
+            fric = math.inf
+            for c, (R, p) in zip(loaded, poses):
+                w = wr[c]
+                cop_c, _ = measured_cop({c: w}, {c: p})
+                if cop_c is not None:
+                    cop_margins[c] = signed_distance_inside(support_polygon([(R, p)], [self.desc.contact(c).sole]), cop_c)
+                fric = min(fric, self.desc.friction.mu - float(np.hypot(w[0], w[1])) / w[2])
+            if fric < -self.mon.friction_tolerance:
+                violations.append(f"friction cone exceeded (margin {fric:.3f})")
+        tr = self.status.get("torque_ratio")
+        if tr is not None and tr > 1.0 + 1e-6:
+            violations.append(f"torque command beyond limits ({tr:.3f} x limit)")
+        self.status.update(ok=not violations, violations=violations, barriers=hs, zmp_margin=zmp_margin,
+                           cop_margins=cop_margins, friction_margin=fric)
+        t = msg.header.t
+        if violations:
+            if self.violation_since is None:
+                self.violation_since = t
+            return (t - self.violation_since) * 1e3 >= self.mon.estop_after_ms
+        self.violation_since = None
+        return False
+
+
+def _finite_or_none(x):
+    return None if x is None or not math.isfinite(x) else float(x)
+
+
+class MonitorService:
+    def __init__(self, node: Node, stack: StackConfig, stop: threading.Event):
+        self.node, self.stack, self.stop = node, stack, stop
+        self.checker = SafetyChecker(stack)
+        self.logger = McapLogger(stack.mcap_path, stack.robot, stack.monitor.mcap_chunk_bytes)
+        self.logger.metadata("stack", {"json": json.dumps(stack.model_dump(mode="json"))})
+        self.p_status = node.publisher("safety/status")
+        self.p_estop = node.publisher("safety/estop")
+        self.p_events = node.publisher("events")
+        self.estopped = False
+        self.done = threading.Event()
+        self.t = 0.0
+        self.lock = threading.Lock()
+        node.subscribe_raw(f"safewbc/{stack.robot}/**", self._on_sample)
+        node.watch_liveliness(self._on_liveliness)
+        node.announce()
+
+    def _on_liveliness(self, service: str, alive: bool) -> None:
+        log.info("liveliness: %s %s", service, "alive" if alive else "GONE")
+        if not alive:
+            self.p_events.put(self.t, service=service, event="stop", detail="liveliness token disappeared")
+
+    def _on_sample(self, key_expr: str, raw: bytes) -> None:
+        topic = topic_of_key(self.stack.robot, key_expr)
+        if topic is None:
+            self.logger.write_rejected(key_expr, raw, "unknown topic")
+            self.node.drop(key_expr, "wrong_schema", "unknown topic")
+            return
+        msg, reason, detail = self.node.check(topic.name, topic.model, raw, check_order=True)
+        if msg is None:
+            self.logger.write_rejected(key_expr, raw, f"{reason}: {detail}")
+            self.node.drop(topic.name, reason, detail)
+            return
+        self.logger.write(key_expr, raw, msg.header.stamp_ns, msg.header.seq)
+        with self.lock:
+            if topic.name == "state":
+                self.t = msg.header.t
+                if self.checker.on_state(msg) and not self.estopped:
+                    self.estopped = True
+                    reason = "; ".join(self.checker.status["violations"])
+                    log.error("E-STOP at t=%.3f s: %s", self.t, reason)
+                    self.p_estop.put(self.t, reason=reason[:500])
+            elif topic.name == "command":
+                self.checker.on_command(msg.torque)
+            elif topic.name == "events" and msg.service == "sim" and msg.event == "done":
+                self.done.set()
+
+    def _publish_status(self) -> None:
+        with self.lock:
+            st = dict(self.checker.status)
+            age = None if self.checker.last_state_wall is None else (time.monotonic() - self.checker.last_state_wall) * 1e3
+            t = self.t
+        self.p_status.put(t, ok=st["ok"], violations=st["violations"],
+                          barriers={k: v for k, v in st["barriers"].items() if math.isfinite(v)},
+                          zmp_margin=_finite_or_none(st["zmp_margin"]), zmp_enforced=not self.checker.passive_ankle,
+                          cop_margins={k: v for k, v in st["cop_margins"].items() if math.isfinite(v)},
+                          friction_margin=_finite_or_none(st["friction_margin"]), torque_ratio=_finite_or_none(st["torque_ratio"]),
+                          last_state_age_ms=age, rejected=dict(self.node.rejected))
+
+    def run(self) -> int:
+        period = 1.0 / self.stack.monitor.status_hz
+        try:
+            while not self.stop.is_set():
+                t0 = time.monotonic()
+                self._publish_status()
+                self.stop.wait(max(0.0, period - (time.monotonic() - t0)))
+        finally:
+            self.logger.close()
+        log.info("log closed: %s (%d channels written)", self.stack.mcap_path, len(self.logger.counts))
+        return 0
+
+
+def run(node: Node, stack: StackConfig, stop: threading.Event, _args) -> int:
+    return MonitorService(node, stack, stop).run()

@@ -1,0 +1,8 @@
+"""`python -m services.sim --stack run.json [zenoh options]` (see safewbc/service.py)."""
+
+from safewbc.service import run_as_main
+
+from .gateway import run
+
+if __name__ == "__main__":
+    run_as_main("sim", run)

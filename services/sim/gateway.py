@@ -1,0 +1,272 @@
+"""The MuJoCo gateway: the simulator behind the same topics a hardware gateway implements.
+
+Gateway contract (docs/gateway-contract.md has the full text):
+
+- publishes `state` (RobotState) once per control period: q, v (Pinocchio convention), measured
+  contact wrenches per foot (world frame, about the sole site), floor contacts on other bodies,
+  tick and time, and the actuation mode;
+- applies the latest valid `command` (TorqueCommand) whose tick answers the latest state,
+  clipped to the torque limits; holds it between control ticks;
+- watchdog: a command older than `stale_command_periods` control periods (realtime), no command
+  within `command_timeout_s` (lockstep), the wbc's liveliness token disappearing, or an `estop`
+  switch the gateway to DAMPING: tau = -D q̇, reached through a `damping_ramp_s` torque ramp (no
+  spikes); `gateway/status` announces it; it stays there until a `gateway/rearm` message;
+- publishes `gateway/status` at 10 Hz and on every mode change, and lifecycle `events`
+  (`done` with the loop-timing statistics when the run ends).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import threading
+import time
+
+import numpy as np
+
+from safewbc.robot.description import load_description
+from safewbc.robot.model import RobotModel
+from safewbc.runner import apply_pushes
+from safewbc.sim.mujoco_sim import MujocoSimulator
+from safewbc.stack import StackConfig
+from safewbc.transport import Node
+
+log = logging.getLogger("safewbc.sim")
+PEERS = ("planner", "wbc", "safety_monitor")
+
+
+class DampingRamp:
+    """Torque that moves from the last command to joint damping -D q̇ within `ramp_s`."""
+
+    def __init__(self, gain: float, ramp_s: float, limit: np.ndarray):
+        self.gain, self.ramp_s, self.limit = gain, ramp_s, limit
+        self.t0: float | None = None
+        self.start = np.zeros_like(limit)
+
+    def begin(self, t: float, last_torque: np.ndarray) -> None:
+        self.t0, self.start = t, last_torque.copy()
+
+    def torque(self, t: float, qd_joints: np.ndarray) -> np.ndarray:
+        damping = np.clip(-self.gain * qd_joints, -self.limit, self.limit)
+        a = min(1.0, max(0.0, (t - self.t0) / self.ramp_s))
+        return (1 - a) * self.start + a * damping
+
+
+class Gateway:
+    def __init__(self, node: Node, stack: StackConfig, stop: threading.Event):
+        self.node, self.stack, self.stop = node, stack, stop
+        self.cfg = stack.run_config()
+        self.desc = load_description(self.cfg.robot)
+        self.robot = RobotModel(self.desc)
+        self.sim = MujocoSimulator(self.desc, self.robot.model, self.cfg.sim_dt, self.cfg.floor_friction)
+        self.q0 = self.robot.standing_configuration()
+        self.sim.reset(self.q0)
+        self.limit = self.robot.torque_limit
+        self.period = 1.0 / self.cfg.control_hz
+        self.mode = "torque"
+        self.reason = "start"
+        self.ramp = DampingRamp(self.desc.damping_gain, stack.damping_ramp_s, self.limit)
+        self.torque = np.zeros(self.robot.nu)
+        self.cond = threading.Condition()
+        self.commands: dict[int, tuple[np.ndarray, float]] = {}
+        self.latest_cmd: tuple[int, np.ndarray, float] | None = None
+        self.alive: dict[str, bool] = {}
+        self.estop_reason: str | None = None
+        self.rearm_requested = False
+        self.late = 0
+        self.applied = 0
+        self.latency_s: list[float] = []
+        self.state_sent_at: dict[int, float] = {}
+        self.p_state = node.publisher("state")
+        self.p_status = node.publisher("gateway/status")
+        self.p_events = node.publisher("events")
+        node.subscribe("command", self._on_command)
+        node.subscribe("safety/estop", self._on_estop)
+        node.subscribe("gateway/rearm", self._on_rearm)
+        node.watch_liveliness(self._on_liveliness)
+        node.announce()
+
+    # --- inputs (Zenoh threads) ------------------------------------------------------------
+    def _on_command(self, msg, _raw) -> None:
+        torque = np.asarray(msg.torque)
+        if torque.shape != (self.robot.nu,):
+            self.node.drop("command", "wrong_schema", f"torque has {torque.size} entries, expected {self.robot.nu}")
+            return
+        now = time.perf_counter()
+        with self.cond:
+            sent = self.state_sent_at.pop(msg.tick, None)
+            if sent is not None:
+                self.latency_s.append(now - sent)
+            self.commands[msg.tick] = (torque, now)
+            self.latest_cmd = (msg.tick, torque, now)
+            self.cond.notify_all()
+
+    def _on_estop(self, msg, _raw) -> None:
+        with self.cond:
+            self.estop_reason = msg.reason
+            self.cond.notify_all()
+
+    def _on_rearm(self, msg, _raw) -> None:
+        with self.cond:
+            self.rearm_requested = True
+            self.cond.notify_all()
+
+    def _on_liveliness(self, service: str, alive: bool) -> None:
+        with self.cond:
+            self.alive[service] = alive
+            self.cond.notify_all()
+
+    # --- mode --------------------------------------------------------------------------------
+    def _enter_damping(self, reason: str) -> None:
+        if self.mode == "damping":
+            return
+        self.mode, self.reason = "damping", reason
+        self.ramp.begin(self.sim.time, self.torque)
+        log.warning("DAMPING at t=%.3f s: %s", self.sim.time, reason)
+        self._publish_status()
+
+    def _check_rearm(self) -> None:
+        if self.rearm_requested:
+            self.rearm_requested = False
+            if self.mode == "damping" and self.alive.get("wbc") and self.estop_reason is None:
+                self.mode, self.reason = "torque", "re-armed"
+                log.info("re-armed at t=%.3f s", self.sim.time)
+                self._publish_status()
+
+    def _publish_status(self) -> None:
+        self.p_status.put(self.sim.time, mode=self.mode, reason=self.reason, late_commands=self.late,
+                          commands_applied=self.applied, rejected=dict(self.node.rejected))
+
+    # --- loop ------------------------------------------------------------------------------
+    def wait_for_peers(self) -> bool:
+        deadline = time.monotonic() + self.stack.start_timeout_s
+        with self.cond:
+            while not all(self.alive.get(p) for p in PEERS):
+                if self.stop.is_set() or time.monotonic() > deadline:
+                    missing = [p for p in PEERS if not self.alive.get(p)]
+                    log.error("peers not alive after %.0f s: %s", self.stack.start_timeout_s, missing)
+                    return False
+                self.cond.wait(0.1)
+        return True
+
+    def _publish_state(self, tick: int) -> None:
+        q, v = self.sim.state()
+        wrenches, _, others = self.sim.foot_contacts()
+        with self.cond:
+            self.state_sent_at[tick] = time.perf_counter()
+        self.p_state.put(self.sim.time, tick=tick, q=q.tolist(), v=v.tolist(),
+                         wrenches={k: w.tolist() for k, w in wrenches.items()}, other_contacts=others, mode=self.mode)
+        return others, q
+
+    def _wait_command_lockstep(self, tick: int) -> np.ndarray | None:
+        deadline = time.monotonic() + self.stack.command_timeout_s
+        with self.cond:
+            while True:
+                if tick in self.commands:
+                    torque, _ = self.commands.pop(tick)
+                    for old in [k for k in self.commands if k < tick]:
+                        del self.commands[old]
+                    return torque
+                if self.stop.is_set():
+                    return None
+                if self.estop_reason is not None:
+                    self._enter_damping(f"e-stop: {self.estop_reason}")
+                    return None
+                if not self.alive.get("wbc", False):
+                    self._enter_damping("wbc liveliness lost")
+                    return None
+                if time.monotonic() > deadline:
+                    self._enter_damping(f"no command for tick {tick} within {self.stack.command_timeout_s} s")
+                    return None
+                self.cond.wait(0.05)
+
+    def run(self) -> int:
+        if not self.wait_for_peers():
+            self.p_events.put(0.0, service="sim", event="error", detail="peers not alive")
+            return 1
+        self.p_events.put(0.0, service="sim", event="ready", detail="")
+        cfg = self.cfg
+        n_ticks = int(round(cfg.duration * cfg.control_hz))
+        base0 = float(self.q0[2])
+        realtime = self.stack.mode == "realtime"
+        stale_s = self.stack.stale_command_periods * self.period
+        wall0 = time.perf_counter()
+        status_every = max(1, int(round(cfg.control_hz / 10)))
+        end_reason = "duration reached"
+        for tick in range(n_ticks):
+            if self.stop.is_set():
+                end_reason = "stopped"
+                break
+            others, q = self._publish_state(tick)
+            if others > 0 or q[2] < 0.5 * base0:
+                end_reason = "fell"
+                break
+            with self.cond:
+                self._check_rearm()
+                if self.estop_reason is not None:
+                    self._enter_damping(f"e-stop: {self.estop_reason}")
+            if self.mode == "torque" and not realtime:
+                cmd = self._wait_command_lockstep(tick)
+                if cmd is not None:
+                    self.torque = np.clip(cmd, -self.limit, self.limit)
+                    self.applied += 1
+            for sub in range(cfg.decimation):
+                if realtime:
+                    target = wall0 + (tick * cfg.decimation + sub) * cfg.sim_dt
+                    while (d := target - time.perf_counter()) > 0:
+                        time.sleep(min(d, 0.0005) if d > 0.0007 else 0)
+                    self._realtime_command(tick, sub, stale_s)
+                if self.mode == "damping":
+                    _, v = self.sim.state()
+                    self.torque = self.ramp.torque(self.sim.time, v[self.robot.actuated_v_index])
+                self.sim.set_torque(self.torque)
+                apply_pushes(self.sim, cfg.pushes, self.sim.time)
+                self.sim.step(1)
+            if tick % status_every == 0:
+                self._publish_status()
+        self._publish_status()
+        stats = self.timing_stats(n_ticks)
+        stats["end"] = end_reason
+        self.p_events.put(self.sim.time, service="sim", event="done", detail=json.dumps(stats))
+        log.info("done: %s", stats)
+        return 0
+
+    def _realtime_command(self, tick: int, sub: int, stale_s: float) -> None:
+        """Realtime: apply the newest command; count it late if the one answering this tick's
+        state had not arrived when the next state was due; watchdog on command age."""
+        with self.cond:
+            if self.estop_reason is not None:
+                self._enter_damping(f"e-stop: {self.estop_reason}")
+            if self.mode != "torque":
+                return
+            if not self.alive.get("wbc", False):
+                self._enter_damping("wbc liveliness lost")
+                return
+            latest = self.latest_cmd
+            now = time.perf_counter()
+            if latest is not None:
+                self.torque = np.clip(latest[1], -self.limit, self.limit)
+            if sub == self.cfg.decimation - 1:
+                if tick not in self.commands:
+                    self.late += 1
+                self.commands.clear()
+                self.applied += latest is not None
+            sent0 = self.state_sent_at.get(0)
+            ref_time = latest[2] if latest is not None else None
+            if ref_time is None:
+                if sent0 is not None and now - sent0 > max(stale_s, 0.5):
+                    self._enter_damping("no command received")
+            elif now - ref_time > stale_s and tick > 0:
+                self._enter_damping(f"stale command ({(now - ref_time) * 1e3:.1f} ms old)")
+
+    def timing_stats(self, n_ticks: int) -> dict:
+        lat = np.array(self.latency_s) * 1e6
+        out = {"mode": self.stack.mode, "ticks": n_ticks, "commands_applied": self.applied, "late_commands": self.late,
+               "late_share": self.late / max(1, n_ticks), "rejected": dict(self.node.rejected)}
+        if lat.size:
+            out["state_to_command_us"] = {"median": float(np.median(lat)), "p99": float(np.percentile(lat, 99)), "max": float(lat.max())}
+        return out
+
+
+def run(node: Node, stack: StackConfig, stop: threading.Event, _args) -> int:
+    return Gateway(node, stack, stop).run()

@@ -1,0 +1,8 @@
+"""`python -m services.wbc --stack run.json [zenoh options]` (see safewbc/service.py)."""
+
+from safewbc.service import run_as_main
+
+from .service import run
+
+if __name__ == "__main__":
+    run_as_main("wbc", run)

@@ -1,0 +1,135 @@
+"""The wbc service: state + task references in, torque command and diagnostics out.
+
+Lockstep: for the state of tick k it waits for the references of tick k, so a run is
+deterministic. Realtime: it answers each new state with the newest references. Inputs are
+validated twice: by the transport (schema) and here (dimensions, contact names); a bad input is
+dropped and counted, never passed to the QP.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import queue
+import threading
+import time
+
+import numpy as np
+
+from safewbc.control.controller import References, TaskReference, WholeBodyController
+from safewbc.robot.description import load_description
+from safewbc.robot.model import RobotModel
+from safewbc.scenarios.references import make_planner
+from safewbc.stack import StackConfig
+from safewbc.transport import Node
+
+log = logging.getLogger("safewbc.wbc")
+
+
+def _ref(r) -> TaskReference:
+    return TaskReference(np.asarray(r.pos), np.asarray(r.vel), np.asarray(r.acc))
+
+
+class WbcService:
+    def __init__(self, node: Node, stack: StackConfig, stop: threading.Event):
+        self.node, self.stack, self.stop = node, stack, stop
+        cfg = self.cfg = stack.run_config()
+        desc = load_description(cfg.robot)
+        robot = RobotModel(desc)
+        standing_z = float(make_planner(cfg, robot).com0[2])
+        specs = [b for b in cfg.effective_barriers(standing_z) if b.name not in stack.wbc_disabled_barriers]
+        if stack.wbc_disabled_barriers:
+            log.warning("fault injection: barriers left out of the QP: %s", stack.wbc_disabled_barriers)
+        self.ctrl = WholeBodyController(desc, robot=robot, formulation=cfg.formulation, barriers=specs)
+        self.robot = robot
+        self.contacts = {c.name for c in desc.contacts}
+        self.states: queue.Queue = queue.Queue()
+        self.refs: dict[int, References] = {}
+        self.latest_refs: References | None = None
+        self.cond = threading.Condition()
+        self.p_cmd = node.publisher("command")
+        self.p_diag = node.publisher("diagnostics")
+        node.subscribe("state", self._on_state)
+        node.subscribe("references", self._on_refs)
+        node.announce()
+
+    def _on_state(self, msg, _raw) -> None:
+        if len(msg.q) != self.robot.nq or len(msg.v) != self.robot.nv:
+            self.node.drop("state", "wrong_schema", f"q/v sizes {len(msg.q)}/{len(msg.v)} != {self.robot.nq}/{self.robot.nv}")
+            return
+        self.states.put(msg)
+
+    def _on_refs(self, msg, _raw) -> None:
+        refs = self._convert(msg)
+        if refs is None:
+            return
+        with self.cond:
+            self.refs[msg.tick] = refs
+            self.latest_refs = refs
+            self.cond.notify_all()
+
+    def _convert(self, msg) -> References | None:
+        bad = [c for c in msg.contacts if c not in self.contacts]
+        if bad:
+            return self.node.drop("references", "wrong_schema", f"unknown contacts {bad}")
+        for name, r, n in (("com", msg.com, 3), ("torso", msg.torso, 3)):
+            if not (len(r.pos) == len(r.vel) == len(r.acc) == n):
+                return self.node.drop("references", "wrong_schema", f"{name} reference must have {n} entries")
+        arms = None
+        if msg.arms is not None:
+            n = len(self.robot.desc.arm_joints)
+            if not (len(msg.arms.pos) == len(msg.arms.vel) == len(msg.arms.acc) == n):
+                return self.node.drop("references", "wrong_schema", f"arms reference must have {n} entries")
+            arms = _ref(msg.arms)
+        swing = {}
+        for sf in msg.swing_feet:
+            if sf.frame not in self.contacts or len(sf.ref.pos) != 3:
+                return self.node.drop("references", "wrong_schema", f"bad swing foot reference {sf.frame!r}")
+            swing[sf.frame] = (_ref(sf.ref), np.asarray(sf.rotation).reshape(3, 3))
+        return References(contacts=tuple(msg.contacts), com=_ref(msg.com), torso=_ref(msg.torso), arms=arms, swing_foot=swing)
+
+    def _refs_for(self, tick: int) -> References | None:
+        lockstep = self.stack.mode == "lockstep"
+        deadline = time.monotonic() + self.stack.command_timeout_s
+        with self.cond:
+            while True:
+                if lockstep:
+                    r = self.refs.pop(tick, None)
+                    for old in [k for k in self.refs if k < tick]:
+                        del self.refs[old]
+                else:
+                    r = self.latest_refs
+                if r is not None or self.stop.is_set() or time.monotonic() > deadline:
+                    return r
+                self.cond.wait(0.05)
+
+    def run(self) -> int:
+        lockstep = self.stack.mode == "lockstep"
+        while not self.stop.is_set():
+            try:
+                msg = self.states.get(timeout=0.1)
+            except queue.Empty:
+                continue
+            if not lockstep:  # realtime: only the newest state matters
+                while not self.states.empty():
+                    msg = self.states.get_nowait()
+            refs = self._refs_for(msg.tick)
+            if refs is None:
+                if not self.stop.is_set():
+                    log.warning("no references for tick %d; skipping", msg.tick)
+                continue
+            out = self.ctrl.compute(np.asarray(msg.q), np.asarray(msg.v), refs)
+            t = msg.header.t
+            self.p_cmd.put(t, tick=msg.tick, torque=out.torque.tolist(), ok=out.ok, fallback=out.fallback)
+            self.p_diag.put(t, tick=msg.tick, status=out.status, ok=out.ok, fallback=out.fallback, iterations=out.iterations,
+                            dynamics_residual=out.dynamics_residual if math.isfinite(out.dynamics_residual) else None,
+                            timings_us=out.timings_us,
+                            barriers={k: {kk: (vv if math.isfinite(vv) else None) for kk, vv in d.items()} for k, d in out.barriers.items()},
+                            binding=out.binding, wrenches=out.wrenches.tolist(),
+                            zmp=out.zmp.tolist() if np.all(np.isfinite(out.zmp)) else [],
+                            task_errors={k: v.tolist() for k, v in out.task_errors.items()}, rejected=dict(self.node.rejected))
+        return 0
+
+
+def run(node: Node, stack: StackConfig, stop: threading.Event, _args) -> int:
+    return WbcService(node, stack, stop).run()
