@@ -100,12 +100,8 @@ def cmd_suite(args) -> int:
 
 def cmd_launch(args) -> int:
     from .launch import Launch
-    from .stack import StackConfig
 
-    fields = {} if args.duration is None else {"duration": args.duration}
-    cfg = make_config(args.scenario, args.set, **fields)
-    stack = StackConfig(scenario=args.scenario, run=cfg.model_dump(mode="json", exclude={"scenario"}), mode=args.mode,
-                        robot=cfg.robot, wbc_disabled_barriers=args.wbc_disable_barrier)
+    stack = _stack_from_args(args)
     out = Path(args.out or f"out/launch-{args.scenario}")
     rc = Launch(stack, out, router=args.router, progress=not args.quiet).run()
     mcap = out / "run.mcap"
@@ -122,6 +118,26 @@ def cmd_launch(args) -> int:
               f"max {lat['max']:.0f} us; late commands {loop.get('late_commands')} ({100 * loop.get('late_share', 0):.2f} %)")
     print(f"  wrote {mcap}, {out / 'summary.json'} and plots")
     return rc or (0 if ok else 1)
+
+
+def _stack_from_args(args):
+    from .stack import StackConfig
+
+    fields = {} if args.duration is None else {"duration": args.duration}
+    cfg = make_config(args.scenario, args.set, **fields)
+    return StackConfig(scenario=args.scenario, run=cfg.model_dump(mode="json", exclude={"scenario"}), mode=args.mode,
+                       robot=cfg.robot, wbc_disabled_barriers=getattr(args, "wbc_disable_barrier", []))
+
+
+def cmd_stack(args) -> int:
+    from .stack import write_stack
+
+    stack = _stack_from_args(args)
+    if args.mcap:
+        stack.mcap_path = args.mcap
+    path = write_stack(stack, args.out)
+    print(f"wrote {path} (give it to every service: python -m services.<name> --stack {path} ...)")
+    return 0
 
 
 def cmd_report(args) -> int:
@@ -153,7 +169,7 @@ def cmd_router(args) -> int:
 
     from .transport import zenoh_config
 
-    cfg = zenoh_config("router", listen=args.listen or ["tcp/0.0.0.0:7447"])
+    cfg = zenoh_config("router", listen=args.listen or ["tcp/0.0.0.0:7447"], connect=args.connect)
     session = zenoh.open(cfg)
     print(f"zenoh router {session.zid()} listening on {args.listen or ['tcp/0.0.0.0:7447']} (Ctrl-C to stop)", flush=True)
     stop = threading.Event()
@@ -198,6 +214,14 @@ def main(argv: list[str] | None = None) -> int:
                     help="fault injection: the wbc leaves this barrier out (the monitor still checks it)")
     la.add_argument("--quiet", action="store_true", help="no progress bar")
     la.set_defaults(func=cmd_launch)
+    st = sub.add_parser("stack", help="write the run configuration (run.json) for services started by hand")
+    st.add_argument("scenario")
+    st.add_argument("--mode", choices=["lockstep", "realtime"], default="realtime")
+    st.add_argument("--duration", type=float, default=None)
+    st.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    st.add_argument("--mcap", default=None, help="where the monitor writes the log (default run.mcap)")
+    st.add_argument("--out", default="run.json")
+    st.set_defaults(func=cmd_stack)
     rp = sub.add_parser("report", help="summary and plots from an MCAP log")
     rp.add_argument("mcap")
     rp.add_argument("--out", default=None)
@@ -207,7 +231,8 @@ def main(argv: list[str] | None = None) -> int:
     rc.add_argument("dst")
     rc.set_defaults(func=cmd_recover)
     ro = sub.add_parser("router", help="run a Zenoh router")
-    ro.add_argument("--listen", action="append", default=[])
+    ro.add_argument("--listen", action="append", default=[], help="endpoint to listen on (default tcp/0.0.0.0:7447)")
+    ro.add_argument("--connect", action="append", default=[], help="another router to link with (one router per machine)")
     ro.set_defaults(func=cmd_router)
     args = p.parse_args(argv)
     try:

@@ -5,7 +5,7 @@ port and connecting to the others' explicit endpoints, multicast scouting off. W
 `--router ENDPOINT` the services are Zenoh clients of that router instead.
 
 Sequence: write run.json and per-service Zenoh configs -> start the safety monitor (the logger)
--> start sim, planner, wbc -> wait for all liveliness tokens -> publish the run configuration ->
+(which logs the run configuration) -> start sim, planner, wbc -> wait for all liveliness tokens ->
 progress until the sim reports `done` -> SIGTERM everyone (MCAP finalized) -> rebuild the summary
 and plots from the log alone (`safewbc report`). Ctrl-C / SIGTERM are forwarded the same way.
 Exit code: non-zero if any service failed.
@@ -72,8 +72,12 @@ def client_configs(out: Path, names: list[str], router: str) -> dict[str, Path]:
 
 class Launch:
     def __init__(self, stack: StackConfig, out: Path, router: str | None = None, progress: bool = True,
-                 extra_env: dict | None = None):
+                 extra_env: dict | None = None, wall_timeout_s: float | None = None, hooks=()):
+        """`hooks`: (sim_time, fn) pairs; fn(self) runs once when the simulation passes sim_time
+        (fault injection in tests). `wall_timeout_s` bounds the whole run."""
         self.stack, self.out, self.router, self.show_progress = stack, out, router, progress
+        self.wall_timeout_s = wall_timeout_s
+        self.hooks = sorted(hooks, key=lambda h: h[0])
         self.procs: dict[str, subprocess.Popen] = {}
         self.alive: dict[str, bool] = {}
         self.done = threading.Event()
@@ -129,15 +133,20 @@ class Launch:
             self.start("safety_monitor", cfgs["safety_monitor"])
             if not self._wait_alive(["safety_monitor"], self.stack.start_timeout_s):
                 raise RuntimeError("the safety monitor did not come up (see logs/safety_monitor.log)")
-            cfg = node.publisher("config")
-            cfg.put(0.0, scenario=self.stack.scenario, mode=self.stack.mode, config=self.stack.model_dump(mode="json"))
             for n in ("sim", "planner", "wbc"):
                 self.start(n, cfgs[n])
             if not self._wait_alive(list(SERVICES), self.stack.start_timeout_s):
                 dead = [n for n, p in self.procs.items() if p.poll() is not None]
                 raise RuntimeError(f"services not alive (exited: {dead}); see {out / 'logs'}")
-            duration = float(self.stack.run.get("duration", 0) or self.stack.run_config().duration)
-            while not self.done.wait(0.25):
+            duration = float(self.stack.run_config().duration)
+            wall0 = time.monotonic()
+            while not self.done.wait(0.05):
+                while self.hooks and self.sim_t >= self.hooks[0][0]:
+                    self.hooks.pop(0)[1](self)
+                if self.wall_timeout_s is not None and time.monotonic() - wall0 > self.wall_timeout_s:
+                    sys.stderr.write(f"\nlaunch: wall-clock timeout ({self.wall_timeout_s} s)\n")
+                    rc = 1
+                    break
                 if self.show_progress:
                     frac = min(1.0, self.sim_t / duration) if duration else 0
                     n = int(frac * 30)

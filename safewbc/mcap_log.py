@@ -5,10 +5,10 @@ Every topic of the registry gets a channel named by its Zenoh key expression, me
 as received. Samples that fail validation go to `<prefix>/_rejected` wrapped as JSON (reason +
 base64 payload), so the file always decodes.
 
-Crash safety: the file is written in small chunks (`chunk_bytes`) through an unbuffered file and
-the current chunk is also closed every `flush_s` seconds, so a crash of any other service leaves
+Crash safety: the file is written in small chunks (`chunk_bytes`); every `flush_s` seconds the
+current chunk is closed and the file flushed to the OS, so a crash of any other service leaves
 the log intact up to that moment, and a SIGKILL of the logger itself loses at most the last
-chunk. Such a file has no summary/footer; `recover()` (`safewbc recover in.mcap out.mcap`)
+chunk (and at most `flush_s` of data). Such a file has no summary/footer; `recover()` (`safewbc recover in.mcap out.mcap`)
 rebuilds a valid file from every complete chunk.
 """
 
@@ -39,7 +39,7 @@ class McapLogger:
     def __init__(self, path: str | Path, robot: str, chunk_bytes: int = 64 * 1024, flush_s: float = 0.2):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._file = open(self.path, "wb", buffering=0)
+        self._file = open(self.path, "wb")  # buffered: the mcap Writer breaks on a raw (unbuffered) file
         self._w = Writer(self._file, chunk_size=chunk_bytes, compression=CompressionType.ZSTD)
         self._w.start(profile="", library="safewbc")
         self._lock = threading.Lock()

@@ -41,7 +41,8 @@ def _parse(rows, model):
     return out
 
 
-def build_report(mcap_path: str | Path, out_dir: str | Path | None = None, plots: bool = True) -> dict:
+def build_report(mcap_path: str | Path, out_dir: str | Path | None = None, plots: bool = True, with_recorder: bool = False):
+    """The summary (and, with `with_recorder`, the per-tick samples) rebuilt from a log."""
     mcap_path = Path(mcap_path)
     if not mcap_path.exists():
         raise ReportError(f"no such log: {mcap_path}")
@@ -125,4 +126,4 @@ def build_report(mcap_path: str | Path, out_dir: str | Path | None = None, plots
         if plots:
             from .plots import write_plots
             write_plots(rec, out, cfg.scenario)
-    return summary
+    return (summary, rec) if with_recorder else summary

@@ -9,6 +9,7 @@ closes its Zenoh session on every exit path (a session left open can hang the pr
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import signal
 import sys
@@ -46,7 +47,11 @@ def service_main(name: str, run: Callable[[Node, StackConfig, threading.Event, a
     except Exception as e:
         log.error("%s", e)
         return 2
-    node = Node(name, stack.robot, zenoh_config(args.mode, args.listen, args.connect, args.zenoh_config))
+    try:
+        node = Node(name, stack.robot, zenoh_config(args.mode, args.listen, args.connect, args.zenoh_config))
+    except Exception as e:
+        log.error("cannot open the Zenoh session: %s", e)
+        return 3
     events = node.publisher("events")
     rc = 1
     try:
@@ -61,7 +66,7 @@ def service_main(name: str, run: Callable[[Node, StackConfig, threading.Event, a
         rc = 1
     finally:
         try:
-            events.put(0.0, service=name, event="stop", detail=f"exit code {rc}")
+            events.put(0.0, service=name, event="stop", detail=json.dumps({"exit_code": rc, "rejected": dict(node.rejected)}))
         except Exception:
             pass
         node.close()

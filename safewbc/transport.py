@@ -143,6 +143,13 @@ class Node:
             log.warning("%s: dropped %s message (%s: %s) [%d so far]", self.name, topic, reason, detail, n)
         return None
 
+    def stop_when_run_ends(self, stop: threading.Event, grace_s: float = 0.5) -> None:
+        """Set `stop` `grace_s` after the sim announces the end of the run (`events` done)."""
+        def on_event(msg, _raw):
+            if msg.service == "sim" and msg.event == "done":
+                threading.Timer(grace_s, stop.set).start()
+        self.subscribe("events", on_event, check_order=False)
+
     # --- liveliness --------------------------------------------------------------------
     def announce(self) -> None:
         """Declare this service's liveliness token (after its subscribers, so peers that see it

@@ -36,6 +36,7 @@ class PlannerService:
         self.states: queue.Queue = queue.Queue()
         self.p_refs = node.publisher("references")
         node.subscribe("state", lambda msg, _raw: self.states.put(msg))
+        node.stop_when_run_ends(stop)
         node.announce()
 
     def run(self) -> int:

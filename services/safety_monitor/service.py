@@ -137,6 +137,9 @@ class MonitorService:
         self.lock = threading.Lock()
         node.subscribe_raw(f"safewbc/{stack.robot}/**", self._on_sample)
         node.watch_liveliness(self._on_liveliness)
+        # the run configuration goes into the log first, so `safewbc report` needs nothing else
+        node.publisher("config").put(0.0, scenario=stack.scenario, mode=stack.mode, config=stack.model_dump(mode="json"))
+        self.p_events.put(0.0, service="safety_monitor", event="ready", detail=f"logging to {stack.mcap_path}")
         node.announce()
 
     def _on_liveliness(self, service: str, alive: bool) -> None:
@@ -167,7 +170,8 @@ class MonitorService:
             elif topic.name == "command":
                 self.checker.on_command(msg.torque)
             elif topic.name == "events" and msg.service == "sim" and msg.event == "done":
-                self.done.set()
+                # the run is over: keep logging the others' stop events for a moment, then close
+                threading.Timer(1.0, self.stop.set).start()
 
     def _publish_status(self) -> None:
         with self.lock:

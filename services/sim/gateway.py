@@ -9,7 +9,9 @@ Gateway contract (docs/gateway-contract.md has the full text):
   clipped to the torque limits; holds it between control ticks;
 - watchdog: a command older than `stale_command_periods` control periods (realtime), no command
   within `command_timeout_s` (lockstep), the wbc's liveliness token disappearing, or an `estop`
-  switch the gateway to DAMPING: tau = -D q̇, reached through a `damping_ramp_s` torque ramp (no
+  the planner's or the safety monitor's liveliness disappearing (frozen references; no one could
+  stop the robot any more) switch the
+  gateway to DAMPING: tau = -D q̇, reached through a `damping_ramp_s` torque ramp (no
   spikes); `gateway/status` announces it; it stays there until a `gateway/rearm` message;
 - publishes `gateway/status` at 10 Hz and on every mode change, and lifecycle `events`
   (`done` with the loop-timing statistics when the run ends).
@@ -116,6 +118,12 @@ class Gateway:
             self.alive[service] = alive
             self.cond.notify_all()
 
+    def _lost_peer(self) -> str | None:
+        for p in ("wbc", "planner", "safety_monitor"):
+            if not self.alive.get(p, False):
+                return f"{p} liveliness lost"
+        return None
+
     # --- mode --------------------------------------------------------------------------------
     def _enter_damping(self, reason: str) -> None:
         if self.mode == "damping":
@@ -172,8 +180,8 @@ class Gateway:
                 if self.estop_reason is not None:
                     self._enter_damping(f"e-stop: {self.estop_reason}")
                     return None
-                if not self.alive.get("wbc", False):
-                    self._enter_damping("wbc liveliness lost")
+                if lost := self._lost_peer():
+                    self._enter_damping(lost)
                     return None
                 if time.monotonic() > deadline:
                     self._enter_damping(f"no command for tick {tick} within {self.stack.command_timeout_s} s")
@@ -205,8 +213,12 @@ class Gateway:
                 self._check_rearm()
                 if self.estop_reason is not None:
                     self._enter_damping(f"e-stop: {self.estop_reason}")
-            if self.mode == "torque" and not realtime:
+            if self.mode == "torque" and (not realtime or tick == 0):
+                # realtime too waits for the first command (the wbc's first QP includes the
+                # solver setup); the wall clock and the watchdog start after it
                 cmd = self._wait_command_lockstep(tick)
+                if realtime:
+                    wall0 = time.perf_counter() - tick * self.period
                 if cmd is not None:
                     self.torque = np.clip(cmd, -self.limit, self.limit)
                     self.applied += 1
@@ -239,8 +251,8 @@ class Gateway:
                 self._enter_damping(f"e-stop: {self.estop_reason}")
             if self.mode != "torque":
                 return
-            if not self.alive.get("wbc", False):
-                self._enter_damping("wbc liveliness lost")
+            if lost := self._lost_peer():
+                self._enter_damping(lost)
                 return
             latest = self.latest_cmd
             now = time.perf_counter()

@@ -46,11 +46,14 @@ class WbcService:
         self.states: queue.Queue = queue.Queue()
         self.refs: dict[int, References] = {}
         self.latest_refs: References | None = None
+        self.latest_refs_at = 0.0
+        self.max_ref_age_s = stack.stale_command_periods * 2 / cfg.control_hz  # realtime only
         self.cond = threading.Condition()
         self.p_cmd = node.publisher("command")
         self.p_diag = node.publisher("diagnostics")
         node.subscribe("state", self._on_state)
         node.subscribe("references", self._on_refs)
+        node.stop_when_run_ends(stop)
         node.announce()
 
     def _on_state(self, msg, _raw) -> None:
@@ -66,6 +69,7 @@ class WbcService:
         with self.cond:
             self.refs[msg.tick] = refs
             self.latest_refs = refs
+            self.latest_refs_at = time.monotonic()
             self.cond.notify_all()
 
     def _convert(self, msg) -> References | None:
@@ -89,16 +93,18 @@ class WbcService:
         return References(contacts=tuple(msg.contacts), com=_ref(msg.com), torso=_ref(msg.torso), arms=arms, swing_foot=swing)
 
     def _refs_for(self, tick: int) -> References | None:
-        lockstep = self.stack.mode == "lockstep"
-        deadline = time.monotonic() + self.stack.command_timeout_s
+        """Lockstep: the references of this tick (waiting up to command_timeout_s).
+        Realtime: the newest references if fresh, else None (the planner is stuck or gone; no
+        command is sent and the gateway's watchdog takes over)."""
         with self.cond:
+            if self.stack.mode == "realtime":
+                fresh = time.monotonic() - self.latest_refs_at <= self.max_ref_age_s
+                return self.latest_refs if fresh else None
+            deadline = time.monotonic() + self.stack.command_timeout_s
             while True:
-                if lockstep:
-                    r = self.refs.pop(tick, None)
-                    for old in [k for k in self.refs if k < tick]:
-                        del self.refs[old]
-                else:
-                    r = self.latest_refs
+                r = self.refs.pop(tick, None)
+                for old in [k for k in self.refs if k < tick]:
+                    del self.refs[old]
                 if r is not None or self.stop.is_set() or time.monotonic() > deadline:
                     return r
                 self.cond.wait(0.05)
