@@ -20,10 +20,13 @@ from pathlib import Path
 from .robot.description import DescriptionError
 from .scenarios.config import SCENARIOS, ConfigError, make_config
 
-# The experiment suite (the README's main job): scenario, overrides, acceptance checks.
+# The experiment suite (the README's main job): name, scenario, overrides, timing mode.
 SUITE = [
-    ("squat", {"duration": 20.0}),
-    ("bow", {"duration": 8.0}),
+    ("squat", "squat", {"duration": 20.0}, "lockstep"),
+    ("bow", "bow", {"duration": 8.0}, "lockstep"),
+    ("arms", "arms", {"duration": 30.0}, "lockstep"),
+    ("squat_com_floor", "squat_com_floor", {"duration": 20.0}, "lockstep"),
+    ("squat_realtime", "squat", {"duration": 20.0}, "realtime"),
 ]
 
 
@@ -48,9 +51,20 @@ def acceptance(summary: dict) -> list[tuple[str, bool, str]]:
     ]
     com = tasks["com"]["rmse"] or [1, 1, 1]
     torso = tasks["torso"]["rmse"] or [1, 1, 1]
-    if sc in ("squat",):
+    if sc == "squat":
         checks.append(("CoM RMSE <= 5 mm per axis", max(com) <= 0.005, f"{[round(c * 1e3, 2) for c in com]} mm"))
         checks.append(("torso RMSE <= 0.02 rad", max(torso) <= 0.02, f"{torso} rad"))
+    if sc == "arms":
+        b = summary["barriers"]
+        checks.append(("left fist h >= -1 mm (enforced)", (b["left_fist_height"]["h_min"] or -1) >= -0.001, f"h_min {b['left_fist_height']['h_min']} m"))
+        checks.append(("right fist crosses by >= 2 cm (observed)", (b["right_fist_height"]["h_min"] or 0) <= -0.02, f"h_min {b['right_fist_height']['h_min']} m"))
+        checks.append(("CoM RMSE <= 5 mm per axis", max(com) <= 0.005, f"{[round(c * 1e3, 2) for c in com]} mm"))
+        checks.append(("torso RMSE <= 0.02 rad", max(torso) <= 0.02, f"{torso} rad"))
+    if sc == "squat_com_floor":
+        b = summary["barriers"]["com_floor"]
+        away = tasks.get("com_away_from_floor", {}).get("rmse") or [1, 1, 1]
+        checks.append(("CoM floor h >= -1 mm", (b["h_min"] or -1) >= -0.001, f"h_min {b['h_min']} m"))
+        checks.append(("CoM RMSE <= 5 mm away from the floor", max(away) <= 0.005, f"{[round(c * 1e3, 2) for c in away]} mm"))
     if sc == "bow":
         checks.append(("torso pitch RMSE <= 0.03 rad", torso[1] <= 0.03, f"{torso[1]} rad"))
         checks.append(("CoM horizontal RMSE <= 1 cm", max(com[:2]) <= 0.01, f"{[round(c * 1e3, 2) for c in com[:2]]} mm"))
@@ -82,103 +96,47 @@ def cmd_run(args) -> int:
 
 
 def cmd_suite(args) -> int:
+    """Every experiment through the distributed stack (or in one process with --local)."""
     from .runner import run_scenario
 
     root = Path(args.out)
     all_ok = True
     results = {}
-    for name, fields in SUITE:
-        cfg = make_config(name, [], **fields)
-        res = run_scenario(cfg, root / name, progress=_progress(name))
-        sys.stderr.write("\n")
-        all_ok &= _print_summary(res.summary)
-        results[name] = {"passed": all(p for _, p, _ in acceptance(res.summary)), "summary": str(root / name / "summary.json")}
+    for name, scenario, fields, mode in SUITE:
+        if args.only and name not in args.only:
+            continue
+        cfg = make_config(scenario, [], **fields)
+        out = root / name
+        if args.local:
+            if mode == "realtime":
+                continue
+            summary = run_scenario(cfg, out, progress=_progress(name)).summary
+            sys.stderr.write("\n")
+            rc = 0
+        else:
+            from .launch import Launch
+            from .report import build_report
+            from .stack import StackConfig
+
+            stack = StackConfig(scenario=scenario, run=cfg.model_dump(mode="json", exclude={"scenario"}), mode=mode, robot=cfg.robot)
+            rc = Launch(stack, out, progress=True).run()
+            if not (out / "run.mcap").exists():
+                print(f"{name}: no log written (launch exit code {rc})")
+                all_ok = False
+                continue
+            summary = build_report(out / "run.mcap", out)
+        passed = _print_summary(summary) and rc == 0
+        loop = summary.get("loop", {})
+        if "state_to_command_us" in loop:
+            lat = loop["state_to_command_us"]
+            print(f"  loop ({loop.get('mode')}): state->command median {lat['median']:.0f} us, p99 {lat['p99']:.0f} us, "
+                  f"max {lat['max']:.0f} us; late commands {loop.get('late_commands')} ({100 * loop.get('late_share', 0):.2f} %)")
+        all_ok &= passed
+        results[name] = {"passed": passed, "mode": "local" if args.local else mode, "summary": str(out / "summary.json")}
+    root.mkdir(parents=True, exist_ok=True)
     (root / "suite.json").write_text(json.dumps(results, indent=2))
     print(f"\nsuite: {'ALL PASSED' if all_ok else 'SOME CHECKS FAILED'} -> {root}/")
     return 0 if all_ok else 1
-
-
-def cmd_launch(args) -> int:
-    from .launch import Launch
-
-    stack = _stack_from_args(args)
-    out = Path(args.out or f"out/launch-{args.scenario}")
-    rc = Launch(stack, out, router=args.router, progress=not args.quiet).run()
-    mcap = out / "run.mcap"
-    if not mcap.exists():
-        print(f"safewbc: error: no log written ({mcap})", file=sys.stderr)
-        return rc or 1
-    from .report import build_report
-    summary = build_report(mcap, out)
-    ok = _print_summary(summary)
-    loop = summary.get("loop", {})
-    if "state_to_command_us" in loop:
-        lat = loop["state_to_command_us"]
-        print(f"  loop ({loop.get('mode')}): state->command median {lat['median']:.0f} us, p99 {lat['p99']:.0f} us, "
-              f"max {lat['max']:.0f} us; late commands {loop.get('late_commands')} ({100 * loop.get('late_share', 0):.2f} %)")
-    print(f"  wrote {mcap}, {out / 'summary.json'} and plots")
-    return rc or (0 if ok else 1)
-
-
-def _stack_from_args(args):
-    from .stack import StackConfig
-
-    fields = {} if args.duration is None else {"duration": args.duration}
-    cfg = make_config(args.scenario, args.set, **fields)
-    return StackConfig(scenario=args.scenario, run=cfg.model_dump(mode="json", exclude={"scenario"}), mode=args.mode,
-                       robot=cfg.robot, wbc_disabled_barriers=getattr(args, "wbc_disable_barrier", []))
-
-
-def cmd_stack(args) -> int:
-    from .stack import write_stack
-
-    stack = _stack_from_args(args)
-    if args.mcap:
-        stack.mcap_path = args.mcap
-    path = write_stack(stack, args.out)
-    print(f"wrote {path} (give it to every service: python -m services.<name> --stack {path} ...)")
-    return 0
-
-
-def cmd_report(args) -> int:
-    from .report import ReportError, build_report
-
-    out = Path(args.out or Path(args.mcap).parent)
-    try:
-        summary = build_report(args.mcap, out)
-    except ReportError as e:
-        print(f"safewbc: error: {e}", file=sys.stderr)
-        return 2
-    _print_summary(summary)
-    print(f"  wrote {out / 'summary.json'} and plots")
-    return 0
-
-
-def cmd_recover(args) -> int:
-    from .mcap_log import recover
-
-    stats = recover(args.src, args.dst)
-    print(f"recovered {stats['messages']} messages on {stats['channels']} channels -> {args.dst}")
-    return 0
-
-
-def cmd_router(args) -> int:
-    import threading
-
-    import zenoh
-
-    from .transport import zenoh_config
-
-    cfg = zenoh_config("router", listen=args.listen or ["tcp/0.0.0.0:7447"], connect=args.connect)
-    session = zenoh.open(cfg)
-    print(f"zenoh router {session.zid()} listening on {args.listen or ['tcp/0.0.0.0:7447']} (Ctrl-C to stop)", flush=True)
-    stop = threading.Event()
-    import signal
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
-    stop.wait()
-    session.close()
-    return 0
 
 
 def cmd_scenarios(_args) -> int:
@@ -201,6 +159,8 @@ def main(argv: list[str] | None = None) -> int:
     r.set_defaults(func=cmd_run)
     s = sub.add_parser("suite", help="run every experiment and check its acceptance criteria")
     s.add_argument("--out", default="out")
+    s.add_argument("--local", action="store_true", help="single-process runs instead of the distributed stack")
+    s.add_argument("--only", action="append", default=[], help="run only this experiment (repeatable)")
     s.set_defaults(func=cmd_suite)
     sub.add_parser("scenarios", help="list scenarios and parameters").set_defaults(func=cmd_scenarios)
     la = sub.add_parser("launch", help="run a scenario through the four Zenoh services")
