@@ -7,6 +7,7 @@ the safety monitor (which evaluates h independently from measurements). Each spe
 |-------------------|----------------------------------------------------------------|-----|
 | frame_position    | bound on frame's position along an axis of `relative_to` (or world) | 2 |
 | frame_distance    | side·(position of `frame` along `axis` of `from_frame`) >= min | 2   |
+| swing_clearance   | swing sole stays `min` to its side of the stance sole (y)      | 2   |
 | com_height        | CoM height above `min` / below `max`                           | 2   |
 | torso_tilt        | tilt of the frame's z axis from vertical <= max_tilt           | 2   |
 | joint_limits      | q_min + margin <= q <= q_max - margin for each listed joint    | 2   |
@@ -73,6 +74,15 @@ class FrameDistanceSpec(_BarrierBase):
     min: float
 
 
+class SwingClearanceSpec(_BarrierBase):
+    """Single support: the swing sole stays at least `min` to its own side of the stance sole,
+    h = side · (p_swing - p_stance) · e_y(stance) - min  (paper IV-D, h = y_sw - d >= 0);
+    the frames follow the contact schedule."""
+
+    type: Literal["swing_clearance"] = "swing_clearance"
+    min: float = Field(ge=0)
+
+
 class ComHeightSpec(_OneSided):
     type: Literal["com_height"] = "com_height"
 
@@ -105,7 +115,7 @@ class SelfCollisionSpec(_BarrierBase):
 
 
 BarrierSpec = Annotated[
-    Union[FramePositionSpec, FrameDistanceSpec, ComHeightSpec, TorsoTiltSpec, JointLimitsSpec, AngularMomentumSpec, SelfCollisionSpec],
+    Union[FramePositionSpec, FrameDistanceSpec, SwingClearanceSpec, ComHeightSpec, TorsoTiltSpec, JointLimitsSpec, AngularMomentumSpec, SelfCollisionSpec],
     Field(discriminator="type"),
 ]
-BARRIER_TYPES = ["frame_position", "frame_distance", "com_height", "torso_tilt", "joint_limits", "angular_momentum", "self_collision"]
+BARRIER_TYPES = ["frame_position", "frame_distance", "swing_clearance", "com_height", "torso_tilt", "joint_limits", "angular_momentum", "self_collision"]

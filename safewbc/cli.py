@@ -139,6 +139,89 @@ def cmd_suite(args) -> int:
     return 0 if all_ok else 1
 
 
+def cmd_launch(args) -> int:
+    from .launch import Launch
+
+    stack = _stack_from_args(args)
+    out = Path(args.out or f"out/launch-{args.scenario}")
+    rc = Launch(stack, out, router=args.router, progress=not args.quiet).run()
+    mcap = out / "run.mcap"
+    if not mcap.exists():
+        print(f"safewbc: error: no log written ({mcap})", file=sys.stderr)
+        return rc or 1
+    from .report import build_report
+    summary = build_report(mcap, out)
+    ok = _print_summary(summary)
+    loop = summary.get("loop", {})
+    if "state_to_command_us" in loop:
+        lat = loop["state_to_command_us"]
+        print(f"  loop ({loop.get('mode')}): state->command median {lat['median']:.0f} us, p99 {lat['p99']:.0f} us, "
+              f"max {lat['max']:.0f} us; late commands {loop.get('late_commands')} ({100 * loop.get('late_share', 0):.2f} %)")
+    print(f"  wrote {mcap}, {out / 'summary.json'} and plots")
+    return rc or (0 if ok else 1)
+
+
+def _stack_from_args(args):
+    from .stack import StackConfig
+
+    fields = {} if args.duration is None else {"duration": args.duration}
+    cfg = make_config(args.scenario, args.set, **fields)
+    return StackConfig(scenario=args.scenario, run=cfg.model_dump(mode="json", exclude={"scenario"}), mode=args.mode,
+                       robot=cfg.robot, wbc_disabled_barriers=getattr(args, "wbc_disable_barrier", []))
+
+
+def cmd_stack(args) -> int:
+    from .stack import write_stack
+
+    stack = _stack_from_args(args)
+    if args.mcap:
+        stack.mcap_path = args.mcap
+    path = write_stack(stack, args.out)
+    print(f"wrote {path} (give it to every service: python -m services.<name> --stack {path} ...)")
+    return 0
+
+
+def cmd_report(args) -> int:
+    from .report import ReportError, build_report
+
+    out = Path(args.out or Path(args.mcap).parent)
+    try:
+        summary = build_report(args.mcap, out)
+    except ReportError as e:
+        print(f"safewbc: error: {e}", file=sys.stderr)
+        return 2
+    _print_summary(summary)
+    print(f"  wrote {out / 'summary.json'} and plots")
+    return 0
+
+
+def cmd_recover(args) -> int:
+    from .mcap_log import recover
+
+    stats = recover(args.src, args.dst)
+    print(f"recovered {stats['messages']} messages on {stats['channels']} channels -> {args.dst}")
+    return 0
+
+
+def cmd_router(args) -> int:
+    import threading
+
+    import zenoh
+
+    from .transport import zenoh_config
+
+    cfg = zenoh_config("router", listen=args.listen or ["tcp/0.0.0.0:7447"], connect=args.connect)
+    session = zenoh.open(cfg)
+    print(f"zenoh router {session.zid()} listening on {args.listen or ['tcp/0.0.0.0:7447']} (Ctrl-C to stop)", flush=True)
+    stop = threading.Event()
+    import signal
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    stop.wait()
+    session.close()
+    return 0
+
+
 def cmd_scenarios(_args) -> int:
     for name, cls in SCENARIOS.items():
         print(name)

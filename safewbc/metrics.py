@@ -87,7 +87,7 @@ class Recorder:
             zmp=cop, zmp_margin=margin, friction_margin=fric, other_contacts=int(other_contacts), base_height=float(data.qpos[2]),
             torque_ratio=float(np.max(np.abs(torque) / torque_limit)), qp_ok=bool(ok), fallback=bool(fallback),
             tick_us=dict(tick_us),
-            barrier_h=self.measured.evaluate(data) if self.measured is not None else {},
+            barrier_h=self.measured.evaluate(data, contacts) if self.measured is not None else {},
             barrier_ctrl=barrier_ctrl,
         )
         self.samples.append(s)
@@ -210,3 +210,24 @@ def _json_default(o):
     if isinstance(o, (np.floating, np.integer)):
         return o.item()
     raise TypeError(f"not JSON serializable: {type(o)}")
+
+
+def walking_summary(rec: Recorder, planner) -> dict:
+    """Walking metrics measured in MuJoCo: forward speed over the last 15 s (or the last three
+    quarters of a shorter run), lateral drift, steps taken (touchdowns)."""
+    touchdowns = getattr(planner, "touchdowns", None)
+    if touchdowns is None or len(rec.samples) < 2:
+        return {}
+    t = np.array([s.t for s in rec.samples])
+    com = np.array([s.com for s in rec.samples])
+    T = t[-1]
+    t0 = T - 15.0 if T > 20.0 else T * 0.25
+    i0 = int(np.searchsorted(t, t0))
+    speed = (com[-1, 0] - com[i0, 0]) / max(1e-9, t[-1] - t[i0])
+    return {
+        "speed_mean_mps": _num(speed),
+        "speed_window_s": [_num(t[i0], 3), _num(T, 3)],
+        "lateral_drift_m": _num(abs(com[-1, 1] - com[0, 1])),
+        "steps": len(touchdowns),
+        "touchdowns_by_contact": sum(1 for _, _, how in touchdowns if how == "contact"),
+    }

@@ -67,7 +67,8 @@ def build_report(mcap_path: str | Path, out_dir: str | Path | None = None, plots
     data = mujoco.MjData(mj)
     smap = StateMap(robot.model, mj, desc.actuated_joints)
     rec = Recorder(desc, cfg.settle_s, specs=specs,
-                   measured=MeasuredBarriers(mj, specs, desc.torso_frame, desc.base_link, desc.actuated_joints))
+                   measured=MeasuredBarriers(mj, specs, desc.torso_frame, desc.base_link, desc.actuated_joints,
+                                     [c.name for c in desc.contacts]))
 
     states = _parse(by_topic.get(k("state"), []), RobotState)
     refs = {m.tick: m for m in _parse(by_topic.get(k("references"), []), TaskReferences)}

@@ -55,6 +55,7 @@ class RobotState(_Msg):
     v: FloatList
     wrenches: dict[str, FloatList] = Field(description="measured contact wrench per contact frame (world frame, about the sole origin)")
     other_contacts: int = Field(0, ge=0, description="floor contacts on bodies other than the feet")
+    leg_contacts: int = Field(0, ge=0, description="cumulative count of contacts between the legs (collision groups) so far")
     mode: Literal["torque", "damping"] = "torque"
 
     @field_validator("q", "v")
@@ -99,6 +100,8 @@ class TaskReferences(_Msg):
     torso: TaskRef
     arms: TaskRef | None = None
     swing_feet: list[SwingFootRef] = Field(default_factory=list)
+    com_axes: list[bool] = Field(default_factory=lambda: [True, True, True], min_length=3, max_length=3)
+    contact_force_max: dict[str, float] = Field(default_factory=dict, description="N, normal-force upper bounds (contact blending)")
 
 
 class TorqueCommand(_Msg):

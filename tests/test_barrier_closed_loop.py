@@ -80,7 +80,8 @@ def test_forward_invariance_on_the_robot(g1_desc):
         ctrl = WholeBodyController(g1_desc, robot=r, barriers=[spec])
         sim = MujocoSimulator(g1_desc, r.model)
         sim.reset(q0, v0)
-        measured = MeasuredBarriers(sim.model, [spec], g1_desc.torso_frame, g1_desc.base_link, g1_desc.actuated_joints)
+        measured = MeasuredBarriers(sim.model, [spec], g1_desc.torso_frame, g1_desc.base_link, g1_desc.actuated_joints,
+                                    [c.name for c in g1_desc.contacts])
         c0 = r.com().copy()
         hs, bounds = [], []
         eta0 = np.array([z0 - floor, vz0])

@@ -180,6 +180,25 @@ class FrameAxisBarrier(Barrier):
         return BarrierState(np.array([s * (y - self.limit), s * yd]), float(s * F), s * G)
 
 
+class SwingClearanceBarrier(FrameAxisBarrier):
+    """Paper IV-D: in single support the swing sole stays `min` to its own side of the stance
+    sole along the stance sole's y axis. `configure(contacts)` picks stance and swing frames (and
+    the side) whenever the contact set changes; the math is FrameAxisBarrier's."""
+
+    def __init__(self, name: str, left: int, right: int, minimum: float):
+        super().__init__(name, left, right, "y", minimum, upper=False)
+        self.left, self.right, self.minimum = left, right, float(minimum)
+        self.frame_of: dict[str, int] = {}
+
+    def configure(self, contact_frames: dict[str, int], contacts: tuple[str, ...]) -> None:
+        stance = contact_frames[contacts[0]]
+        swing = self.right if stance == self.left else self.left
+        side = 1.0 if swing == self.left else -1.0
+        self.fa, self.fb = swing, stance
+        # side · y >= min  <=>  FrameAxisBarrier with sign = side and limit = side · min
+        self.sign, self.limit = side, side * self.minimum
+
+
 class ComHeightBarrier(Barrier):
     """h = c_z - z_min (lower) or z_max - c_z (upper); h¨ = ±(J̇_com q̇ + J_com q̈)_z (after eq. 30)."""
 
@@ -319,6 +338,9 @@ def build_barriers(specs, robot: RobotModel) -> list[tuple[object, Barrier]]:
             b = FrameAxisBarrier(spec.name, _frame(robot, spec, spec.frame), _frame(robot, spec, spec.from_frame), spec.axis,
                                  spec.side * spec.min, upper=spec.side < 0)
             out.append((spec, b))
+        elif t == "swing_clearance":
+            left, right = (robot.frame_id(c.name) for c in robot.desc.contacts[:2])
+            out.append((spec, SwingClearanceBarrier(spec.name, left, right, spec.min)))
         elif t == "com_height":
             upper = spec.max is not None
             out.append((spec, ComHeightBarrier(spec.name, spec.max if upper else spec.min, upper)))

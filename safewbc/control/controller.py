@@ -20,7 +20,7 @@ from ..robot.model import LOCAL, RobotModel
 from .barriers import (Barrier, BarrierState, TheoremOneError, auto_poles, build_barriers, check_theorem1,
                        ecbf_gains)
 from .contacts import contact_wrench_rows, support_polygon, world_wrench_map, zmp_from_wrench, zmp_rows
-from .qp import QPSolution, make_qp
+from .qp import INF, QPSolution, make_qp
 from .tasks import ComTask, EulerZYXTask, FramePoseTask, JointTask, Task
 
 
@@ -40,6 +40,9 @@ class References:
     torso: TaskReference
     arms: TaskReference | None = None
     swing_foot: dict[str, tuple[TaskReference, np.ndarray]] = field(default_factory=dict)  # frame -> (pos ref, rotation)
+    com_axes: tuple[bool, bool, bool] = (True, True, True)   # walking: only the height is a task
+    contact_force_max: dict[str, float] = field(default_factory=dict)  # N; blends (un)loading at contact switches
+    passive_joints: tuple[str, ...] = ()  # zero torque this tick (the paper's passive stance ankle for ALIP)
 
 
 @dataclass
@@ -96,6 +99,10 @@ class _Domain:
         self.n_lambda = 6 * nc
         self.n_zmp = 4 * nc  # a convex hull of nc rectangles has at most 4 nc edges
         blocks = [contact_wrench_rows(desc.friction, s) for s in self.soles]
+        # one more row per contact: fz <= fz_max (infinite unless a contact switch blends it)
+        fz_row = np.array([[0, 0, 1.0, 0, 0, 0]])
+        blocks = [(np.vstack([R, fz_row]), np.append(b, INF)) for R, b in blocks]
+        self.fz_min = desc.friction.fz_min
         self.n_cone = sum(len(b) for _, b in blocks)
         self.rows = np.zeros((self.n_cone + self.n_zmp, self.n_lambda))
         self.bounds = np.zeros(self.n_cone + self.n_zmp)
@@ -104,6 +111,8 @@ class _Domain:
             self.rows[r:r + len(b), 6 * k:6 * k + 6] = R
             self.bounds[r:r + len(b)] = b
             r += len(b)
+        self.row_fz_min = [sum(len(b) for _, b in blocks[:k]) + 4 for k in range(nc)]   # -fz <= -fz_min
+        self.row_fz_max = [sum(len(b) for _, b in blocks[:k + 1]) - 1 for k in range(nc)]
         self.J = np.zeros((self.n_lambda, robot.nv))
         self.drift = np.zeros(self.n_lambda)
         self._polygon_key: np.ndarray | None = None
@@ -116,6 +125,7 @@ class _Domain:
         self.qp = make_qp(formulation, robot.nv, robot.nu, self.n_lambda, len(self.bounds), nb, robot.B,
                           robot.torque_limit, self.gamma, soft=soft, slack_weight=max(weights, default=1e6))
         self._diagnostic_qp = None
+        self.passive: tuple[str, ...] = ()
 
     def diagnostic_qp(self, robot: RobotModel):
         """The same problem with every barrier soft: its slacks name the barriers that bind."""
@@ -123,6 +133,13 @@ class _Domain:
             self._diagnostic_qp = make_qp(self.formulation, robot.nv, robot.nu, self.n_lambda, len(self.bounds), len(self.barriers),
                                           robot.B, robot.torque_limit, self.gamma, soft=[True] * len(self.barriers))
         return self._diagnostic_qp
+
+    def set_force_limits(self, limits: dict[str, float]) -> None:
+        """Upper bounds on the contacts' normal forces (lower bound min(fz_min, fz_max))."""
+        for k, c in enumerate(self.contacts):
+            fmax = limits.get(c, INF)
+            self.bounds[self.row_fz_max[k]] = fmax
+            self.bounds[self.row_fz_min[k]] = -min(self.fz_min, fmax)
 
     def update(self, robot: RobotModel) -> None:
         """Contact Jacobians/drifts (eq. 3) and the ZMP rows (eqs. 8-10) at the current state."""
@@ -210,6 +227,7 @@ class WholeBodyController:
         r.update(q, v)
         t1 = time.perf_counter()
         self.com_task.set_reference(refs.com.pos, refs.com.vel, refs.com.acc)
+        self.com_task.axes = refs.com_axes
         self.torso_task.set_reference(refs.torso.pos, refs.torso.vel, refs.torso.acc)
         if refs.arms is not None and self.arm_task is not None:
             self.arm_task.set_reference(refs.arms.pos, refs.arms.vel, refs.arms.acc)
@@ -218,6 +236,13 @@ class WholeBodyController:
         tasks = self.active_tasks(refs)
         terms = [t.compute(r) for t in tasks]
         dom = self.domain(tuple(refs.contacts))
+        dom.set_force_limits(refs.contact_force_max)
+        if tuple(refs.passive_joints) != dom.passive:
+            dom.passive = tuple(refs.passive_joints)
+            limit = r.torque_limit.copy()
+            for j in dom.passive:
+                limit[self.desc.actuated_joints.index(j)] = 0.0
+            dom.qp.set_torque_limit(limit)
         dom.update(r)
         self._update_barriers(dom)
         t2 = time.perf_counter()
@@ -250,6 +275,8 @@ class WholeBodyController:
         """Evaluate the domain's barriers; check Theorem 1 for those becoming active (eq. 26)."""
         active = set()
         for i, b in enumerate(dom.barriers):
+            if hasattr(b.barrier, "configure"):  # barriers whose frames follow the contact schedule
+                b.barrier.configure(self.robot.contact_frame_ids, dom.contacts)
             st = b.barrier.evaluate(self.robot)
             if not b.active:
                 self._activate(b, st)

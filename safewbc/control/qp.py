@@ -83,6 +83,8 @@ class _ProxQP:
         # ProxSuite's default infeasibility thresholds (1e-4) declare feasible, strictly convex
         # problems of this size infeasible (seen with warm starts, rank-deficient loop rows and
         # Γ = 1e-6 < eps_dual_inf); a truly infeasible problem still ends at max_iter.
+        # bounded inner iterations: a hard problem fails in milliseconds instead of seconds
+        self.qp.settings.max_iter_in = 150
         self.qp.settings.eps_primal_inf = 1e-12
         self.qp.settings.eps_dual_inf = 1e-12
         self._initialized = False
@@ -171,6 +173,10 @@ class InverseDynamicsQPBase:
     def settings(self):
         return self._p.qp.settings
 
+    def set_torque_limit(self, limit: np.ndarray) -> None:
+        """Per-tick torque bounds (e.g. zero for a passive stance ankle)."""
+        self.torque_limit[:] = limit
+
 
 class FullInverseDynamicsQP(InverseDynamicsQPBase):
     """Eq. (16) over X = [q̈, u, λ] exactly as in the paper."""
@@ -192,6 +198,12 @@ class FullInverseDynamicsQP(InverseDynamicsQPBase):
         self.gamma_diag = np.concatenate([np.full(nv, gamma[0]), np.full(nu, gamma[1]), np.full(n_lambda, gamma[2]),
                                           np.full(self.n_slack, self.slack_weight)])
         self._diag = np.arange(n)
+
+    def set_torque_limit(self, limit: np.ndarray) -> None:
+        self.torque_limit[:] = limit
+        r0 = self.n_lrows
+        self._p.l[r0:r0 + self.nu] = -self.torque_limit
+        self._p.u[r0:r0 + self.nu] = self.torque_limit
 
     def solve(self, M, h, J, drift, terms, lambda_rows, lambda_bounds, qdd_rows=None, qdd_lower=None) -> QPSolution:
         t0 = time.perf_counter()

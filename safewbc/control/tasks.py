@@ -62,14 +62,20 @@ class Task:
 
 
 class ComTask(Task):
-    """Centre-of-mass position in the world frame."""
+    """Centre-of-mass position in the world frame; `axes` selects the controlled coordinates
+    (walking controls only the height: the horizontal CoM is the ALIP's zero dynamics)."""
 
     name, dim = "com", 3
+    axes: tuple[bool, bool, bool] = (True, True, True)
 
     def compute(self, robot: RobotModel) -> TaskTerm:
         y = robot.com() - self.pos_ref
         yd = robot.com_velocity() - self.vel_ref
-        return TaskTerm(robot.com_jacobian(), None, robot.com_drift(), self._target(y, yd), self.weight)
+        target = self._target(y, yd)
+        if all(self.axes):
+            return TaskTerm(robot.com_jacobian(), None, robot.com_drift(), target, self.weight)
+        sel = np.flatnonzero(self.axes)
+        return TaskTerm(robot.com_jacobian()[sel], None, robot.com_drift()[sel], target[sel], self.weight)
 
 
 class EulerZYXTask(Task):
@@ -132,7 +138,11 @@ class FramePoseTask(Task):
         self.rot_ref = np.eye(3)
 
     def set_pose_reference(self, position, rotation, vel=None, acc=None) -> None:
-        self.set_reference(np.concatenate([np.asarray(position, float), np.zeros(3)]), vel, acc)
+        """Position, rotation matrix, and linear (3) or spatial (6) velocity/acceleration."""
+        def six(x):
+            x = np.zeros(6) if x is None else np.asarray(x, float)
+            return np.concatenate([x, np.zeros(3)]) if x.shape == (3,) else x
+        self.set_reference(np.concatenate([np.asarray(position, float), np.zeros(3)]), six(vel), six(acc))
         self.rot_ref = np.asarray(rotation, dtype=float)
 
     def compute(self, robot: RobotModel) -> TaskTerm:

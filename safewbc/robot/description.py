@@ -103,6 +103,14 @@ class RobotDescription(_Strict):
     gains: Gains = Gains()
     regularization: Regularization = Regularization()
     damping_gain: float = Field(2.0, gt=0, description="N m s/rad of the safe fallback command tau = -D qdot")
+    collision_groups: list[list[str]] = Field(default_factory=list, description="link groups whose geoms collide with the other groups in MuJoCo (e.g. left leg, right leg); at most 2")
+
+    @field_validator("collision_groups")
+    @classmethod
+    def _two_groups(cls, v):
+        if len(v) not in (0, 2):
+            raise ValueError("collision_groups takes exactly two groups (or none)")
+        return v
 
     @field_validator("actuated_joints", "arm_joints")
     @classmethod

@@ -73,8 +73,9 @@ def build_pinocchio(desc: RobotDescription) -> PinocchioRobot:
 def build_mujoco_spec(desc: RobotDescription, timestep: float = 1e-3, floor_friction: float = 1.0) -> mujoco.MjSpec:
     """MuJoCo spec generated from the URDF: free joint, floor, torque motors, sole sites.
 
-    Collisions: every robot geom collides with the floor only (contype 0 / conaffinity 1 on the
-    robot, contype 1 / conaffinity 0 on the floor).
+    Collisions: every robot geom collides with the floor (contype 0 / conaffinity 1 on the robot,
+    contype 1 / conaffinity 0 on the floor); geoms of the description's two `collision_groups`
+    (the legs) also collide with the other group (contype 2 | 4).
     """
     text = _urdf_text_absolute(urdf_path(desc))
     ext = '<mujoco><compiler fusestatic="false" strippath="false" discardvisual="true" balanceinertia="false"/></mujoco>'
@@ -88,6 +89,15 @@ def build_mujoco_spec(desc: RobotDescription, timestep: float = 1e-3, floor_fric
     base.add_freejoint(name="root")
     for g in spec.geoms:
         g.contype, g.conaffinity = 0, 1
+    # two collision groups (e.g. the legs) also collide with each other, never within a group
+    for bit, other, links in ((2, 4, desc.collision_groups[0] if desc.collision_groups else []),
+                              (4, 2, desc.collision_groups[1] if desc.collision_groups else [])):
+        for link in links:
+            body = spec.body(link)
+            if body is None:
+                raise DescriptionError(f"robot {desc.name!r}: collision_groups names unknown link {link!r}")
+            for g in body.geoms:
+                g.contype, g.conaffinity = bit, 1 | other
     spec.worldbody.add_geom(
         name=FLOOR_GEOM, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05],
         friction=[floor_friction, 0.005, 0.0001], contype=1, conaffinity=0,

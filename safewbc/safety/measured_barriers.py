@@ -19,12 +19,14 @@ _AXES = {"x": 0, "y": 1, "z": 2}
 class MeasuredBarriers:
     """h for each spec from (MjModel, MjData) after mj_forward / mj_step."""
 
-    def __init__(self, model: mujoco.MjModel, specs, torso_frame: str, root_body: str, actuated_joints: list[str]):
+    def __init__(self, model: mujoco.MjModel, specs, torso_frame: str, root_body: str, actuated_joints: list[str],
+                 contact_frames: list[str] | None = None):
         self.model = model
         self.specs = list(specs)
         self.torso = torso_frame
         self.root = self._id(mujoco.mjtObj.mjOBJ_BODY, root_body, "root body")
         self.actuated = actuated_joints
+        self.contact_frames = list(contact_frames or [])
         for s in self.specs:  # fail early on names MuJoCo does not know
             for attr in ("frame", "relative_to", "from_frame", "frame_a", "frame_b"):
                 name = getattr(s, attr, None)
@@ -59,12 +61,21 @@ class MeasuredBarriers:
         pb, Rb = self._pose(data, ref)
         return float(Rb[:, _AXES[axis]] @ (p - pb))
 
-    def evaluate(self, data: mujoco.MjData) -> dict[str, float]:
+    def evaluate(self, data: mujoco.MjData, contacts: tuple[str, ...] | None = None) -> dict[str, float]:
+        """h per barrier; `contacts` (the feet in contact) selects stance and swing for
+        swing_clearance, which is absent from the result outside single support."""
         out = {}
         m = self.model
         for s in self.specs:
             t = s.type
-            if t == "frame_position":
+            if t == "swing_clearance":
+                if not contacts or len(contacts) != 1 or len(self.contact_frames) < 2:
+                    continue
+                stance = contacts[0]
+                swing = next(c for c in self.contact_frames[:2] if c != stance)
+                side = 1.0 if swing == self.contact_frames[0] else -1.0
+                h = side * self._axis_position(data, swing, stance, "y") - s.min
+            elif t == "frame_position":
                 y = self._axis_position(data, s.frame, s.relative_to, s.axis)
                 h = (s.max - y) if s.max is not None else (y - s.min)
             elif t == "frame_distance":

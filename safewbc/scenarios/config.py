@@ -19,12 +19,18 @@ class ConfigError(ValueError):
 
 
 class PushSpec(BaseModel):
-    """An external force on a body during [t, t + duration) (scenario event applied by the simulator)."""
+    """An external force on a body during [t0, t0 + duration) (scenario event applied by the simulator).
+
+    With `toward_stance`, t0 is the first moment at or after `t` when exactly one foot carries
+    load, and the force is `magnitude` N along world y from the unloaded (swing) foot toward the
+    loaded (stance) foot — the push that drives the swing foot toward the stance leg (IV-D)."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
     t: float = Field(ge=0)
     duration: float = Field(gt=0, le=5)
-    force: tuple[float, float, float] = Field(description="N, world frame")
+    force: tuple[float, float, float] = Field((0.0, 0.0, 0.0), description="N, world frame")
+    toward_stance: bool = False
+    magnitude: float = Field(0.0, ge=0)
     body: str = "torso_link"
 
 
@@ -139,7 +145,69 @@ class ArmsConfig(RunConfig):
         ]
 
 
-SCENARIOS: dict[str, type[RunConfig]] = {"squat": SquatConfig, "bow": BowConfig, "squat_com_floor": SquatComFloorConfig,
+class VelocityChange(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    t: float = Field(ge=0)
+    vx: float
+    vy: float = 0.0
+    yaw_rate: float = 0.0
+
+
+class WalkConfig(RunConfig):
+    """ALIP walking (paper IV-C) scaled to G1. Digit's T = 0.35 s, H = 0.9 m; G1: see defaults."""
+
+    scenario: Literal["walk"] = "walk"
+    duration: float = Field(20.0, gt=0, le=3600)
+    vx: float = Field(0.2, ge=-0.4, le=0.5, description="forward speed command, m/s")
+    vy: float = Field(0.0, ge=-0.2, le=0.2, description="lateral speed command, m/s")
+    yaw_rate: float = Field(0.0, ge=-0.5, le=0.5, description="rad/s")
+    velocity_changes: list[VelocityChange] = Field(default_factory=list, description="scheduled velocity commands")
+    max_vx: float = Field(0.5, gt=0, description="limit for velocity commands over cmd_vel")
+    max_vy: float = Field(0.2, gt=0)
+    max_yaw_rate: float = Field(0.5, gt=0)
+    step_period: float = Field(0.4, ge=0.2, le=1.0, description="single-support duration T, s")
+    ds_period: float = Field(0.04, ge=0.0, le=0.3, description="double-support force-blending window, s")
+    com_height: float = Field(0.64, ge=0.45, le=0.75, description="constant CoM height H above the stance sole, m")
+    step_width: float = Field(0.22, ge=0.12, le=0.4, description="nominal lateral foot distance W, m")
+    min_step_width: float = Field(0.14, ge=0.05, le=0.3, description="minimum lateral foot distance, m")
+    max_step_width: float = Field(0.34, ge=0.15, le=0.5)
+    max_step_length: float = Field(0.3, ge=0.05, le=0.5, description="|forward step| relative to the stance foot, m")
+    swing_apex: float = Field(0.06, ge=0.02, le=0.15, description="swing apex height, m (paper 0.08 on Digit)")
+    touchdown_force_ratio: float = Field(0.15, gt=0, lt=1, description="swing normal force / weight that means touchdown")
+    touchdown_timeout: float = Field(0.1, gt=0, description="time-based touchdown fallback after T, s")
+    touchdown_descent: float = Field(0.2, gt=0, description="late touchdown: descent speed, m/s")
+    touchdown_depth: float = Field(0.01, ge=0, le=0.05, description="the swing reference ends this far below the ground, m")
+    start_shift_s: float = Field(1.0, ge=0.2, description="initial double support: CoM shift duration, s")
+    start_shift: float = Field(0.7, ge=0.0, le=0.9, description="fraction of the way toward the first stance foot")
+    first_stance: Literal["left", "right"] = "right"
+    clearance: float = Field(0.10, ge=0.0, le=0.3, description="swing-clearance barrier d, m (paper 0.07 on Digit)")
+    passive_ankle: bool = Field(True, description="stance ankle torque zero in single support (paper's ALIP); False: active ankle with CoP rows")
+
+    def default_barriers(self, standing_com_z: float) -> list:
+        from ..barrier_specs import SwingClearanceSpec
+        return [SwingClearanceSpec(name="swing_clearance", min=self.clearance, domains=["single"])]
+
+
+class PushConfig(WalkConfig):
+    """Walking with a lateral push at the torso (paper IV-D)."""
+
+    scenario: Literal["push"] = "push"
+    duration: float = Field(8.0, gt=0, le=3600)
+    push_force: float = Field(30.0, ge=0, le=500, description="N, toward the stance leg of the step it hits")
+    push_time: float = Field(4.0, ge=0, description="s")
+    push_duration: float = Field(0.15, gt=0, le=1.0)
+
+    @model_validator(mode="after")
+    def _push(self):
+        if self.push_time + self.push_duration > self.duration:
+            raise ValueError("push_time + push_duration must be within the run")
+        if not self.pushes:
+            object.__setattr__(self, "pushes", [PushSpec(t=self.push_time, duration=self.push_duration, toward_stance=True,
+                                                         magnitude=self.push_force)])
+        return self
+
+
+SCENARIOS: dict[str, type[RunConfig]] = {"walk": WalkConfig, "push": PushConfig, "squat": SquatConfig, "bow": BowConfig, "squat_com_floor": SquatComFloorConfig,
                                          "arms": ArmsConfig}
 
 

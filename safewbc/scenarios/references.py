@@ -58,7 +58,8 @@ class ScenarioPlanner:
     def arms_reference(self, t: float) -> TaskReference:
         return TaskReference(self.arms0, np.zeros_like(self.arms0), np.zeros_like(self.arms0))
 
-    def references(self, t: float) -> References:
+    def references(self, t: float, q=None, v=None, wrenches=None) -> References:
+        """References at time t; reactive planners (walking) also use the measured state."""
         return References(contacts=self.contacts, com=self.com_reference(t), torso=self.torso_reference(t),
                           arms=self.arms_reference(t))
 
@@ -146,4 +147,7 @@ PLANNERS = {"squat": SquatPlanner, "bow": BowPlanner, "squat_com_floor": SquatPl
 
 
 def make_planner(cfg: RunConfig, robot: RobotModel) -> ScenarioPlanner:
+    if cfg.scenario in ("walk", "push"):
+        from .walking import WalkPlanner
+        return WalkPlanner(cfg, robot)
     return PLANNERS[cfg.scenario](cfg, robot)

@@ -31,6 +31,8 @@ class MujocoSimulator:
         self.base_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, desc.base_link)
         self.ctrl_low, self.ctrl_high = m.actuator_ctrlrange[:, 0].copy(), m.actuator_ctrlrange[:, 1].copy()
         self._f6 = np.zeros(6)
+        groups = desc.collision_groups or [[], []]
+        self._group_of_body = {mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, link): i for i, g in enumerate(groups) for link in g}
 
     # --- state -------------------------------------------------------------------------
     def reset(self, q: np.ndarray, v: np.ndarray | None = None) -> None:
@@ -83,6 +85,18 @@ class MujocoSimulator:
     def site_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         sid = self.site_id[name]
         return self.data.site_xpos[sid].copy(), self.data.site_xmat[sid].reshape(3, 3).copy()
+
+    def leg_contacts(self) -> int:
+        """Number of active MuJoCo contacts between the two collision groups (legs)."""
+        m, d = self.model, self.data
+        n = 0
+        for i in range(d.ncon):
+            c = d.contact[i]
+            a = self._group_of_body.get(int(m.geom_bodyid[c.geom1]))
+            b = self._group_of_body.get(int(m.geom_bodyid[c.geom2]))
+            if a is not None and b is not None and a != b:
+                n += 1
+        return n
 
     def foot_contacts(self) -> tuple[dict[str, np.ndarray], list[tuple[np.ndarray, np.ndarray]], int]:
         """Measured floor contacts.

@@ -49,7 +49,8 @@ class SafetyChecker:
         self.map = StateMap(build_pinocchio(self.desc).model, self.model, self.desc.actuated_joints)
         standing_z = float(make_planner(cfg, RobotModel(self.desc)).com0[2])
         self.specs = cfg.effective_barriers(standing_z)
-        self.measured = MeasuredBarriers(self.model, self.specs, self.desc.torso_frame, self.desc.base_link, self.desc.actuated_joints)
+        self.measured = MeasuredBarriers(self.model, self.specs, self.desc.torso_frame, self.desc.base_link, self.desc.actuated_joints,
+                                     [c.name for c in self.desc.contacts])
         self.site = {c.name: mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, c.name) for c in self.desc.contacts}
         self.weight = 9.81 * float(np.sum(self.model.body_mass))
         self.limit = np.abs(self.model.actuator_ctrlrange[:, 1])  # actuator order
@@ -80,11 +81,11 @@ class SafetyChecker:
         self.last_state_wall = time.monotonic()
         self.checks += 1
         violations = []
-        hs = self.measured.evaluate(d)
         loaded = [c for c, w in msg.wrenches.items() if c in self.site and w[2] > 0.05 * self.weight]
+        hs = self.measured.evaluate(d, tuple(loaded))
         domain = "double" if len(loaded) >= 2 else "single"
         for s in self.specs:
-            if s.enforce and domain in s.domains and hs[s.name] < -self.mon.barrier_tolerance:
+            if s.enforce and domain in s.domains and s.name in hs and hs[s.name] < -self.mon.barrier_tolerance:
                 violations.append(f"barrier {s.name}: h = {hs[s.name]:.4f}")
         zmp_margin, cop_margins, fric = None, {}, None
         if loaded:

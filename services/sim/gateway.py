@@ -28,7 +28,7 @@ import numpy as np
 
 from safewbc.robot.description import load_description
 from safewbc.robot.model import RobotModel
-from safewbc.runner import apply_pushes
+from safewbc.runner import PushInjector
 from safewbc.sim.mujoco_sim import MujocoSimulator
 from safewbc.stack import StackConfig
 from safewbc.transport import Node
@@ -77,6 +77,8 @@ class Gateway:
         self.rearm_requested = False
         self.late = 0
         self.applied = 0
+        self.pushes = PushInjector(self.cfg.pushes)
+        self.leg_contacts = 0
         self.latency_s: list[float] = []
         self.state_sent_at: dict[int, float] = {}
         self.p_state = node.publisher("state")
@@ -163,7 +165,8 @@ class Gateway:
         with self.cond:
             self.state_sent_at[tick] = time.perf_counter()
         self.p_state.put(self.sim.time, tick=tick, q=q.tolist(), v=v.tolist(),
-                         wrenches={k: w.tolist() for k, w in wrenches.items()}, other_contacts=others, mode=self.mode)
+                         wrenches={k: w.tolist() for k, w in wrenches.items()}, other_contacts=others,
+                         leg_contacts=self.leg_contacts, mode=self.mode)
         return others, q
 
     def _wait_command_lockstep(self, tick: int) -> np.ndarray | None:
@@ -232,13 +235,16 @@ class Gateway:
                     _, v = self.sim.state()
                     self.torque = self.ramp.torque(self.sim.time, v[self.robot.actuated_v_index])
                 self.sim.set_torque(self.torque)
-                apply_pushes(self.sim, cfg.pushes, self.sim.time)
+                self.pushes(self.sim, self.sim.time)
                 self.sim.step(1)
+                self.leg_contacts += self.sim.leg_contacts()
             if tick % status_every == 0:
                 self._publish_status()
         self._publish_status()
         stats = self.timing_stats(n_ticks)
         stats["end"] = end_reason
+        stats["pushes"] = self.pushes.log
+        stats["leg_collisions"] = self.leg_contacts
         self.p_events.put(self.sim.time, service="sim", event="done", detail=json.dumps(stats))
         log.info("done: %s", stats)
         return 0

@@ -90,7 +90,10 @@ class WbcService:
             if sf.frame not in self.contacts or len(sf.ref.pos) != 3:
                 return self.node.drop("references", "wrong_schema", f"bad swing foot reference {sf.frame!r}")
             swing[sf.frame] = (_ref(sf.ref), np.asarray(sf.rotation).reshape(3, 3))
-        return References(contacts=tuple(msg.contacts), com=_ref(msg.com), torso=_ref(msg.torso), arms=arms, swing_foot=swing)
+        if any(not (f >= 0) for f in msg.contact_force_max.values()) or set(msg.contact_force_max) - self.contacts:
+            return self.node.drop("references", "wrong_schema", "contact_force_max must be >= 0 on known contacts")
+        return References(contacts=tuple(msg.contacts), com=_ref(msg.com), torso=_ref(msg.torso), arms=arms, swing_foot=swing,
+                          com_axes=tuple(msg.com_axes), contact_force_max=dict(msg.contact_force_max))
 
     def _refs_for(self, tick: int) -> References | None:
         """Lockstep: the references of this tick (waiting up to command_timeout_s).

@@ -90,3 +90,7 @@ gains:
   swing_foot: {kp: 400.0, kd: 40.0, weight: 10.0}
   posture: {kp: 25.0, kd: 10.0, weight: 0.001}
 damping_gain: 2.0
+# MuJoCo collision geoms between the two legs are enabled (and counted): paper IV-D.
+collision_groups:
+  - [left_hip_roll_link, left_hip_yaw_link, left_knee_link, left_ankle_pitch_link, left_ankle_roll_link]
+  - [right_hip_roll_link, right_hip_yaw_link, right_knee_link, right_ankle_pitch_link, right_ankle_roll_link]

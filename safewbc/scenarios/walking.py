@@ -1,0 +1,239 @@
+"""ALIP walking planner (paper IV-C, Gong & Grizzle's angular-momentum LIP, ref. [21]).
+
+State about the stance contact point p (world-aligned axes), from the full model:
+    x_c, y_c = CoM - p,     L = k_G + m (c - p) × ċ     (angular momentum about p)
+Dynamics (H constant CoM height, ℓ = sqrt(g/H)):
+    ẋ_c = L_y / (m H),  L̇_y = m g x_c;    ẏ_c = -L_x / (m H),  L̇_x = -m g y_c
+One step ahead (t into a step of period T, remaining r = T - t):
+    L̂_y(T⁻) = m H ℓ sinh(ℓ r) x_c + cosh(ℓ r) L_y    (same for L'_x = -L_x with y_c)
+Foot placement relative to the CoM at touchdown, deadbeat on L at the end of the next step:
+    u_x = (cosh(ℓT) L̂_y - L_y^des) / (m H ℓ sinh(ℓT)),  L_y^des = m H v_x
+    u_y = (cosh(ℓT) L̂'_x - L'^des) / (m H ℓ sinh(ℓT)),  L'^des = ±½ m H W ℓ sinh(ℓT)/(1+cosh(ℓT)) + m H v_y
+(all in the heading frame). Swing foot: eq. (35) with s = 1 - e^{-5τ/T}, apex sin² profile.
+
+Phases: `start` (double support, CoM shifts toward the first stance foot) -> alternating single
+support (`ss`) separated by short double-support `ds` windows in which the contact forces are
+blended (the new stance foot loads while the old one unloads), so the QP never sees a force jump.
+Touchdown is detected from the measured normal force of the swing foot (time-based fallback).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+
+from ..control.controller import References, TaskReference
+from ..robot.model import RobotModel
+from .config import WalkConfig
+from .references import ScenarioPlanner, smoothstep5
+
+G = 9.81
+
+
+def _rz(yaw: float) -> np.ndarray:
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+class WalkPlanner(ScenarioPlanner):
+    cfg: WalkConfig
+
+    def __init__(self, cfg: WalkConfig, robot: RobotModel):
+        super().__init__(cfg, robot)
+        self.left, self.right = robot.desc.contacts[0].name, robot.desc.contacts[1].name
+        self.fid = {n: robot.frame_id(n) for n in (self.left, self.right)}
+        # the ALIP pivot: with a passive ankle the centre of pressure lies under the ankle joint,
+        # so the contact point is the ankle link's origin projected on the sole plane
+        self.pivot_fid = {c.name: robot.frame_id(c.parent_link) for c in robot.desc.contacts[:2]}
+        self.sole_offset = np.array(robot.desc.contacts[0].offset[:2])  # sole origin - pivot, foot frame
+        self.m = robot.mass
+        self.H = cfg.com_height
+        self.ell = math.sqrt(G / self.H)
+        self.weight = self.m * G
+        self.vel_cmd = np.array([cfg.vx, cfg.vy, cfg.yaw_rate])
+        self.yaw = 0.0
+        self.phase = "start"
+        self.stance = self.right if cfg.first_stance == "right" else self.left
+        self.phase_t0 = 0.0
+        self.steps = 0
+        self.swing_start = np.zeros(3)
+        self.target = np.zeros(3)
+        self.stance_pos = np.zeros(3)
+        self.ground_z = float(self.support_center[2])
+        self.com_start = self.com0.copy()
+        self.last_t = 0.0
+        self.touchdowns: list[tuple[float, str, str]] = []  # (t, foot, "contact"|"time")
+        self.velocity_log: list[tuple[float, float, float, float]] = []
+
+    # --- commands --------------------------------------------------------------------------
+    def set_velocity(self, vx: float, vy: float, yaw_rate: float) -> None:
+        """New velocity command (already validated against the config's limits)."""
+        self.vel_cmd = np.array([vx, vy, yaw_rate], float)
+        self.velocity_log.append((self.last_t, vx, vy, yaw_rate))
+
+    def pivot(self, foot: str) -> np.ndarray:
+        """ALIP contact point of a foot: its ankle origin projected on the sole plane."""
+        p = self.robot.placement(self.pivot_fid[foot]).translation.copy()
+        p[2] = self.robot.placement(self.fid[foot]).translation[2]
+        return p
+
+    def swing(self) -> str:
+        return self.left if self.stance == self.right else self.right
+
+    def side(self, foot: str) -> float:
+        """+1 for the left foot, -1 for the right one (lateral direction of the foot)."""
+        return 1.0 if foot == self.left else -1.0
+
+    # --- ALIP ------------------------------------------------------------------------------
+    def alip_state(self, stance_p: np.ndarray):
+        """(x_c, y_c, L_y, L'_x) about the stance point in the heading frame, from the full model."""
+        r = self.robot
+        pin.computeCentroidalMomentum(r.model, r.data, r.q, r.v)
+        c, cd = r.com(), r.com_velocity()
+        k = r.data.hg.angular
+        L = k + self.m * np.cross(c - stance_p, cd)
+        R = _rz(self.yaw).T
+        rel, Lh = R @ (c - stance_p), R @ L
+        return rel[0], rel[1], Lh[1], -Lh[0]
+
+    def _predict(self, x, L, remaining):
+        a = self.ell * remaining
+        mHl = self.m * self.H * self.ell
+        return math.cosh(a) * x + math.sinh(a) / mHl * L, mHl * math.sinh(a) * x + math.cosh(a) * L
+
+    def foot_target(self, t: float) -> np.ndarray:
+        cfg = self.cfg
+        # a step lasts the single support plus the force-blending double support (the CoM keeps
+        # moving about the old contact meanwhile): T_step = T + T_ds
+        T = cfg.step_period + cfg.ds_period
+        remaining = max(0.0, T - (t - self.phase_t0))
+        xc, yc, Ly, Lx = self.alip_state(self.stance_pos)
+        x_end, Ly_end = self._predict(xc, Ly, remaining)
+        y_end, Lx_end = self._predict(yc, Lx, remaining)
+        mH, mHl = self.m * self.H, self.m * self.H * self.ell
+        cT, sT = math.cosh(self.ell * T), math.sinh(self.ell * T)
+        vx, vy, _ = self.vel_cmd
+        ux = (cT * Ly_end - mH * vx) / (mHl * sT)
+        # at the end of the next step the new stance foot is the current swing foot
+        sign = self.side(self.swing())  # left stance next: CoM ends moving right (L' < 0)
+        Lp_des = -sign * 0.5 * mH * cfg.step_width * self.ell * sT / (1 + cT) + mH * vy
+        uy = (cT * Lx_end - Lp_des) / (mHl * sT)
+        # relative to the stance foot, in the heading frame, clamped to kinematic limits
+        rel = np.array([x_end + ux, y_end + uy])
+        rel[0] = float(np.clip(rel[0], -cfg.max_step_length, cfg.max_step_length))
+        lateral = sign * rel[1]
+        lateral = float(np.clip(lateral, cfg.min_step_width, cfg.max_step_width))
+        rel[1] = sign * lateral
+        pivot = self.stance_pos + _rz(self.yaw) @ np.array([rel[0], rel[1], 0.0])
+        world = pivot + _rz(self.yaw) @ np.array([*self.sole_offset, 0.0])   # the swing task's frame is the sole
+        world[2] = self.ground_z
+        return world
+
+    # --- references ------------------------------------------------------------------------
+    def references(self, t: float, q=None, v=None, wrenches=None) -> References:
+        """References for time t from the measured state (q, v, contact wrenches)."""
+        cfg = self.cfg
+        r = self.robot
+        if q is None:
+            raise ValueError("the walking planner needs the measured state")
+        r.update(np.asarray(q), np.asarray(v))
+        dt = max(0.0, t - self.last_t)
+        self.last_t = t
+        if self.phase != "start":
+            self.yaw += self.vel_cmd[2] * dt
+        loads = {n: (float(wrenches[n][2]) if wrenches is not None and n in wrenches else None) for n in self.fid}
+        self._advance(t, loads)
+        R_heading = _rz(self.yaw)
+        torso = TaskReference(np.array([self.yaw, 0.0, 0.0]), np.array([self.vel_cmd[2] if self.phase != "start" else 0.0, 0, 0]),
+                              np.zeros(3))
+        com_z = self.ground_z + self.H
+        if self.phase == "start":
+            return self._start_refs(t, torso, com_z)
+        contacts = (self.stance,) if self.phase == "ss" else (self.left, self.right)
+        limits = {}
+        swing_refs = {}
+        if self.phase == "ds":
+            a = min(1.0, (t - self.phase_t0) / cfg.ds_period)
+            limits = {self.stance: max(a, 0.05) * 2 * self.weight, self.previous_stance: max(1 - a, 0.0) * 2 * self.weight}
+        else:
+            tau = t - self.phase_t0
+            self.target = self.foot_target(t)
+            swing_refs[self.swing()] = (self._swing_ref(tau), R_heading)
+        com = TaskReference(np.array([0.0, 0.0, com_z]), np.zeros(3), np.zeros(3))
+        passive = ()
+        if cfg.passive_ankle and self.phase == "ss":
+            side = "left" if self.stance == self.left else "right"
+            passive = tuple(j for j in self.robot.desc.actuated_joints if j.startswith(side) and "ankle" in j)
+        return References(contacts=contacts, com=com, torso=torso, arms=self.arms_reference(t), swing_foot=swing_refs,
+                          com_axes=(False, False, True), contact_force_max=limits, passive_joints=passive)
+
+    def _start_refs(self, t: float, torso: TaskReference, com_z: float) -> References:
+        """Double support: CoM to the walking height and part-way over the first stance foot."""
+        cfg = self.cfg
+        T = cfg.start_shift_s
+        s, ds, dds = smoothstep5(t / T) if T > 0 else (1.0, 0.0, 0.0)
+        r_st = self.pivot(self.stance)
+        x_pivots = 0.5 * (self.pivot(self.left)[0] + self.pivot(self.right)[0])
+        goal = np.array([x_pivots, self.support_center[1] + cfg.start_shift * (r_st[1] - self.support_center[1]), com_z])
+        d = goal - self.com_start
+        com = TaskReference(self.com_start + s * d, ds / T * d, dds / T**2 * d)
+        return References(contacts=(self.left, self.right), com=com, torso=torso, arms=self.arms_reference(t))
+
+    def _swing_ref(self, tau: float) -> TaskReference:
+        """Eq. (35): horizontal s-blend from the lift-off position to the moving target; vertical
+        apex·sin²(π τ / T) (zero velocity at lift-off and touchdown), then a slow descent past T."""
+        cfg = self.cfg
+        T = cfg.step_period
+        k = 5.0 / T
+        e = math.exp(-k * tau)
+        s, sd, sdd = 1 - e, k * e, -k * k * e
+        p0, u = self.swing_start, self.target
+        pos = p0 + s * (u - p0)
+        vel = sd * (u - p0)
+        acc = sdd * (u - p0)
+        w = math.pi / T
+        if tau < T:  # apex sin² profile, ending `touchdown_depth` below the ground so contact is sure
+            a, dpt, x = cfg.swing_apex, cfg.touchdown_depth, tau / T
+            z = a * math.sin(w * tau) ** 2 - dpt * x**3
+            zd = a * w * math.sin(2 * w * tau) - 3 * dpt * x**2 / T
+            zdd = 2 * a * w * w * math.cos(2 * w * tau) - 6 * dpt * x / T**2
+        else:  # late touchdown: keep going down slowly until contact
+            z, zd, zdd = -cfg.touchdown_descent * (tau - T), -cfg.touchdown_descent, 0.0
+        pos[2], vel[2], acc[2] = self.ground_z + z, zd, zdd
+        return TaskReference(pos, vel, acc)
+
+    def _advance(self, t: float, loads: dict) -> None:
+        cfg = self.cfg
+        if self.phase == "start":
+            if t >= cfg.start_shift_s:
+                self._begin_ss(t)
+            return
+        if self.phase == "ds":
+            if t - self.phase_t0 >= cfg.ds_period:
+                self._begin_ss(t)
+            return
+        tau = t - self.phase_t0
+        sw = self.swing()
+        load = loads.get(sw)
+        by_contact = load is not None and tau > 0.5 * cfg.step_period and load > cfg.touchdown_force_ratio * self.weight
+        by_time = tau > cfg.step_period + cfg.touchdown_timeout
+        if by_contact or by_time:
+            self.touchdowns.append((t, sw, "contact" if by_contact else "time"))
+            self.steps += 1
+            self.previous_stance = self.stance
+            self.stance = sw
+            self.phase, self.phase_t0 = "ds", t
+
+    def _begin_ss(self, t: float) -> None:
+        """Single support on `self.stance`: the other foot lifts off from where it is."""
+        r = self.robot
+        self.phase, self.phase_t0 = "ss", t
+        self.ground_z = float(r.placement(self.fid[self.stance]).translation[2])
+        self.stance_pos = self.pivot(self.stance)
+        self.swing_start = r.placement(self.fid[self.swing()]).translation.copy()
+        self.target = self.swing_start.copy()
+
+    def arms_reference(self, t: float) -> TaskReference:
+        return TaskReference(self.arms0, np.zeros_like(self.arms0), np.zeros_like(self.arms0))
