@@ -64,7 +64,9 @@ class WalkPlanner(ScenarioPlanner):
         self.ground_z = float(self.support_center[2])
         self.com_start = self.com0.copy()
         self.last_t = 0.0
+        self._dt = 0.0
         self.touchdowns: list[tuple[float, str, str]] = []  # (t, foot, "contact"|"time")
+        self.path_y = None                  # lateral position of the commanded path (heading frame)
         self.velocity_log: list[tuple[float, float, float, float]] = []
 
     # --- commands --------------------------------------------------------------------------
@@ -98,6 +100,15 @@ class WalkPlanner(ScenarioPlanner):
         rel, Lh = R @ (c - stance_p), R @ L
         return rel[0], rel[1], Lh[1], -Lh[0]
 
+    def lateral_correction(self) -> float:
+        """Lateral velocity added to the command to steer the CoM back to the commanded path
+        (the deadbeat law regulates momentum, not position, so asymmetries would drift)."""
+        c = _rz(self.yaw).T @ self.robot.com()
+        if self.path_y is None:
+            self.path_y = c[1]
+        self.path_y += self.vel_cmd[1] * self._dt
+        return float(np.clip(-self.cfg.drift_gain * (c[1] - self.path_y), -0.1, 0.1))
+
     def _predict(self, x, L, remaining):
         a = self.ell * remaining
         mHl = self.m * self.H * self.ell
@@ -115,6 +126,7 @@ class WalkPlanner(ScenarioPlanner):
         mH, mHl = self.m * self.H, self.m * self.H * self.ell
         cT, sT = math.cosh(self.ell * T), math.sinh(self.ell * T)
         vx, vy, _ = self.vel_cmd
+        vy = vy + self.lateral_correction()
         ux = (cT * Ly_end - mH * vx) / (mHl * sT)
         # at the end of the next step the new stance foot is the current swing foot
         sign = self.side(self.swing())  # left stance next: CoM ends moving right (L' < 0)
@@ -140,6 +152,7 @@ class WalkPlanner(ScenarioPlanner):
             raise ValueError("the walking planner needs the measured state")
         r.update(np.asarray(q), np.asarray(v))
         dt = max(0.0, t - self.last_t)
+        self._dt = dt
         self.last_t = t
         if self.phase != "start":
             self.yaw += self.vel_cmd[2] * dt
