@@ -68,12 +68,21 @@ class WalkPlanner(ScenarioPlanner):
         self.touchdowns: list[tuple[float, str, str]] = []  # (t, foot, "contact"|"time")
         self.path_y = None                  # lateral position of the commanded path (heading frame)
         self.velocity_log: list[tuple[float, float, float, float]] = []
+        self._schedule = sorted(cfg.velocity_changes, key=lambda c: c.t)
 
     # --- commands --------------------------------------------------------------------------
-    def set_velocity(self, vx: float, vy: float, yaw_rate: float) -> None:
-        """New velocity command (already validated against the config's limits)."""
+    def set_velocity(self, vx: float, vy: float, yaw_rate: float) -> str | None:
+        """Apply a velocity command; returns None, or the reason it was rejected (the last valid
+        command stays in force)."""
+        cfg = self.cfg
+        for name, val, lim in (("vx", vx, cfg.max_vx), ("vy", vy, cfg.max_vy), ("yaw_rate", yaw_rate, cfg.max_yaw_rate)):
+            if not math.isfinite(val):
+                return f"{name} is not finite"
+            if abs(val) > lim:
+                return f"|{name}| = {abs(val):g} exceeds the limit {lim:g}"
         self.vel_cmd = np.array([vx, vy, yaw_rate], float)
         self.velocity_log.append((self.last_t, vx, vy, yaw_rate))
+        return None
 
     def pivot(self, foot: str) -> np.ndarray:
         """ALIP contact point of a foot: its ankle origin projected on the sole plane."""
@@ -154,6 +163,9 @@ class WalkPlanner(ScenarioPlanner):
         dt = max(0.0, t - self.last_t)
         self._dt = dt
         self.last_t = t
+        while self._schedule and self._schedule[0].t <= t:
+            c = self._schedule.pop(0)
+            self.set_velocity(c.vx, c.vy, c.yaw_rate)
         if self.phase != "start":
             self.yaw += self.vel_cmd[2] * dt
         loads = {n: (float(wrenches[n][2]) if wrenches is not None and n in wrenches else None) for n in self.fid}

@@ -36,8 +36,18 @@ class PlannerService:
         self.states: queue.Queue = queue.Queue()
         self.p_refs = node.publisher("references")
         node.subscribe("state", lambda msg, _raw: self.states.put(msg))
+        if hasattr(self.planner, "set_velocity"):
+            node.subscribe("cmd_vel", self._on_cmd_vel)
         node.stop_when_run_ends(stop)
         node.announce()
+
+    def _on_cmd_vel(self, msg, _raw) -> None:
+        """Velocity command from a joystick or a higher-level planner (schema-validated already)."""
+        reason = self.planner.set_velocity(msg.vx, msg.vy, msg.yaw_rate)
+        if reason is not None:
+            self.node.drop("cmd_vel", "out_of_range", reason)
+        else:
+            log.info("velocity command: vx %.3f vy %.3f yaw %.3f", msg.vx, msg.vy, msg.yaw_rate)
 
     def run(self) -> int:
         while not self.stop.is_set():

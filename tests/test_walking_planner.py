@@ -1,0 +1,45 @@
+"""ALIP walking planner pieces that do not need a stable gait: velocity commands, foot placement."""
+
+import math
+
+import numpy as np
+import pytest
+
+from safewbc.robot.model import RobotModel
+from safewbc.scenarios.config import ConfigError, make_config
+from safewbc.scenarios.walking import WalkPlanner
+
+
+@pytest.fixture(scope="module")
+def planner(g1_desc):
+    return WalkPlanner(make_config("walk"), RobotModel(g1_desc))
+
+
+def test_bad_velocity_commands_are_rejected_and_the_last_valid_one_kept(planner):
+    assert planner.set_velocity(0.1, 0.0, 0.0) is None
+    for bad, why in (((math.nan, 0, 0), "not finite"), ((0.9, 0, 0), "exceeds the limit"),
+                     ((0, -0.5, 0), "vy"), ((0, 0, math.inf), "yaw_rate")):
+        reason = planner.set_velocity(*bad)
+        assert reason is not None and why in reason
+        assert np.allclose(planner.vel_cmd, [0.1, 0.0, 0.0])
+
+
+def test_walk_config_errors():
+    with pytest.raises(ConfigError, match="vx"):
+        make_config("walk", ["vx=3"])
+    with pytest.raises(ConfigError, match="push_time"):
+        make_config("push", ["push_time=9", "duration=5"])
+
+
+def test_alip_prediction_is_the_closed_form(planner):
+    """x(T), L(T) of the ALIP closed form; a deadbeat placement reaches the desired L."""
+    x0, L0, T = 0.03, 2.0, 0.4
+    x, L = planner._predict(x0, L0, T)
+    m, H, ell = planner.m, planner.H, planner.ell
+    assert x == pytest.approx(math.cosh(ell * T) * x0 + math.sinh(ell * T) / (m * H * ell) * L0)
+    assert L == pytest.approx(m * H * ell * math.sinh(ell * T) * x0 + math.cosh(ell * T) * L0)
+    # integrate the ALIP ODE numerically and compare
+    xs, Ls, dt = x0, L0, 1e-5
+    for _ in range(int(T / dt)):
+        xs, Ls = xs + dt * Ls / (m * H), Ls + dt * m * 9.81 * xs
+    assert xs == pytest.approx(x, rel=1e-3) and Ls == pytest.approx(L, rel=1e-3)
