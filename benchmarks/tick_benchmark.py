@@ -3,10 +3,14 @@
 Same problem as ../shared/peers (TSID, placo): G1 29-dof, two 6-D foot contacts (mu 0.7, sole
 0.17 x 0.05 m), CoM following a 2 cm, 0.5 Hz lateral sway, torso orientation and posture tasks,
 torque limits; 1000 closed-loop ticks at 1 kHz integrating the controller's own accelerations.
-Prints median / p99 of model update, QP assembly and solve, and saves a JSON under
-benchmarks/results/. Not a test: timings depend on the machine; compare within one run.
 
-    OMP_NUM_THREADS=1 taskset -c 1 .venv/bin/python benchmarks/tick_benchmark.py [--formulation full]
+Prints median / p99 of model update, QP assembly, solve, the rest of `compute` (post: rebuilding
+X, residual and torque checks, ZMP) and the whole tick, for each formulation; `--repeat` runs
+each formulation several times (fresh controller each run) and reports the median over runs of
+the per-run medians (p99: median of per-run p99). Saves a JSON under benchmarks/results/. Not a
+test: timings depend on the machine; compare within one run.
+
+    OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 taskset -c 1 .venv/bin/python benchmarks/tick_benchmark.py
 """
 
 from __future__ import annotations
@@ -21,8 +25,11 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+import safewbc.control
 from safewbc.control.controller import References, TaskReference, WholeBodyController
 from safewbc.robot.description import load_description
+
+KEYS = ("model", "assembly", "solve", "post", "total")
 
 
 def run(formulation: str, n_ticks: int, dt: float) -> dict:
@@ -34,7 +41,7 @@ def run(formulation: str, n_ticks: int, dt: float) -> dict:
     r.update(q, v)
     c0 = r.com().copy()
     w, A = 2 * math.pi * 0.5, 0.02
-    rows = []
+    rows, iterations = [], []
     for k in range(n_ticks):
         t = k * dt
         refs = References(
@@ -46,33 +53,54 @@ def run(formulation: str, n_ticks: int, dt: float) -> dict:
         out = ctrl.compute(q, v, refs)
         if not out.ok:
             raise RuntimeError(f"QP failed at tick {k}: {out.status}")
-        rows.append(out.timings_us)
+        tm = dict(out.timings_us)
+        tm["post"] = tm["total"] - tm["model"] - tm["assembly"] - tm["solve"]
+        rows.append(tm)
+        iterations.append(out.iterations)
         v = v + dt * out.qdd
         q = pin.integrate(r.model, q, dt * v)
     r.update(q, v)
     stats = {}
-    for key in ("model", "assembly", "solve", "total"):
+    for key in KEYS:
         a = np.array([x[key] for x in rows[10:]])
-        stats[key] = {"median": round(float(np.median(a)), 1), "p99": round(float(np.percentile(a, 99)), 1)}
+        stats[key] = {"median": float(np.median(a)), "p99": float(np.percentile(a, 99))}
+    stats["iterations"] = {"median": float(np.median(iterations)), "max": int(np.max(iterations))}
     stats["sanity"] = {"com_y_final": float(r.com()[1] - c0[1]), "com_y_ref_final": A * math.sin(w * (n_ticks - 1) * dt)}
     return stats
+
+
+def combine(runs: list[dict]) -> dict:
+    """Median over runs of the per-run medians and p99s."""
+    out = {key: {"median": round(float(np.median([s[key]["median"] for s in runs])), 1),
+                 "p99": round(float(np.median([s[key]["p99"] for s in runs])), 1)} for key in KEYS}
+    out["runs_median_total"] = [round(s["total"]["median"], 1) for s in runs]
+    out["iterations"] = runs[-1]["iterations"]
+    out["sanity"] = runs[-1]["sanity"]
+    return out
 
 
 def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--formulation", default="both", choices=["reduced", "full", "both"])
     p.add_argument("--ticks", type=int, default=1000)
+    p.add_argument("--repeat", type=int, default=3, help="runs per formulation (fresh controller each)")
+    p.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "tick_benchmark.json")
     args = p.parse_args()
     forms = ["reduced", "full"] if args.formulation == "both" else [args.formulation]
+    backend = getattr(getattr(safewbc.control, "solver_backend", None), "BACKEND", None)
+    import proxsuite
     result = {"machine": platform.processor() or platform.machine(), "python": platform.python_version(),
-              "date": time.strftime("%Y-%m-%d %H:%M"), "ticks": args.ticks, "results": {}}
+              "numpy": np.__version__, "pinocchio": pin.__version__, "proxsuite": getattr(proxsuite, "__version__", "?"),
+              "proxsuite_build": backend or "default (widest SIMD the CPU supports)",
+              "date": time.strftime("%Y-%m-%d %H:%M"), "ticks": args.ticks, "repeat": args.repeat, "results": {}}
     for f in forms:
-        s = run(f, args.ticks, 1e-3)
+        s = combine([run(f, args.ticks, 1e-3) for _ in range(args.repeat)])
         result["results"][f] = s
-        print(f"safewbc [{f:7s}]  " + "  ".join(f"{k} {s[k]['median']:7.1f} (p99 {s[k]['p99']:7.1f})" for k in ("model", "assembly", "solve", "total")) + "  us")
-    out = Path(__file__).parent / "results" / "tick_benchmark.json"
-    out.write_text(json.dumps(result, indent=2))
-    print(f"saved {out}")
+        print(f"safewbc [{f:7s}]  " + "  ".join(f"{k} {s[k]['median']:6.1f} (p99 {s[k]['p99']:6.1f})" for k in KEYS)
+              + f"  us   per-run total medians {s['runs_median_total']}")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(result, indent=2))
+    print(f"proxsuite build: {result['proxsuite_build']}; saved {args.out}")
 
 
 if __name__ == "__main__":

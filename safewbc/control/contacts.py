@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pinocchio as pin
 
 from ..robot.description import Friction, Sole
 
@@ -87,15 +88,16 @@ def signed_distance_inside(polygon: np.ndarray, point: np.ndarray) -> float:
     return float(np.min(b - A @ point))
 
 
-def world_wrench_map(sole_poses: list[tuple[np.ndarray, np.ndarray]], origin: np.ndarray) -> np.ndarray:
-    """A(q) of eq. (8): [f_w; m_w(origin)] = sum_c Ad^T lambda_c, a 6 x 6N matrix."""
-    out = np.zeros((6, 6 * len(sole_poses)))
+def world_wrench_map(sole_poses: list[tuple[np.ndarray, np.ndarray]], origin: np.ndarray,
+                     out: np.ndarray | None = None) -> np.ndarray:
+    """A(q) of eq. (8): [f_w; m_w(origin)] = sum_c Ad^T lambda_c, a 6 x 6N matrix.
+
+    Contact c's block [[R, 0], [[p - origin]x R, R]] is the dual action matrix of the sole pose
+    taken about the origin (Pinocchio builds it in one call). `out`: a 6 x 6N array to fill."""
+    if out is None:
+        out = np.zeros((6, 6 * len(sole_poses)))
     for k, (R, p) in enumerate(sole_poses):
-        r = p - origin
-        rx = np.array([[0, -r[2], r[1]], [r[2], 0, -r[0]], [-r[1], r[0], 0]])
-        out[0:3, 6 * k:6 * k + 3] = R
-        out[3:6, 6 * k:6 * k + 3] = rx @ R
-        out[3:6, 6 * k + 3:6 * k + 6] = R
+        out[:, 6 * k:6 * k + 6] = pin.SE3(R, p - origin).toDualActionMatrix()
     return out
 
 
@@ -115,5 +117,5 @@ def zmp_rows(polygon: np.ndarray, origin: np.ndarray) -> np.ndarray:
 
 def zmp_from_wrench(wrench: np.ndarray, origin: np.ndarray) -> np.ndarray:
     """ZMP (world xy) of a world wrench [f; m] taken about `origin` (on the ground plane)."""
-    f, m = wrench[:3], wrench[3:]
-    return origin[:2] + np.array([-m[1], m[0]]) / f[2]
+    _, _, fz, mx, my, _ = np.asarray(wrench, dtype=float).tolist()
+    return np.array([origin[0] + -my / fz, origin[1] + mx / fz])

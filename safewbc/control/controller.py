@@ -115,7 +115,8 @@ class _Domain:
         self.row_fz_max = [sum(len(b) for _, b in blocks[:k + 1]) - 1 for k in range(nc)]
         self.J = np.zeros((self.n_lambda, robot.nv))
         self.drift = np.zeros(self.n_lambda)
-        self._polygon_key: np.ndarray | None = None
+        self.wrench_map = np.zeros((6, self.n_lambda))
+        self._polygon_key: list[float] | None = None
         self.polygon: np.ndarray | None = None
         reg = desc.regularization
         self.gamma = (reg.qdd, reg.torque, reg.wrench)
@@ -126,6 +127,7 @@ class _Domain:
                           robot.torque_limit, self.gamma, soft=soft, slack_weight=max(weights, default=1e6))
         self._diagnostic_qp = None
         self.passive: tuple[str, ...] = ()
+        self._force_limits = (INF,) * nc   # the bounds set above
 
     def diagnostic_qp(self, robot: RobotModel):
         """The same problem with every barrier soft: its slacks name the barriers that bind."""
@@ -136,6 +138,10 @@ class _Domain:
 
     def set_force_limits(self, limits: dict[str, float]) -> None:
         """Upper bounds on the contacts' normal forces (lower bound min(fz_min, fz_max))."""
+        key = tuple(limits.get(c, INF) for c in self.contacts)
+        if key == self._force_limits:   # the usual case: unchanged since the last tick
+            return
+        self._force_limits = key
         for k, c in enumerate(self.contacts):
             fmax = limits.get(c, INF)
             self.bounds[self.row_fz_max[k]] = fmax
@@ -151,14 +157,15 @@ class _Domain:
             poses.append((oMf.rotation, oMf.translation))
         # The support polygon is the real convex hull of all active soles; it and the ZMP rows on
         # the world wrench are rebuilt only when a sole moved by more than 1 mm (or 1 mrad).
-        key = np.concatenate([p for _, p in poses] + [R[:, 0] for R, _ in poses])
-        if self._polygon_key is None or np.max(np.abs(key - self._polygon_key)) > 1e-3:
+        # (The sole positions and x axes as Python floats: fewer numpy calls than an array.)
+        key = [x for R, p in poses for x in p.tolist() + R[:, 0].tolist()]
+        if self._polygon_key is None or max(abs(a - b) for a, b in zip(key, self._polygon_key)) > 1e-3:
             self._polygon_key = key
             self.polygon = support_polygon(poses, self.soles)
             self.origin = np.mean([p for _, p in poses], axis=0)
             Z = zmp_rows(self.polygon, self.origin)
             self.zmp_world_rows = np.vstack([Z, np.repeat(Z[-1:], self.n_zmp - len(Z), axis=0)])  # fixed shape
-        self.wrench_map = world_wrench_map(poses, self.origin)
+        world_wrench_map(poses, self.origin, out=self.wrench_map)
         np.matmul(self.zmp_world_rows, self.wrench_map, out=self.rows[self.n_cone:])
 
 
@@ -189,6 +196,8 @@ class WholeBodyController:
         self._domains: dict[tuple[str, ...], _Domain] = {}
         self.damping = desc.damping_gain
         self.failures = 0
+        self._neg_torque_limit = -r.torque_limit
+        self._torque_tolerance = r.torque_limit * (1 + 1e-6) + 1e-6   # accepted |u| of a solution
 
     def domain(self, contacts: tuple[str, ...]) -> _Domain:
         d = self._domains.get(contacts)
@@ -222,7 +231,7 @@ class WholeBodyController:
     def compute(self, q: np.ndarray, v: np.ndarray, refs: References) -> ControlOutput:
         t0 = time.perf_counter()
         r = self.robot
-        if q.shape != (r.nq,) or v.shape != (r.nv,) or not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+        if q.shape != (r.nq,) or v.shape != (r.nv,) or not (np.isfinite(q).all() and np.isfinite(v).all()):
             return self._fallback(v if v.shape == (r.nv,) else np.zeros(r.nv), "INVALID_STATE", t0)
         r.update(q, v)
         t1 = time.perf_counter()
@@ -247,11 +256,11 @@ class WholeBodyController:
         self._update_barriers(dom)
         t2 = time.perf_counter()
         sol: QPSolution = dom.qp.solve(r.M, r.h, dom.J, dom.drift, terms, dom.rows, dom.bounds, dom.G, dom.lower)
-        ok = sol.ok and sol.dynamics_residual < 1e-4 and bool(np.all(np.abs(sol.u) <= r.torque_limit * (1 + 1e-6) + 1e-6))
+        ok = sol.ok and sol.dynamics_residual < 1e-4 and bool((np.abs(sol.u) <= self._torque_tolerance).all())
         binding = [] if ok else self._binding_barriers(dom, terms)
         status = sol.status if not binding else f"{sol.status}; binding barriers: {', '.join(binding)}"
         if ok:
-            torque = np.clip(sol.u, -r.torque_limit, r.torque_limit)
+            torque = np.minimum(np.maximum(sol.u, self._neg_torque_limit), r.torque_limit)   # clip
             w = dom.wrench_map @ sol.lam
             zmp = zmp_from_wrench(w, dom.origin) if w[2] > 1e-6 else np.full(2, np.nan)
         else:
@@ -260,7 +269,7 @@ class WholeBodyController:
             zmp = np.full(2, np.nan)
         timings = {"model": (t1 - t0) * 1e6, "assembly": (t2 - t1 + sol.assembly_s) * 1e6, "solve": sol.solve_s * 1e6,
                    "total": (time.perf_counter() - t0) * 1e6}
-        errors = {t.name: t.error.copy() for t in tasks}
+        errors = {t.name: t.error for t in tasks}   # fresh arrays every tick (see Task)
         diag = {}
         for i, b in enumerate(dom.barriers):
             st = b.state

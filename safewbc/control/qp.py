@@ -19,17 +19,24 @@ Two formulations of the same problem, with the same solution X:
   equalities. Fewer variables and equalities make the solve several times faster.
 
 The solver object is created once per problem shape and warm-started from the previous solution.
+
+Assembly cost. On a small VM every numpy call costs microseconds, so the per-tick assembly is
+written for few calls: the QP matrices are preallocated and their blocks are written in place
+through views made once (`_QPBlocks`), index sets that are contiguous (G1's actuated and
+floating-base rows) are slices, and the whole least-squares part of the cost is one product
+(`_LeastSquaresCost`): H = S̃ᵀ S̃, g = S̃ᵀ ẽ with the dense rows S̃ = √w [J, 0] stacked.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
 import numpy as np
 import proxsuite
 
-from .tasks import TaskTerm
+from .tasks import TaskTerm, as_index
 
 INF = 1e20
 _SOLVED = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
@@ -52,7 +59,9 @@ class QPSolution:
 
 
 def add_task_costs(terms: list[TaskTerm], Hqq: np.ndarray, gq: np.ndarray) -> None:
-    """Σ w ||J q̈ + J̇q̇ - y*||²  ->  Hqq += w JᵀJ, gq += w Jᵀ(J̇q̇ - y*) (cost of eq. 16)."""
+    """Σ w ||J q̈ + J̇q̇ - y*||²  ->  Hqq += w JᵀJ, gq += w Jᵀ(J̇q̇ - y*) (cost of eq. 16).
+
+    Reference implementation, one term at a time; the QPs use `_LeastSquaresCost`."""
     for t in terms:
         e = t.drift - t.target
         if t.J is None:
@@ -62,6 +71,67 @@ def add_task_costs(terms: list[TaskTerm], Hqq: np.ndarray, gq: np.ndarray) -> No
             WJ = t.weight * t.J
             Hqq += WJ.T @ t.J
             gq += WJ.T @ e
+
+
+class _LeastSquaresCost:
+    """H and g of  ½ ξᵀ H ξ + gᵀ ξ = Σ_k w_k ||S_k ξ + e_k||² + Σ_i d_i ξ_i² (+ const), in one product.
+
+    Every dense row block is stored scaled, S̃_k = √w_k S_k and ẽ_k = √w_k e_k, in one stacked
+    matrix, so that H = S̃ᵀ S̃ (a single matrix product) and g = S̃ᵀ ẽ. The first `n_fixed`
+    rows belong to the formulation (the reduced QP puts √Γ_u [M_a, -J_aᵀ] there, offset √Γ_u h_a);
+    the dense task rows of eq. (16) follow, their Jacobians over q̈ zero-padded to all variables.
+    Selection tasks (`TaskTerm.J is None`) and Γ only touch the diagonal of H and entries of g.
+
+    The factor 2 of the squares is common to H and g and does not change the minimizer; as in
+    `add_task_costs`, H = Σ w JᵀJ + Γ and g = Σ w Jᵀ e.
+    """
+
+    def __init__(self, n: int, nv: int, n_fixed: int, H: np.ndarray, g: np.ndarray, diagonal: np.ndarray):
+        self.n, self.nv, self.n_fixed = n, nv, n_fixed
+        self.H, self.g = H, g
+        self.H_diagonal = H.reshape(-1)[::n + 1]        # a view of H's diagonal
+        assert np.shares_memory(self.H_diagonal, H)
+        self.base_diagonal = np.asarray(diagonal, dtype=float).copy()
+        self.diagonal = np.zeros(n)
+        self._allocate(n_fixed + 12, keep=0)
+
+    def _allocate(self, n_rows: int, keep: int) -> None:
+        """(Re)allocate room for n_rows stacked rows, keeping the first `keep` rows written."""
+        rows, offsets = np.zeros((n_rows, self.n)), np.zeros(n_rows)
+        if keep:
+            rows[:keep], offsets[:keep] = self.rows[:keep], self.offsets[:keep]
+        self.rows, self.offsets = rows, offsets
+        # numpy sends S.T @ S (one buffer) to BLAS syrk, slower here than gemm on a copy of S
+        self._rows_copy = np.zeros_like(rows)
+        self.fixed_rows, self.fixed_offsets = rows[:self.n_fixed], offsets[:self.n_fixed]
+
+    def assemble(self, terms: list[TaskTerm]) -> None:
+        """H = S̃ᵀ S̃ + diag(Γ + selection weights), g = S̃ᵀ ẽ + selection gradients (fixed rows set)."""
+        nv, diagonal = self.nv, self.diagonal
+        np.copyto(diagonal, self.base_diagonal)
+        n_rows = self.n_fixed
+        selections = []
+        for t in terms:
+            if t.J is None:
+                diagonal[t.indices] += t.weight
+                selections.append(t)
+                continue
+            k = len(t.J)
+            if n_rows + k > len(self.rows):
+                self._allocate(2 * (n_rows + k), keep=n_rows)
+            root_w = math.sqrt(t.weight)
+            np.multiply(t.J, root_w, out=self.rows[n_rows:n_rows + k, :nv])
+            e = self.offsets[n_rows:n_rows + k]
+            np.subtract(t.drift, t.target, out=e)
+            e *= root_w
+            n_rows += k
+        S, S_copy = self.rows[:n_rows], self._rows_copy[:n_rows]
+        np.copyto(S_copy, S)
+        np.matmul(S.T, S_copy, out=self.H)      # H = S̃ᵀ S̃
+        np.matmul(self.offsets[:n_rows], S, out=self.g)
+        self.H_diagonal += diagonal
+        for t in selections:
+            self.g[t.indices] += t.weight * (t.drift - t.target)
 
 
 class _ProxQP:
@@ -95,7 +165,8 @@ class _ProxQP:
 
         ProxSuite's infeasibility test can fire on a feasible problem when the warm start and the
         stale preconditioner meet a changed problem; the retry tells the two apart. The returned
-        status says when the retry was needed."""
+        status says when the retry was needed. The returned x is the solver's own buffer: it is
+        overwritten by the next solve."""
         qp = self.qp
         if self._initialized:
             qp.update(self.H, self.g, self.A, self.b, self.C, self.l, self.u, update_preconditioner=False)
@@ -119,10 +190,17 @@ class _ProxQP:
         return ok, status, x, it
 
     def _result(self) -> tuple[bool, str, np.ndarray, int]:
-        info = self.qp.results.info
-        x = self.qp.results.x
-        ok = info.status == _SOLVED and bool(np.all(np.isfinite(x)))
-        return ok, str(info.status).split(".")[-1], x, int(info.iter)
+        results = self.qp.results
+        info, x = results.info, results.x
+        status = info.status                     # a Python Enum member: compared by identity
+        ok = status is _SOLVED and bool(np.isfinite(x).all())
+        return ok, status.name, x, int(info.iter)
+
+    def equality_residual(self, x: np.ndarray) -> float:
+        """max |A x - b|: for the dynamics rows (13) and the contact rows (14)."""
+        r = self.A @ x
+        r -= self.b
+        return float(np.abs(r, out=r).max())
 
 
 class InverseDynamicsQPBase:
@@ -139,6 +217,7 @@ class InverseDynamicsQPBase:
         self.nv, self.nu, self.nl = nv, nu, n_lambda
         self.n_lrows, self.n_qrows = n_lambda_rows, n_qdd_rows
         self.torque_limit = np.asarray(torque_limit, dtype=float).copy()
+        self._neg_torque_limit = -self.torque_limit
         self.gamma = gamma
         self.eps_abs, self.max_iter = eps_abs, max_iter
         self.soft = np.zeros(n_qdd_rows, bool) if soft is None else np.asarray(soft, bool)
@@ -147,6 +226,11 @@ class InverseDynamicsQPBase:
         self.n_slack = int(self.soft.sum())
         self.slack_weight = float(slack_weight)
         self._slack_of_row = np.flatnonzero(self.soft)
+        self._slack_cols = np.zeros(0, int)
+        # inequality rows: [λ rows | torque limits | barrier rows | slack >= 0]
+        self._r_lam = slice(0, n_lambda_rows)
+        self._r_tau = slice(n_lambda_rows, n_lambda_rows + nu)
+        self._r_bar = slice(n_lambda_rows + nu, n_lambda_rows + nu + n_qdd_rows)
 
     def _setup_slack(self, p: "_ProxQP", n_main: int) -> None:
         """Slack columns after the n_main variables; rows s >= 0 after every other row."""
@@ -166,6 +250,15 @@ class InverseDynamicsQPBase:
             out[self._slack_of_row] = x[self._slack_cols]
         return out
 
+    def _write_lambda_and_barrier_rows(self, lambda_rows, lambda_bounds, qdd_rows, qdd_lower) -> None:
+        """Wrench-cone/ZMP rows on λ (4-10) and barrier rows on q̈ (30)."""
+        b = self._blocks
+        b.C_lam_lam[...] = lambda_rows
+        b.u_lam[...] = lambda_bounds
+        if self.n_qrows:
+            b.C_bar_qdd[...] = qdd_rows
+            b.l_bar[...] = qdd_lower
+
     def solve(self, M, h, J, drift, terms, lambda_rows, lambda_bounds, qdd_rows=None, qdd_lower=None) -> QPSolution:
         raise NotImplementedError
 
@@ -176,6 +269,19 @@ class InverseDynamicsQPBase:
     def set_torque_limit(self, limit: np.ndarray) -> None:
         """Per-tick torque bounds (e.g. zero for a passive stance ankle)."""
         self.torque_limit[:] = limit
+        np.negative(self.torque_limit, out=self._neg_torque_limit)
+
+
+class _QPBlocks:
+    """Named views of the blocks of H, A, b, C, l, u that are written every tick (no copies)."""
+
+    def __init__(self, p: _ProxQP, qp: InverseDynamicsQPBase, cols_lam: slice):
+        self.C_lam_lam = p.C[qp._r_lam, cols_lam]    # wrench rows on λ      (4-10)
+        self.u_lam = p.u[qp._r_lam]
+        self.C_tau = p.C[qp._r_tau]                   # torque-limit rows
+        self.l_tau, self.u_tau = p.l[qp._r_tau], p.u[qp._r_tau]
+        self.C_bar_qdd = p.C[qp._r_bar, :qp.nv]      # barrier rows on q̈    (30)
+        self.l_bar = p.l[qp._r_bar]
 
 
 class FullInverseDynamicsQP(InverseDynamicsQPBase):
@@ -186,7 +292,7 @@ class FullInverseDynamicsQP(InverseDynamicsQPBase):
         super().__init__(nv, nu, n_lambda, n_lambda_rows, n_qdd_rows, B, torque_limit, gamma, eps_abs, max_iter, soft, slack_weight)
         nx = nv + nu + n_lambda
         n = nx + self.n_slack
-        self.iu, self.il = slice(nv, nv + nu), slice(nv + nu, nx)
+        self.iq, self.iu, self.il = slice(0, nv), slice(nv, nv + nu), slice(nv + nu, nx)
         n_in = n_lambda_rows + nu + n_qdd_rows + self.n_slack
         p = self._p = _ProxQP(n, nv + n_lambda, n_in, eps_abs, max_iter)
         self._setup_slack(p, nx)
@@ -197,38 +303,35 @@ class FullInverseDynamicsQP(InverseDynamicsQPBase):
         p.u[r0:r0 + nu] = self.torque_limit
         self.gamma_diag = np.concatenate([np.full(nv, gamma[0]), np.full(nu, gamma[1]), np.full(n_lambda, gamma[2]),
                                           np.full(self.n_slack, self.slack_weight)])
-        self._diag = np.arange(n)
+        self._cost = _LeastSquaresCost(n, nv, 0, p.H, p.g, self.gamma_diag)
+        self._blocks = _QPBlocks(p, self, self.il)
+        # equality blocks: (13) on the first nv rows, (14) after
+        self._A_dyn_qdd, self._A_dyn_lam, self._b_dyn = p.A[:nv, :nv], p.A[:nv, self.il], p.b[:nv]
+        self._A_con_qdd, self._b_con = p.A[nv:, :nv], p.b[nv:]
 
     def set_torque_limit(self, limit: np.ndarray) -> None:
-        self.torque_limit[:] = limit
+        super().set_torque_limit(limit)
         r0 = self.n_lrows
         self._p.l[r0:r0 + self.nu] = -self.torque_limit
         self._p.u[r0:r0 + self.nu] = self.torque_limit
 
     def solve(self, M, h, J, drift, terms, lambda_rows, lambda_bounds, qdd_rows=None, qdd_lower=None) -> QPSolution:
         t0 = time.perf_counter()
-        nv, il, p = self.nv, self.il, self._p
-        p.H.fill(0.0)
-        p.g.fill(0.0)
-        add_task_costs(terms, p.H[:nv, :nv], p.g[:nv])
-        p.H[self._diag, self._diag] += self.gamma_diag
-        p.A[:nv, :nv] = M                      # (13)
-        p.A[:nv, il] = -J.T
-        p.b[:nv] = -h
-        p.A[nv:, :nv] = J                      # (14)
-        p.b[nv:] = -drift
-        p.C[:self.n_lrows, il] = lambda_rows
-        p.u[:self.n_lrows] = lambda_bounds
-        if self.n_qrows:
-            r0 = self.n_lrows + self.nu
-            p.C[r0:r0 + self.n_qrows, :nv] = qdd_rows
-            p.l[r0:r0 + self.n_qrows] = qdd_lower
+        nv, nu, p = self.nv, self.nu, self._p
+        self._cost.assemble(terms)             # cost of (16)
+        self._A_dyn_qdd[...] = M               # (13)
+        np.negative(J.T, out=self._A_dyn_lam)
+        np.negative(h, out=self._b_dyn)
+        self._A_con_qdd[...] = J               # (14)
+        np.negative(drift, out=self._b_con)
+        self._write_lambda_and_barrier_rows(lambda_rows, lambda_bounds, qdd_rows, qdd_lower)
         t1 = time.perf_counter()
         ok, status, x, it = p.solve()
         t2 = time.perf_counter()
-        resid = float(np.max(np.abs(p.A @ x - p.b))) if ok else float("inf")
+        resid = p.equality_residual(x) if ok else float("inf")
         nx = self.il.stop
-        return QPSolution(ok, status, x[:nx].copy(), x[:nv].copy(), x[self.iu].copy(), x[il].copy(), it, resid, t1 - t0, t2 - t1,
+        X = x[:nx].copy()
+        return QPSolution(ok, status, X, X[:nv], X[nv:nv + nu], X[nv + nu:], it, resid, t1 - t0, t2 - t1,
                           self._slack_values(x))
 
 
@@ -248,58 +351,58 @@ class ReducedInverseDynamicsQP(InverseDynamicsQPBase):
         order = np.argsort(cols)
         self.act = rows[order]                                   # row of M driven by motor k
         self.pas = np.setdiff1d(np.arange(nv), self.act)         # floating base and passive joints
+        self._act, self._pas = as_index(self.act), as_index(self.pas)   # slices when contiguous
         nxi = nv + n_lambda
         n = nxi + self.n_slack
         self.n_pas = len(self.pas)
         n_in = n_lambda_rows + nu + n_qdd_rows + self.n_slack
-        self._p = _ProxQP(n, self.n_pas + n_lambda, n_in, eps_abs, max_iter)
-        self._setup_slack(self._p, nxi)
-        self.D = np.zeros((nu, n))                               # u = D ξ + h_a (slack columns stay 0)
+        p = self._p = _ProxQP(n, self.n_pas + n_lambda, n_in, eps_abs, max_iter)
+        self._setup_slack(p, nxi)
         self.gamma_diag = np.concatenate([np.full(nv, gamma[0]), np.full(n_lambda, gamma[2]), np.full(self.n_slack, self.slack_weight)])
-        self._diag = np.arange(n)
-        self._r_tau = slice(n_lambda_rows, n_lambda_rows + nu)
-        self.x = np.zeros(nv + nu + n_lambda)
+        self._blocks = _QPBlocks(p, self, slice(nv, nxi))
+        # u = D ξ + h_a: D = [M_a, -J_aᵀ, 0] lives in the torque-limit rows of C (slack columns 0)
+        self.D = self._blocks.C_tau
+        self._D_qdd, self._D_lam = self.D[:, :nv], self.D[:, nv:nxi]
+        # Γ_u ||D ξ + h_a||²: the fixed rows √Γ_u D of the least-squares cost, offset √Γ_u h_a
+        self._cost = _LeastSquaresCost(n, nv, nu, p.H, p.g, self.gamma_diag)
+        self._root_gamma_u = math.sqrt(gamma[1])
+        # equality blocks: unactuated rows of (13), then (14)
+        npas = self.n_pas
+        self._A_dyn_qdd, self._A_dyn_lam, self._b_dyn = p.A[:npas, :nv], p.A[:npas, nv:nxi], p.b[:npas]
+        self._A_con_qdd, self._b_con = p.A[npas:, :nv], p.b[npas:]
 
     def solve(self, M, h, J, drift, terms, lambda_rows, lambda_bounds, qdd_rows=None, qdd_lower=None) -> QPSolution:
         t0 = time.perf_counter()
-        nv, p, D, act, pas, npas = self.nv, self._p, self.D, self.act, self.pas, self.n_pas
-        JT = J.T
+        nv, nu, p, act, pas = self.nv, self.nu, self._p, self._act, self._pas
         nxi = nv + self.nl
-        D[:, :nv] = M[act]
-        D[:, nv:nxi] = -JT[act]
+        b = self._blocks
         h_a = h[act]
+        # D = [M_a, -J_aᵀ]: u = D ξ + h_a; also the torque-limit rows
+        self._D_qdd[...] = M[act]
+        np.negative(J[:, act].T, out=self._D_lam)
         # cost: tasks on q̈, Γ on q̈ and λ, and Γ_u ||D ξ + h_a||²
-        gu = self.gamma[1]
-        np.multiply(D.T @ D, gu, out=p.H)
-        np.multiply(D.T @ h_a, gu, out=p.g)
-        add_task_costs(terms, p.H[:nv, :nv], p.g[:nv])
-        p.H[self._diag, self._diag] += self.gamma_diag
+        cost = self._cost
+        np.multiply(self.D, self._root_gamma_u, out=cost.fixed_rows)
+        np.multiply(h_a, self._root_gamma_u, out=cost.fixed_offsets)
+        cost.assemble(terms)
         # unactuated rows of (13), then (14)
-        p.A[:npas, :nv] = M[pas]
-        p.A[:npas, nv:nxi] = -JT[pas]
-        p.b[:npas] = -h[pas]
-        p.A[npas:, :nv] = J
-        p.b[npas:] = -drift
+        self._A_dyn_qdd[...] = M[pas]
+        np.negative(J[:, pas].T, out=self._A_dyn_lam)
+        np.negative(h[pas], out=self._b_dyn)
+        self._A_con_qdd[...] = J
+        np.negative(drift, out=self._b_con)
         # inequalities: wrench rows on λ, torque limits on D ξ + h_a, barrier rows on q̈
-        p.C[:self.n_lrows, nv:nxi] = lambda_rows
-        p.u[:self.n_lrows] = lambda_bounds
-        p.C[self._r_tau] = D
-        np.subtract(-self.torque_limit, h_a, out=p.l[self._r_tau])
-        np.subtract(self.torque_limit, h_a, out=p.u[self._r_tau])
-        if self.n_qrows:
-            r0 = self.n_lrows + self.nu
-            p.C[r0:r0 + self.n_qrows, :nv] = qdd_rows
-            p.l[r0:r0 + self.n_qrows] = qdd_lower
+        np.subtract(self._neg_torque_limit, h_a, out=b.l_tau)
+        np.subtract(self.torque_limit, h_a, out=b.u_tau)
+        self._write_lambda_and_barrier_rows(lambda_rows, lambda_bounds, qdd_rows, qdd_lower)
         t1 = time.perf_counter()
         ok, status, xi, it = p.solve()
         t2 = time.perf_counter()
-        x = self.x
-        x[:nv] = xi[:nv]
-        x[nv + self.nu:] = xi[nv:nxi]
-        u = D @ xi + h_a
-        x[nv:nv + self.nu] = u
-        resid = float(np.max(np.abs(p.A @ xi - p.b))) if ok else float("inf")
-        return QPSolution(ok, status, x.copy(), xi[:nv].copy(), u, xi[nv:nxi].copy(), it, resid, t1 - t0, t2 - t1,
+        u = self.D @ xi                        # X = [q̈, u, λ] rebuilt from ξ
+        u += h_a
+        x = np.concatenate((xi[:nv], u, xi[nv:nxi]))
+        resid = p.equality_residual(xi) if ok else float("inf")
+        return QPSolution(ok, status, x, x[:nv], x[nv:nv + nu], x[nv + nu:], it, resid, t1 - t0, t2 - t1,
                           self._slack_values(xi))
 
 

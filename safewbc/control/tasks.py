@@ -16,7 +16,15 @@ import numpy as np
 import pinocchio as pin
 
 from ..robot.model import WORLD_ALIGNED, RobotModel
-from .rotations import euler_rate_matrix_dot, euler_rate_matrix_inv, euler_zyx, wrap_angle
+from .rotations import euler_zyx_kinematics, wrap_angle_float
+
+
+def as_index(idx: np.ndarray) -> slice | np.ndarray:
+    """A slice when the indices are contiguous and increasing (slicing makes views, no copies)."""
+    idx = np.asarray(idx, dtype=int)
+    if len(idx) and np.array_equal(idx, np.arange(idx[0], idx[0] + len(idx))):
+        return slice(int(idx[0]), int(idx[0]) + len(idx))
+    return idx
 
 
 class TaskTerm(NamedTuple):
@@ -30,7 +38,10 @@ class TaskTerm(NamedTuple):
 
 
 class Task:
-    """Base class: a reference (position, velocity, acceleration) and PD gains."""
+    """Base class: a reference (position, velocity, acceleration) and PD gains.
+
+    `compute` replaces `error` and `error_rate` by new arrays (never writes into them), so the
+    controller reports them without copying."""
 
     name: str = "task"
     dim: int = 0
@@ -39,19 +50,21 @@ class Task:
         if kp <= 0 or kd < 0 or weight <= 0:
             raise ValueError(f"task {self.name!r}: need kp > 0, kd >= 0, weight > 0 (got {kp}, {kd}, {weight})")
         self.kp, self.kd, self.weight = kp, kd, weight
+        self._zeros = np.zeros(self.dim)
+        self._zeros.flags.writeable = False   # shared default for omitted vel/acc references
         self.pos_ref = np.zeros(self.dim)
-        self.vel_ref = np.zeros(self.dim)
-        self.acc_ref = np.zeros(self.dim)
+        self.vel_ref = self._zeros
+        self.acc_ref = self._zeros
         self.error = np.zeros(self.dim)
         self.error_rate = np.zeros(self.dim)
 
     def set_reference(self, pos, vel=None, acc=None) -> None:
         pos = np.asarray(pos, dtype=float)
-        if pos.shape != (self.dim,) or not np.all(np.isfinite(pos)):
+        if pos.shape != (self.dim,) or not np.isfinite(pos).all():
             raise ValueError(f"task {self.name!r}: reference must be {self.dim} finite numbers, got {pos!r}")
         self.pos_ref = pos
-        self.vel_ref = np.zeros(self.dim) if vel is None else np.asarray(vel, dtype=float)
-        self.acc_ref = np.zeros(self.dim) if acc is None else np.asarray(acc, dtype=float)
+        self.vel_ref = self._zeros if vel is None else np.asarray(vel, dtype=float)
+        self.acc_ref = self._zeros if acc is None else np.asarray(acc, dtype=float)
 
     def _target(self, y: np.ndarray, yd: np.ndarray) -> np.ndarray:
         self.error, self.error_rate = y, yd
@@ -81,7 +94,8 @@ class ComTask(Task):
 class EulerZYXTask(Task):
     """Orientation of a frame as world Euler ZYX angles (yaw, pitch, roll), paper eq. (31).
 
-    J_theta = E^-1 J_omega and J̇_theta q̇ = E^-1 (J̇_omega q̇ - Ė θ̇), see `rotations`.
+    J_theta = E^-1 J_omega and J̇_theta q̇ = E^-1 (J̇_omega q̇ - Ė θ̇), see `rotations`. The 3-D
+    quantities are computed in plain floats (`euler_zyx_kinematics`); only J_theta is a product.
     """
 
     dim = 3
@@ -94,15 +108,21 @@ class EulerZYXTask(Task):
 
     def compute(self, robot: RobotModel) -> TaskTerm:
         R = robot.placement(self.frame_id).rotation
-        theta = euler_zyx(R)
-        self.angles = theta
-        E_inv = euler_rate_matrix_inv(theta)
         J_omega = robot.frame_jacobian(self.frame_id, WORLD_ALIGNED)[3:]
-        omega = J_omega @ robot.v
-        theta_dot = E_inv @ omega
-        drift = E_inv @ (robot.frame_drift(self.frame_id, WORLD_ALIGNED)[3:] - euler_rate_matrix_dot(theta, theta_dot) @ theta_dot)
-        y = wrap_angle(theta - self.pos_ref)
-        return TaskTerm(E_inv @ J_omega, None, drift, self._target(y, theta_dot - self.vel_ref), self.weight)
+        omega = (J_omega @ robot.v).tolist()
+        omega_dot_drift = robot.frame_drift(self.frame_id, WORLD_ALIGNED)[3:].tolist()
+        theta, theta_dot, drift, E_inv = euler_zyx_kinematics(R.tolist(), omega, omega_dot_drift)
+        self.angles = np.array(theta)
+        # y = wrap(theta - theta_d), ẏ = theta_dot - theta_dot_d, y* of eq. (15), per component
+        kp, kd = self.kp, self.kd
+        y, yd, target = [], [], []
+        for a, a_dot, ref, vel, acc in zip(theta, theta_dot, self.pos_ref.tolist(), self.vel_ref.tolist(), self.acc_ref.tolist()):
+            e, e_dot = wrap_angle_float(a - ref), a_dot - vel
+            y.append(e)
+            yd.append(e_dot)
+            target.append(-kp * e - kd * e_dot + acc)
+        self.error, self.error_rate = np.array(y), np.array(yd)
+        return TaskTerm(np.array(E_inv) @ J_omega, None, np.array(drift), np.array(target), self.weight)
 
 
 class JointTask(Task):
@@ -114,11 +134,11 @@ class JointTask(Task):
         self.joints = list(joints)
         self.v_idx = robot.joint_v_indices(joints)
         self.q_idx = self.v_idx + 1
-        self._zeros = np.zeros(self.dim)
+        self._q_sel, self._v_sel = as_index(self.q_idx), as_index(self.v_idx)  # slices when contiguous
 
     def compute(self, robot: RobotModel) -> TaskTerm:
-        y = robot.q[self.q_idx] - self.pos_ref
-        yd = robot.v[self.v_idx] - self.vel_ref
+        y = robot.q[self._q_sel] - self.pos_ref
+        yd = robot.v[self._v_sel] - self.vel_ref
         return TaskTerm(None, self.v_idx, self._zeros, self._target(y, yd), self.weight)
 
 

@@ -39,9 +39,23 @@ class RobotModel:
         self.q = pin.neutral(self.model)
         self.v = np.zeros(self.nv)
         self._cache: dict = {}
-        self.M = np.zeros((self.nv, self.nv))
-        pin.computeAllTerms(self.model, self.data, pin.randomConfiguration(self.model, -np.ones(self.nq), np.ones(self.nq)), np.ones(self.nv))
+        # Pinocchio's std::vector members, bound once (each `data.oMf` access builds a wrapper)
+        self._oMf, self._com, self._vcom, self._acom = self.data.oMf, self.data.com, self.data.vcom, self.data.acom
+        # Two properties of the installed Pinocchio, checked once at a random state: whether crba
+        # fills the whole mass matrix, and whether computeAllTerms leaves the accelerations at
+        # q̈ = 0 in data.a (Pinocchio 4.1 does: then `update` needs no extra forwardKinematics).
+        q_rand = pin.randomConfiguration(self.model, -np.ones(self.nq), np.ones(self.nq))
+        v_rand = np.linspace(-1.0, 1.0, self.nv)
+        pin.computeAllTerms(self.model, self.data, q_rand, v_rand)
         self._symmetric_M = bool(np.allclose(self.data.M, self.data.M.T))
+        reference = self.model.createData()
+        pin.forwardKinematics(self.model, reference, q_rand, v_rand, self._zero_v)
+        self._drift_from_all_terms = all(np.allclose(a.vector, b.vector, rtol=0.0, atol=1e-12)
+                                         for a, b in zip(self.data.a, reference.a))
+        # M: with a full (symmetric) crba result, a view of Pinocchio's own matrix (no copy per
+        # tick); like a copy filled in place, its values are those of the last `update`.
+        self._M_is_view = self._symmetric_M and np.shares_memory(self.data.M, self.data.M)
+        self.M = self.data.M if self._M_is_view else np.zeros((self.nv, self.nv))
 
     # --- indices and frames ---------------------------------------------------------------
     def frame_id(self, name: str) -> int:
@@ -77,32 +91,34 @@ class RobotModel:
         """Run the full pipeline once: M, h = C q̇ + G, joint Jacobians, CoM, drift accelerations."""
         m, d = self.model, self.data
         self.q, self.v = q, v
-        pin.computeAllTerms(m, d, q, v)          # M (upper triangle), nle, J, com, vcom, Jcom
-        pin.forwardKinematics(m, d, q, v, self._zero_v)  # accelerations at q̈ = 0 -> drift terms
-        pin.centerOfMass(m, d, pin.KinematicLevel.ACCELERATION, False)
+        pin.computeAllTerms(m, d, q, v)          # M, nle, joint Jacobians, com, vcom, Jcom
+        if not self._drift_from_all_terms:      # accelerations at q̈ = 0 -> drift terms
+            pin.forwardKinematics(m, d, q, v, self._zero_v)
+        pin.centerOfMass(m, d, pin.KinematicLevel.ACCELERATION, False)  # acom = J̇_com q̇ from d.a
         pin.updateFramePlacements(m, d)
-        if self._symmetric_M:
-            np.copyto(self.M, d.M)
-        else:  # Pinocchio versions whose crba fills only the upper triangle
-            self.M[:] = np.triu(d.M) + np.triu(d.M, 1).T
+        if not self._M_is_view:
+            if self._symmetric_M:
+                np.copyto(self.M, d.M)
+            else:  # Pinocchio versions whose crba fills only the upper triangle
+                self.M[:] = np.triu(d.M) + np.triu(d.M, 1).T
         self.h = d.nle.copy()
         self._cache.clear()
 
     def com(self) -> np.ndarray:
-        return self.data.com[0]
+        return self._com[0]
 
     def com_velocity(self) -> np.ndarray:
-        return self.data.vcom[0]
+        return self._vcom[0]
 
     def com_jacobian(self) -> np.ndarray:
         return self.data.Jcom
 
     def com_drift(self) -> np.ndarray:
         """J̇_com q̇ (CoM acceleration at q̈ = 0)."""
-        return self.data.acom[0]
+        return self._acom[0]
 
     def placement(self, fid: int) -> pin.SE3:
-        return self.data.oMf[fid]
+        return self._oMf[fid]
 
     def frame_jacobian(self, fid: int, ref=WORLD_ALIGNED) -> np.ndarray:
         key = ("J", fid, ref)
