@@ -26,8 +26,10 @@ SUITE = [
     ("bow", "bow", {"duration": 8.0}, "lockstep"),
     ("arms", "arms", {"duration": 30.0}, "lockstep"),
     ("squat_com_floor", "squat_com_floor", {"duration": 20.0}, "lockstep"),
-    ("squat_realtime", "squat", {"duration": 20.0}, "realtime"),
 ]
+# Realtime timing depends on the machine; it is measured (benchmarks/loop_benchmark.py) and can be
+# added to the suite with --realtime.
+REALTIME = [("squat_realtime", "squat", {"duration": 20.0}, "realtime")]
 
 
 def _progress(label: str):
@@ -102,7 +104,7 @@ def cmd_suite(args) -> int:
     root = Path(args.out)
     all_ok = True
     results = {}
-    for name, scenario, fields, mode in SUITE:
+    for name, scenario, fields, mode in SUITE + (REALTIME if args.realtime else []):
         if args.only and name not in args.only:
             continue
         cfg = make_config(scenario, [], **fields)
@@ -244,6 +246,7 @@ def main(argv: list[str] | None = None) -> int:
     s.add_argument("--out", default="out")
     s.add_argument("--local", action="store_true", help="single-process runs instead of the distributed stack")
     s.add_argument("--only", action="append", default=[], help="run only this experiment (repeatable)")
+    s.add_argument("--realtime", action="store_true", help="also run the 20 s realtime squat through the stack")
     s.set_defaults(func=cmd_suite)
     sub.add_parser("scenarios", help="list scenarios and parameters").set_defaults(func=cmd_scenarios)
     la = sub.add_parser("launch", help="run a scenario through the four Zenoh services")

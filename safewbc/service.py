@@ -33,6 +33,9 @@ def service_main(name: str, run: Callable[[Node, StackConfig, threading.Event, a
         extra_args(p)
     args = p.parse_args(argv)
     logging.basicConfig(level=args.log_level.upper(), format=f"%(asctime)s {name} %(levelname)s %(message)s")
+    # Zenoh delivers samples on its own threads; a short GIL switch interval (default 5 ms) lets
+    # them run within a fraction of a control period while the main thread computes
+    sys.setswitchinterval(2e-4)
     log = logging.getLogger(f"safewbc.{name}")
     stop = threading.Event()
 

@@ -229,7 +229,9 @@ class Gateway:
                 if realtime:
                     target = wall0 + (tick * cfg.decimation + sub) * cfg.sim_dt
                     while (d := target - time.perf_counter()) > 0:
-                        time.sleep(min(d, 0.0005) if d > 0.0007 else 0)
+                        # always sleep (never spin): a spinning loop holds the GIL and delays the
+                        # Zenoh thread that delivers the commands
+                        time.sleep(min(d, 0.0002))
                     self._realtime_command(tick, sub, stale_s)
                 if self.mode == "damping":
                     _, v = self.sim.state()

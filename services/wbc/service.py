@@ -101,8 +101,14 @@ class WbcService:
         command is sent and the gateway's watchdog takes over)."""
         with self.cond:
             if self.stack.mode == "realtime":
-                fresh = time.monotonic() - self.latest_refs_at <= self.max_ref_age_s
-                return self.latest_refs if fresh else None
+                # the newest references; wait up to one reference age for fresh ones (the state
+                # and its references leave the sim and the planner at about the same time)
+                deadline = time.monotonic() + self.max_ref_age_s
+                while time.monotonic() - self.latest_refs_at > self.max_ref_age_s:
+                    if self.stop.is_set() or time.monotonic() > deadline:
+                        return None
+                    self.cond.wait(0.001)
+                return self.latest_refs
             deadline = time.monotonic() + self.stack.command_timeout_s
             while True:
                 r = self.refs.pop(tick, None)
