@@ -31,7 +31,7 @@ class _BarrierBase(BaseModel):
     poles: list[float] | None = Field(None, description="p_1..p_r (> 0); default 10 for each")
     auto_poles: bool = Field(False, description="raise poles that violate Theorem 1 to their bound instead of failing")
     mode: Literal["hard", "soft"] = "hard"
-    slack_weight: float = Field(1e6, gt=0, description="soft mode: cost weight of the slack squared")
+    slack_weight: float = Field(1e4, gt=0, description="soft mode: cost weight of the slack squared (slack in units of h^(r); larger values stall the solver)")
     enforce: bool = Field(True, description="False: only observed (measured and reported), not in the QP")
     domains: list[Domain] = Field(default_factory=lambda: ["double", "single"])
 

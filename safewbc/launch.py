@@ -119,7 +119,8 @@ class Launch:
         node = Node("launcher", self.stack.robot, zenoh_config(config_file=cfgs["launcher"]))
         node.watch_liveliness(lambda s, up: self.alive.__setitem__(s, up))
         node.subscribe("events", self._on_event)
-        node.subscribe("state", lambda m, _r: setattr(self, "sim_t", m.header.t), check_order=False)
+        # progress from the gateway's 10 Hz status (not the 500 Hz state: keep the CPU for the loop)
+        node.subscribe("gateway/status", lambda m, _r: setattr(self, "sim_t", m.header.t), check_order=False)
         old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
 
         def on_signal(signum, _frame):

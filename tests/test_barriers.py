@@ -181,3 +181,46 @@ def test_forward_invariance_chain_of_integrators(r):
             # zero-order hold between filter samples: O(dt) slack against the continuous-time bound
             assert hs[k] >= bound - 1e-4 * max(1.0, abs(bound)), (r, t, hs[k], bound)
         runs += 1
+
+
+def _stand(g1_desc, specs):
+    from safewbc.control.controller import References, TaskReference, WholeBodyController
+    ctrl = WholeBodyController(g1_desc, barriers=specs)
+    r = ctrl.robot
+    q = r.standing_configuration()
+    v = np.zeros(r.nv)
+    r.update(q, v)
+    refs = References(contacts=("left_sole", "right_sole"), com=TaskReference(r.com() - [0, 0, 0.05]),
+                      torso=TaskReference(np.zeros(3)))
+    return ctrl, q, v, refs
+
+
+def test_conflicting_hard_barriers_are_named_and_the_command_is_safe(g1_desc):
+    """The CoM rises at 0.5 m/s 1 mm below a hard ceiling: the barrier demands a downward
+    acceleration far beyond gravity, which unilateral contacts (fz >= fz_min) cannot produce. The
+    QP is infeasible; the output names the binding barrier and falls back to damping."""
+    z0 = 0.690
+    specs = [ComHeightSpec(name="up", min=z0 - 1e-3, poles=[400.0, 400.0], auto_poles=True),
+             ComHeightSpec(name="down", max=z0 + 1e-3, poles=[400.0, 400.0], auto_poles=True)]
+    ctrl, q, v, refs = _stand(g1_desc, specs)
+    v = v.copy()
+    v[2] = 0.5  # base moving up fast: 'down' (max height) needs a large downward acceleration
+    out = ctrl.compute(q, v, refs)
+    assert out.fallback and np.all(np.isfinite(out.torque))
+    assert "binding barriers" in out.status and out.binding and set(out.binding) <= {"up", "down"}
+
+
+def test_soft_barrier_reports_slack_every_tick(g1_desc):
+    z0 = 0.690
+    soft = [ComHeightSpec(name="up", min=z0 - 1e-3, poles=[400.0, 400.0], auto_poles=True, mode="soft"),
+            ComHeightSpec(name="down", max=z0 + 1e-3, poles=[400.0, 400.0], auto_poles=True, mode="soft")]
+    ctrl, q, v, refs = _stand(g1_desc, soft)
+    v = v.copy()
+    v[2] = 0.5
+    out = ctrl.compute(q, v, refs)
+    assert out.ok and not out.fallback
+    assert set(out.barriers) == {"up", "down"}
+    assert out.barriers["down"]["slack"] > 0.0          # the soft constraint gave way, and says how much
+    for d in out.barriers.values():
+        assert {"h", "hdot", "margin", "slack"} <= set(d)
+        assert d["margin"] >= -d["slack"] - 1e-6          # (30) holds up to the reported slack

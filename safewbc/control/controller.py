@@ -124,7 +124,7 @@ class _Domain:
         soft = [b.spec.mode == "soft" for b in self.barriers]
         weights = [b.spec.slack_weight for b in self.barriers if b.spec.mode == "soft"]
         self.qp = make_qp(formulation, robot.nv, robot.nu, self.n_lambda, len(self.bounds), nb, robot.B,
-                          robot.torque_limit, self.gamma, soft=soft, slack_weight=max(weights, default=1e6))
+                          robot.torque_limit, self.gamma, soft=soft, slack_weight=max(weights, default=1e4))
         self._diagnostic_qp = None
         self.passive: tuple[str, ...] = ()
         self._force_limits = (INF,) * nc   # the bounds set above

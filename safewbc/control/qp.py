@@ -213,7 +213,7 @@ class InverseDynamicsQPBase:
 
     def __init__(self, nv: int, nu: int, n_lambda: int, n_lambda_rows: int, n_qdd_rows: int,
                  B: np.ndarray, torque_limit: np.ndarray, gamma: tuple[float, float, float],
-                 eps_abs: float = 1e-7, max_iter: int = 200, soft=None, slack_weight: float = 1e6):
+                 eps_abs: float = 1e-7, max_iter: int = 200, soft=None, slack_weight: float = 1e4):
         self.nv, self.nu, self.nl = nv, nu, n_lambda
         self.n_lrows, self.n_qrows = n_lambda_rows, n_qdd_rows
         self.torque_limit = np.asarray(torque_limit, dtype=float).copy()
@@ -288,7 +288,7 @@ class FullInverseDynamicsQP(InverseDynamicsQPBase):
     """Eq. (16) over X = [q̈, u, λ] exactly as in the paper."""
 
     def __init__(self, nv, nu, n_lambda, n_lambda_rows, n_qdd_rows, B, torque_limit, gamma, eps_abs=1e-7, max_iter=200,
-                 soft=None, slack_weight=1e6):
+                 soft=None, slack_weight=1e4):
         super().__init__(nv, nu, n_lambda, n_lambda_rows, n_qdd_rows, B, torque_limit, gamma, eps_abs, max_iter, soft, slack_weight)
         nx = nv + nu + n_lambda
         n = nx + self.n_slack
@@ -343,7 +343,7 @@ class ReducedInverseDynamicsQP(InverseDynamicsQPBase):
     """
 
     def __init__(self, nv, nu, n_lambda, n_lambda_rows, n_qdd_rows, B, torque_limit, gamma, eps_abs=1e-7, max_iter=200,
-                 soft=None, slack_weight=1e6):
+                 soft=None, slack_weight=1e4):
         super().__init__(nv, nu, n_lambda, n_lambda_rows, n_qdd_rows, B, torque_limit, gamma, eps_abs, max_iter, soft, slack_weight)
         rows, cols = np.nonzero(B)
         if len(rows) != nu or sorted(cols) != list(range(nu)) or not np.allclose(B[rows, cols], 1.0):
