@@ -7,7 +7,8 @@ Dynamics (H constant CoM height, ℓ = sqrt(g/H)):
 One step ahead (t into a step of period T, remaining r = T - t):
     L̂_y(T⁻) = m H ℓ sinh(ℓ r) x_c + cosh(ℓ r) L_y    (same for L'_x = -L_x with y_c)
 Foot placement relative to the CoM at touchdown, deadbeat on L at the end of the next step:
-    u_x = (cosh(ℓT) L̂_y - L_y^des) / (m H ℓ sinh(ℓT)),  L_y^des = m H v_x
+    u_x = (cosh(ℓT) L̂_y - L_y^des) / (m H ℓ sinh(ℓT)),  L_y^des = m H v_x ℓT sinh(ℓT) / (2 (cosh(ℓT) - 1))
+    (L at the end of a step of the periodic orbit with mean speed v_x; ≈ 1.24 m H v_x for G1's T)
     u_y = (cosh(ℓT) L̂'_x - L'^des) / (m H ℓ sinh(ℓT)),  L'^des = ±½ m H W ℓ sinh(ℓT)/(1+cosh(ℓT)) + m H v_y
 (all in the heading frame). Swing foot: eq. (35) with s = 1 - e^{-5τ/T}, apex sin² profile.
 
@@ -136,7 +137,10 @@ class WalkPlanner(ScenarioPlanner):
         cT, sT = math.cosh(self.ell * T), math.sinh(self.ell * T)
         vx, vy, _ = self.vel_cmd
         vy = vy + self.lateral_correction()
-        ux = (cT * Ly_end - mH * vx) / (mHl * sT)
+        # desired L_y at the end of the next step for the periodic orbit of mean speed v_x:
+        # steps of length v_x T from -s/2 to +s/2 give L = m H v_x ℓT sinh(ℓT) / (2 (cosh(ℓT) - 1))
+        Ly_des = mH * vx * self.ell * T * sT / (2.0 * (cT - 1.0))
+        ux = (cT * Ly_end - Ly_des) / (mHl * sT)
         # at the end of the next step the new stance foot is the current swing foot
         sign = self.side(self.swing())  # left stance next: CoM ends moving right (L' < 0)
         Lp_des = -sign * 0.5 * mH * cfg.step_width * self.ell * sT / (1 + cT) + mH * vy
