@@ -67,7 +67,7 @@ class Recorder:
             self._site = {c.name: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, c.name) for c in self.desc.contacts}
         poses = [(data.site_xmat[self._site[c]].reshape(3, 3), data.site_xpos[self._site[c]]) for c in contacts]
         polygon = support_polygon(poses, [self.desc.contact(c).sole for c in contacts])
-        cop, margin = measured_cop(wrenches, {c: data.site_xpos[self._site[c]] for c in wrenches})
+        cop = measured_cop(wrenches, {c: data.site_xpos[self._site[c]] for c in wrenches})
         if cop is not None:
             margin = signed_distance_inside(polygon, cop)
         else:
@@ -100,7 +100,7 @@ def measured_cop(wrenches: dict[str, np.ndarray], sites: dict[str, np.ndarray], 
     p = o + (-M_y, M_x) / F_z. None when the feet carry no load."""
     names = [n for n in wrenches if n in sites]
     if not names:
-        return None, None
+        return None
     o = np.mean([sites[n] for n in names], axis=0)
     F = np.zeros(3)
     M = np.zeros(3)
@@ -109,8 +109,8 @@ def measured_cop(wrenches: dict[str, np.ndarray], sites: dict[str, np.ndarray], 
         F += w[:3]
         M += w[3:] + np.cross(sites[n] - o, w[:3])
     if F[2] <= min_fz:
-        return None, None
-    return o[:2] + np.array([-M[1], M[0]]) / F[2], None
+        return None
+    return o[:2] + np.array([-M[1], M[0]]) / F[2]
 
 
 def _num(x, nd=6):

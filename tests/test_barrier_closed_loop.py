@@ -2,7 +2,6 @@
 
 import numpy as np
 import pinocchio as pin
-import pytest
 
 from safewbc.barrier_specs import ComHeightSpec
 from safewbc.control.barriers import ecbf_gains

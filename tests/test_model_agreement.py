@@ -36,7 +36,6 @@ def test_state_round_trip(pair):
 
 def test_kinematics_and_dynamics_agree(pair):
     robot, mj, d, sm = pair
-    pm, pd = robot.model, robot.data
     for q, v in random_states(robot):
         d.qpos[:] = sm.qpos_from_q(q)
         d.qvel[:] = sm.qvel_from_v(q, v)

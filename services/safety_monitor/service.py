@@ -31,7 +31,6 @@ from safewbc.scenarios.references import make_planner
 from safewbc.robot.model import RobotModel
 from safewbc.stack import StackConfig
 from safewbc.transport import Node
-from schemas import TOPICS
 from schemas.topics import topic_of_key
 
 log = logging.getLogger("safewbc.safety_monitor")
@@ -91,7 +90,7 @@ class SafetyChecker:
         if loaded:
             poses = [(d.site_xmat[self.site[c]].reshape(3, 3), d.site_xpos[self.site[c]]) for c in loaded]
             wr = {c: np.asarray(msg.wrenches[c]) for c in loaded}
-            cop, _ = measured_cop(wr, {c: d.site_xpos[self.site[c]] for c in loaded})
+            cop = measured_cop(wr, {c: d.site_xpos[self.site[c]] for c in loaded})
             if cop is not None:
                 zmp_margin = signed_distance_inside(support_polygon(poses, [self.desc.contact(c).sole for c in loaded]), cop)
                 if zmp_margin < -self.mon.zmp_tolerance and not self.passive_ankle:
@@ -99,7 +98,7 @@ class SafetyChecker:
             fric = math.inf
             for c, (R, p) in zip(loaded, poses):
                 w = wr[c]
-                cop_c, _ = measured_cop({c: w}, {c: p})
+                cop_c = measured_cop({c: w}, {c: p})
                 if cop_c is not None:
                     cop_margins[c] = signed_distance_inside(support_polygon([(R, p)], [self.desc.contact(c).sole]), cop_c)
                 fric = min(fric, self.desc.friction.mu - float(np.hypot(w[0], w[1])) / w[2])
@@ -133,7 +132,6 @@ class MonitorService:
         self.p_estop = node.publisher("safety/estop")
         self.p_events = node.publisher("events")
         self.estopped = False
-        self.done = threading.Event()
         self.t = 0.0
         self.lock = threading.Lock()
         node.subscribe_raw(f"safewbc/{stack.robot}/**", self._on_sample)
