@@ -224,3 +224,23 @@ def test_soft_barrier_reports_slack_every_tick(g1_desc):
     for d in out.barriers.values():
         assert {"h", "hdot", "margin", "slack"} <= set(d)
         assert d["margin"] >= -d["slack"] - 1e-6          # (30) holds up to the reported slack
+
+
+def test_mid_run_activation_outside_the_set_fails_safe(g1_desc):
+    """A barrier that becomes active at a domain switch from outside its set: the tick falls back
+    to the safe command with the reason (the first tick raises, as a configuration error)."""
+    from safewbc.control.controller import References, TaskReference, WholeBodyController
+    spec = ComHeightSpec(name="high_floor", min=0.80, domains=["single"])   # CoM is at 0.69 m
+    ctrl = WholeBodyController(g1_desc, barriers=[spec])
+    r = ctrl.robot
+    q = r.standing_configuration()
+    v = np.zeros(r.nv)
+    r.update(q, v)
+    both = References(contacts=("left_sole", "right_sole"), com=TaskReference(r.com().copy()), torso=TaskReference(np.zeros(3)))
+    one = References(contacts=("left_sole",), com=TaskReference(r.com().copy()), torso=TaskReference(np.zeros(3)))
+    assert ctrl.compute(q, v, both).ok                      # barrier not in the double-support domain
+    out = ctrl.compute(q, v, one)
+    assert out.fallback and out.status.startswith("BARRIER_ACTIVATION") and "high_floor" in out.status
+    assert np.all(np.isfinite(out.torque))
+    with pytest.raises(Exception, match="outside the safe set"):
+        WholeBodyController(g1_desc, barriers=[spec]).compute(q, v, one)

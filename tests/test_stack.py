@@ -108,6 +108,7 @@ def test_killing_the_wbc_makes_the_gateway_damp(tmp_path):
     first = damping[0][1]
     assert "wbc" in first.reason
     dt_ms = (first.header.stamp_ns - last_cmd_ns) / 1e6
+    print(f"last command -> damping: {dt_ms:.1f} ms")
     assert 0 <= dt_ms <= 20.0, dt_ms
     # the log holds every command up to the kill: sequence numbers have no gaps
     seqs = [m.header.seq for _, m in cmds]

@@ -180,6 +180,7 @@ class WholeBodyController:
         self.barriers = [BarrierInstance(spec, b, spec.default_poles(), ecbf_gains(spec.default_poles()))
                          for spec, b in build_barriers(barriers, self.robot)]
         self.barrier_log: list[str] = []  # activation events (poles used, Theorem-1 adjustments)
+        self._ticks = 0
         g = desc.gains
         r = self.robot
         self.com_task = ComTask(g.com.kp, g.com.kd, g.com.weight)
@@ -253,7 +254,17 @@ class WholeBodyController:
                 limit[self.desc.actuated_joints.index(j)] = 0.0
             dom.qp.set_torque_limit(limit)
         dom.update(r)
-        self._update_barriers(dom)
+        try:
+            self._update_barriers(dom)
+        except TheoremOneError as e:
+            # at the first tick this is a configuration error (bad poles) and is raised; later, a
+            # barrier activated at a domain switch from a state it cannot certify (e.g. already
+            # outside its set) makes this tick fail safe, with the reason, instead of crashing
+            if self._ticks == 0:
+                raise
+            self.barrier_log.append(f"tick {self._ticks}: {e}")
+            self._ticks += 1
+            return self._fallback(v, f"BARRIER_ACTIVATION: {e}", t0)
         t2 = time.perf_counter()
         sol: QPSolution = dom.qp.solve(r.M, r.h, dom.J, dom.drift, terms, dom.rows, dom.bounds, dom.G, dom.lower)
         ok = sol.ok and sol.dynamics_residual < 1e-4 and bool((np.abs(sol.u) <= self._torque_tolerance).all())
@@ -276,6 +287,7 @@ class WholeBodyController:
             margin = float(dom.G[i] @ sol.qdd - dom.lower[i]) if ok else float("nan")  # (30): >= 0 when held
             diag[b.name] = {"h": float(st.eta[0]), "hdot": float(st.eta[1]) if len(st.eta) > 1 else float(st.F + st.G @ sol.qdd),
                             "margin": margin, "slack": float(sol.slack[i])}
+        self._ticks += 1
         return ControlOutput(torque=torque, ok=ok, status=status, fallback=not ok, qdd=sol.qdd, wrenches=sol.lam,
                              zmp=zmp, iterations=sol.iterations, dynamics_residual=sol.dynamics_residual,
                              timings_us=timings, task_errors=errors, barriers=diag, binding=binding)
