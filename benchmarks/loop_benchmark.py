@@ -22,11 +22,11 @@ from safewbc.scenarios.config import make_config
 from safewbc.stack import StackConfig
 
 
-def run(control_hz: float, duration: float) -> dict:
+def run(control_hz: float, duration: float, affinity=None) -> dict:
     cfg = make_config("squat", duration=duration, control_hz=control_hz)
     stack = StackConfig(scenario="squat", run=cfg.model_dump(mode="json", exclude={"scenario"}), mode="realtime")
     with tempfile.TemporaryDirectory() as d:
-        rc = Launch(stack, Path(d), progress=False, wall_timeout_s=duration * 4 + 60).run()
+        rc = Launch(stack, Path(d), progress=False, wall_timeout_s=duration * 4 + 60, affinity=affinity).run()
         s = build_report(Path(d) / "run.mcap", None, plots=False)
     loop = s.get("loop", {})
     return {"control_hz": control_hz, "launch_rc": rc, "fell": s["fell"], "qp_failures": s["qp_failures"],

@@ -72,9 +72,11 @@ def client_configs(out: Path, names: list[str], router: str) -> dict[str, Path]:
 
 class Launch:
     def __init__(self, stack: StackConfig, out: Path, router: str | None = None, progress: bool = True,
-                 extra_env: dict | None = None, wall_timeout_s: float | None = None, hooks=()):
+                 extra_env: dict | None = None, wall_timeout_s: float | None = None, hooks=(),
+                 affinity: dict[str, set[int]] | None = None):
         """`hooks`: (sim_time, fn) pairs; fn(self) runs once when the simulation passes sim_time
-        (fault injection in tests). `wall_timeout_s` bounds the whole run."""
+        (fault injection in tests). `wall_timeout_s` bounds the whole run. `affinity` pins
+        services to CPUs (service -> set of CPU ids), e.g. the wbc alone on a core in realtime."""
         self.stack, self.out, self.router, self.show_progress = stack, out, router, progress
         self.wall_timeout_s = wall_timeout_s
         self.hooks = sorted(hooks, key=lambda h: h[0])
@@ -84,12 +86,16 @@ class Launch:
         self.done_detail: dict = {}
         self.sim_t = 0.0
         self.interrupted = False
-        self.env = dict(os.environ, PYTHONUNBUFFERED="1", **(extra_env or {}))
+        self.env = dict(os.environ, PYTHONUNBUFFERED="1", OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", **(extra_env or {}))
+        self.affinity = dict(affinity or {})
 
     def start(self, name: str, cfg_path: Path) -> None:
         log = open(self.out / "logs" / f"{name}.log", "wb")
         cmd = [sys.executable, "-m", f"services.{name}", "--stack", str(self.out / "run.json"), "--zenoh-config", str(cfg_path)]
         self.procs[name] = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=self.env, start_new_session=True)
+        cpus = self.affinity.get(name)
+        if cpus:
+            os.sched_setaffinity(self.procs[name].pid, cpus)
 
     def _on_event(self, msg, _raw) -> None:
         if msg.service == "sim" and msg.event == "done":
