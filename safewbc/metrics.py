@@ -101,16 +101,18 @@ def measured_cop(wrenches: dict[str, np.ndarray], sites: dict[str, np.ndarray], 
     names = [n for n in wrenches if n in sites]
     if not names:
         return None
-    o = np.mean([sites[n] for n in names], axis=0)
-    F = np.zeros(3)
-    M = np.zeros(3)
+    o = sum(sites[n] for n in names) / len(names)
+    fz = mx = my = 0.0
     for n in names:
-        w = np.asarray(wrenches[n])
-        F += w[:3]
-        M += w[3:] + np.cross(sites[n] - o, w[:3])
-    if F[2] <= min_fz:
+        w = wrenches[n]
+        rx, ry, rz = sites[n] - o
+        fx, fy, f_z = w[0], w[1], w[2]
+        fz += f_z
+        mx += w[3] + ry * f_z - rz * fy      # x and y of m + r × f (only these enter the CoP)
+        my += w[4] + rz * fx - rx * f_z
+    if fz <= min_fz:
         return None
-    return o[:2] + np.array([-M[1], M[0]]) / F[2]
+    return np.array([o[0] - my / fz, o[1] + mx / fz])
 
 
 def _num(x, nd=6):

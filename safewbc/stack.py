@@ -35,6 +35,7 @@ class StackConfig(BaseModel):
     command_timeout_s: float = Field(5.0, gt=0, description="lockstep: longest wait for the command of a tick")
     stale_command_periods: float = Field(3.0, gt=0, description="realtime watchdog: command older than this many control periods")
     damping_ramp_s: float = Field(0.02, gt=0, description="torque ramp into damping mode (no torque spikes)")
+    realtime_warmup_ticks: int = Field(50, ge=1, description="realtime: the first ticks run in lockstep before the wall clock starts")
     mcap_path: str = "run.mcap"
     monitor: MonitorConfig = MonitorConfig()
     wbc_disabled_barriers: list[str] = Field(default_factory=list, description="fault injection: barriers the wbc leaves out")

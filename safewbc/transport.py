@@ -131,6 +131,20 @@ class Node:
                 return None, "stale", f"{age * 1e3:.1f} ms old"
         return msg, None, None
 
+    def check_header(self, raw: bytes):
+        """Light check for pass-through (logging): JSON object with a current-version header.
+        Returns (header dict, None) or (None, reason: detail)."""
+        try:
+            obj = json.loads(raw)
+        except (ValueError, UnicodeDecodeError):
+            return None, "malformed: not JSON"
+        h = obj.get("header") if isinstance(obj, dict) else None
+        if not isinstance(h, dict):
+            return None, "wrong_schema: no header"
+        if h.get("schema_version") != SCHEMA_VERSION:
+            return None, f"wrong_version: schema_version {h.get('schema_version')!r} != {SCHEMA_VERSION}"
+        return h, None
+
     def drop(self, topic: str, reason: str, detail: str) -> None:
         """Count and log a dropped input (also for checks done by the service itself)."""
         return self._drop(topic, reason, detail)

@@ -20,7 +20,7 @@ import time
 import mujoco
 import numpy as np
 
-from safewbc.control.contacts import signed_distance_inside, support_polygon
+from safewbc.control.contacts import halfplanes, support_polygon
 from safewbc.mcap_log import McapLogger
 from safewbc.metrics import measured_cop
 from safewbc.robot.conventions import StateMap
@@ -60,6 +60,17 @@ class SafetyChecker:
                              "friction_margin": None, "torque_ratio": None}
         self.last_state_wall: float | None = None
         self.checks = 0
+        self._polygons: dict[tuple[str, ...], tuple[np.ndarray, np.ndarray]] = {}
+
+    def _margin(self, contacts: tuple[str, ...], poses, point: np.ndarray) -> float:
+        """Signed distance of `point` to the support polygon of the loaded soles (> 0 inside); the
+        polygon's half-planes are rebuilt only when a sole moved > 1 mm / 1 mrad."""
+        key = np.concatenate([np.concatenate([p, R[:, 0]]) for R, p in poses])
+        cached = self._polygons.get(contacts)
+        if cached is None or np.max(np.abs(cached[0] - key)) > 1e-3:
+            A, b = halfplanes(support_polygon(poses, [self.desc.contact(c).sole for c in contacts]))
+            cached = self._polygons[contacts] = (key.copy(), A, b)
+        return float(np.min(cached[2] - cached[1] @ point))
 
     def on_command(self, torque: list[float]) -> None:
         u = np.asarray(torque)
@@ -92,7 +103,7 @@ class SafetyChecker:
             wr = {c: np.asarray(msg.wrenches[c]) for c in loaded}
             cop = measured_cop(wr, {c: d.site_xpos[self.site[c]] for c in loaded})
             if cop is not None:
-                zmp_margin = signed_distance_inside(support_polygon(poses, [self.desc.contact(c).sole for c in loaded]), cop)
+                zmp_margin = self._margin(tuple(loaded), poses, cop)
                 if zmp_margin < -self.mon.zmp_tolerance and not self.passive_ankle:
                     violations.append(f"ZMP outside support polygon by {-zmp_margin:.4f} m")
             fric = math.inf
@@ -100,7 +111,7 @@ class SafetyChecker:
                 w = wr[c]
                 cop_c = measured_cop({c: w}, {c: p})
                 if cop_c is not None:
-                    cop_margins[c] = signed_distance_inside(support_polygon([(R, p)], [self.desc.contact(c).sole]), cop_c)
+                    cop_margins[c] = self._margin((c,), [(R, p)], cop_c)
                 fric = min(fric, self.desc.friction.mu - float(np.hypot(w[0], w[1])) / w[2])
             if fric < -self.mon.friction_tolerance:
                 violations.append(f"friction cone exceeded (margin {fric:.3f})")
@@ -123,6 +134,8 @@ def _finite_or_none(x):
 
 
 class MonitorService:
+    CONSUMED = {"state", "command", "events"}  # validated in full here; the rest is logged
+
     def __init__(self, node: Node, stack: StackConfig, stop: threading.Event):
         self.node, self.stack, self.stop = node, stack, stop
         self.checker = SafetyChecker(stack)
@@ -151,6 +164,17 @@ class MonitorService:
         if topic is None:
             self.logger.write_rejected(key_expr, raw, "unknown topic")
             self.node.drop(key_expr, "wrong_schema", "unknown topic")
+            return
+        if topic.name not in self.CONSUMED:
+            # pass-through topics are logged after a light check (JSON + header version); their
+            # consumers validate them fully. This keeps the monitor off the control loop's CPU.
+            h, why = self.node.check_header(raw)
+            if h is None:
+                self.logger.write_rejected(key_expr, raw, why)
+                self.node.drop(topic.name, *why.split(": ", 1))
+                return
+            stamp, seq = h.get("stamp_ns"), h.get("seq")
+            self.logger.write(key_expr, raw, stamp if isinstance(stamp, int) else None, seq if isinstance(seq, int) else 0)
             return
         msg, reason, detail = self.node.check(topic.name, topic.model, raw, check_order=True)
         if msg is None:

@@ -216,17 +216,18 @@ class Gateway:
                 self._check_rearm()
                 if self.estop_reason is not None:
                     self._enter_damping(f"e-stop: {self.estop_reason}")
-            if self.mode == "torque" and (not realtime or tick == 0):
-                # realtime too waits for the first command (the wbc's first QP includes the
-                # solver setup); the wall clock and the watchdog start after it
+            warmup = realtime and tick < self.stack.realtime_warmup_ticks
+            if self.mode == "torque" and (not realtime or warmup):
+                # realtime starts with a few lockstep ticks (the wbc's first solves set up the
+                # solver and warm its caches); the wall clock and the watchdog start after them
                 cmd = self._wait_command_lockstep(tick)
-                if realtime:
-                    wall0 = time.perf_counter() - tick * self.period
+                if warmup:
+                    wall0 = time.perf_counter() - (tick + 1) * self.period
                 if cmd is not None:
                     self.torque = np.clip(cmd, -self.limit, self.limit)
                     self.applied += 1
             for sub in range(cfg.decimation):
-                if realtime:
+                if realtime and not warmup:
                     target = wall0 + (tick * cfg.decimation + sub) * cfg.sim_dt
                     while (d := target - time.perf_counter()) > 0:
                         # always sleep (never spin): a spinning loop holds the GIL and delays the
