@@ -143,7 +143,13 @@ def test_garbage_on_every_topic_is_counted_and_survived(tmp_path):
     assert not s["fell"] and s["qp_failures"] == 0
     assert s["safety"]["gateway_modes"] == ["torque"]
     rejected_logged = len(messages_by_topic(tmp_path / "run.mcap").get("safewbc/g1/_rejected", []))
-    assert rejected_logged == sent["n"]
+    # the logger validates in full what the monitor consumes (state, command, events); other topics
+    # are logged after a header check, so the payload with a valid header but a wrong body lands on
+    # its own channel (its consumers still drop and count it)
+    from services.safety_monitor.service import MonitorService
+    n_consumed = len(MonitorService.CONSUMED)
+    expected = 3 * (n_consumed * len(payloads) + (len(TOPICS) - n_consumed) * (len(payloads) - 1))
+    assert rejected_logged == expected and sent["n"] == 3 * len(TOPICS) * len(payloads)
     stops = {m.service: json.loads(m.detail) for _, m in _parse(tmp_path, "events") if m.event == "stop" and m.detail.startswith("{")}
     # every service subscribed to a topic counted what it dropped on it, by reason
     for svc in ("sim", "planner", "wbc"):
