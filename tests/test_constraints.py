@@ -182,3 +182,30 @@ def test_euler_zyx_kinematics_against_finite_differences():
         assert np.allclose(euler_rate_matrix(th) @ thd, omega, atol=1e-5)
         Ed = (euler_rate_matrix(th + dt * thd) - euler_rate_matrix(th)) / dt
         assert np.allclose(euler_rate_matrix_dot(th, thd), Ed, atol=1e-5)
+
+
+def test_full_and_reduced_formulations_give_the_same_solution(g1_desc):
+    """Eq. (16) over X = [q̈, u, λ] as written, and with u substituted from the actuated rows of
+    (13): the same optimum, on G1 in double and single support, with a barrier row."""
+    from safewbc.barrier_specs import ComHeightSpec
+    specs = [ComHeightSpec(name="floor", min=0.60)]
+    outs = {}
+    for form in ("full", "reduced"):
+        ctrl = WholeBodyController(g1_desc, formulation=form, barriers=specs)
+        r = ctrl.robot
+        q = r.standing_configuration()
+        v = np.random.default_rng(3).normal(0, 0.05, r.nv)
+        r.update(q, v)
+        c = r.com().copy()
+        res = []
+        for contacts in (("left_sole", "right_sole"), ("left_sole",)):
+            refs = References(contacts=contacts, com=TaskReference(c + [0.01, -0.01, -0.02]),
+                              torso=TaskReference(np.array([0.0, 0.05, 0.0])))
+            out = ctrl.compute(q, v, refs)
+            assert out.ok, (form, contacts, out.status)
+            res.append((out.qdd, out.torque, out.wrenches))
+        outs[form] = res
+    for (qa, ua, la), (qb, ub, lb) in zip(outs["full"], outs["reduced"]):
+        assert np.allclose(qa, qb, atol=1e-5)
+        assert np.allclose(ua, ub, atol=1e-4)
+        assert np.allclose(la, lb, atol=1e-4)
