@@ -96,7 +96,9 @@ class _Domain:
         self.frame_ids = [robot.frame_id(c) for c in contacts]
         self.soles = [desc.contact(c).sole for c in contacts]
         nc = len(contacts)
-        self.n_lambda = 6 * nc
+        self.loops = robot.loops
+        self.n_contact = 6 * nc                      # contact wrenches first, then 3 per loop closure
+        self.n_lambda = 6 * nc + 3 * len(self.loops)
         self.n_zmp = 4 * nc  # a convex hull of nc rectangles has at most 4 nc edges
         blocks = [contact_wrench_rows(desc.friction, s) for s in self.soles]
         # one more row per contact: fz <= fz_max (infinite unless a contact switch blends it)
@@ -115,7 +117,7 @@ class _Domain:
         self.row_fz_max = [sum(len(b) for _, b in blocks[:k + 1]) - 1 for k in range(nc)]
         self.J = np.zeros((self.n_lambda, robot.nv))
         self.drift = np.zeros(self.n_lambda)
-        self.wrench_map = np.zeros((6, self.n_lambda))
+        self.wrench_map = np.zeros((6, self.n_lambda))  # loop-force columns stay zero (internal forces)
         self._polygon_key: list[float] | None = None
         self.polygon: np.ndarray | None = None
         reg = desc.regularization
@@ -165,7 +167,10 @@ class _Domain:
             self.origin = np.mean([p for _, p in poses], axis=0)
             Z = zmp_rows(self.polygon, self.origin)
             self.zmp_world_rows = np.vstack([Z, np.repeat(Z[-1:], self.n_zmp - len(Z), axis=0)])  # fixed shape
-        world_wrench_map(poses, self.origin, out=self.wrench_map)
+        for i, loop in enumerate(self.loops):  # closed chains, eq. (2)
+            r0 = self.n_contact + 3 * i
+            self.J[r0:r0 + 3], self.drift[r0:r0 + 3] = loop.compute(robot.model, robot.data)
+        world_wrench_map(poses, self.origin, out=self.wrench_map[:, :self.n_contact])
         np.matmul(self.zmp_world_rows, self.wrench_map, out=self.rows[self.n_cone:])
 
 

@@ -59,6 +59,17 @@ class ContactFrame(_Strict):
     sole: Sole
 
 
+class LoopClosureSpec(_Strict):
+    """A closed kinematic chain cut open at a point: `anchor_a` on `body_a` and `anchor_b` on
+    `body_b` (each in its body's frame) must coincide (paper II-A, eq. 2; an MJCF <connect>)."""
+
+    name: str
+    body_a: str
+    anchor_a: tuple[float, float, float]
+    body_b: str
+    anchor_b: tuple[float, float, float]
+
+
 class TaskGains(_Strict):
     """PD output dynamics (paper eq. 15) and the task's weight in the cost (eq. 16)."""
 
@@ -103,6 +114,7 @@ class RobotDescription(_Strict):
     gains: Gains = Gains()
     regularization: Regularization = Regularization()
     damping_gain: float = Field(2.0, gt=0, description="N m s/rad of the safe fallback command tau = -D qdot")
+    loop_closures: list[LoopClosureSpec] = Field(default_factory=list, description="closed kinematic chains (rows of J, eq. 2)")
     collision_groups: list[list[str]] = Field(default_factory=list, description="link groups whose geoms collide with the other groups in MuJoCo (e.g. left leg, right leg); at most 2")
 
     @field_validator("collision_groups")

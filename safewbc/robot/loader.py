@@ -107,6 +107,15 @@ def build_mujoco_spec(desc: RobotDescription, timestep: float = 1e-3, floor_fric
     for c in desc.contacts:
         body = spec.body(c.parent_link)
         body.add_site(name=c.name, pos=list(c.offset), size=[0.005, 0, 0])
+    for lc in desc.loop_closures:
+        # closed chains: a stiff <connect> between two sites at the anchors (with body names,
+        # MuJoCo would compute the second anchor from qpos0, not from the description)
+        for b, anchor, tag in ((lc.body_a, lc.anchor_a, "a"), (lc.body_b, lc.anchor_b, "b")):
+            if spec.body(b) is None:
+                raise DescriptionError(f"robot {desc.name!r}: loop closure {lc.name!r} names unknown body {b!r}")
+            spec.body(b).add_site(name=f"{lc.name}_{tag}", pos=list(anchor), size=[0.005, 0, 0])
+        spec.add_equality(type=mujoco.mjtEq.mjEQ_CONNECT, name=lc.name, name1=f"{lc.name}_a", name2=f"{lc.name}_b",
+                          objtype=mujoco.mjtObj.mjOBJ_SITE, solref=[0.002, 1.0], solimp=[0.99, 0.9999, 0.001, 0.5, 2])
     return spec
 
 

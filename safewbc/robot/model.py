@@ -24,6 +24,10 @@ class RobotModel:
         self.desc = desc
         built = build_pinocchio(desc)
         self.model: pin.Model = built.model
+        from .closed_chain import LoopClosure
+        # loop closures add their anchor frames to the model, so they come before createData
+        self.loops = [LoopClosure(self.model, lc.name, lc.body_a, lc.anchor_a, lc.body_b, lc.anchor_b)
+                      for lc in desc.loop_closures]
         self.data: pin.Data = self.model.createData()
         self.nq, self.nv = self.model.nq, self.model.nv
         self.nu = len(desc.actuated_joints)
