@@ -24,7 +24,7 @@ from safewbc.stack import StackConfig
 
 def run(control_hz: float, duration: float, affinity=None) -> dict:
     cfg = make_config("squat", duration=duration, control_hz=control_hz)
-    stack = StackConfig(scenario="squat", run=cfg.model_dump(mode="json", exclude={"scenario"}), mode="realtime")
+    stack = StackConfig.for_run(cfg, "realtime")
     with tempfile.TemporaryDirectory() as d:
         rc = Launch(stack, Path(d), progress=False, wall_timeout_s=duration * 4 + 60, affinity=affinity).run()
         s = build_report(Path(d) / "run.mcap", None, plots=False)

@@ -120,7 +120,7 @@ def cmd_suite(args) -> int:
             from .report import build_report
             from .stack import StackConfig
 
-            stack = StackConfig(scenario=scenario, run=cfg.model_dump(mode="json", exclude={"scenario"}), mode=mode, robot=cfg.robot)
+            stack = StackConfig.for_run(cfg, mode)
             rc = Launch(stack, out, progress=True).run()
             if not (out / "run.mcap").exists():
                 print(f"{name}: no log written (launch exit code {rc})")
@@ -168,8 +168,7 @@ def _stack_from_args(args):
 
     fields = {} if args.duration is None else {"duration": args.duration}
     cfg = make_config(args.scenario, args.set, **fields)
-    return StackConfig(scenario=args.scenario, run=cfg.model_dump(mode="json", exclude={"scenario"}), mode=args.mode,
-                       robot=cfg.robot, wbc_disabled_barriers=getattr(args, "wbc_disable_barrier", []))
+    return StackConfig.for_run(cfg, args.mode, wbc_disabled_barriers=getattr(args, "wbc_disable_barrier", []))
 
 
 def cmd_stack(args) -> int:

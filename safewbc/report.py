@@ -23,7 +23,6 @@ from .robot.description import load_description
 from .robot.loader import build_mujoco
 from .robot.model import RobotModel
 from .safety.measured_barriers import MeasuredBarriers
-from .scenarios.references import make_planner
 from .stack import StackConfig
 
 
@@ -61,7 +60,7 @@ def build_report(mcap_path: str | Path, out_dir: str | Path | None = None, plots
     cfg = stack.run_config()
     desc = load_description(cfg.robot)
     robot = RobotModel(desc)
-    standing_z = float(make_planner(cfg, robot).com0[2])
+    standing_z = float(robot.standing_com()[2])
     specs = cfg.effective_barriers(standing_z)
     mj = build_mujoco(desc, cfg.sim_dt)
     data = mujoco.MjData(mj)

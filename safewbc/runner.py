@@ -16,6 +16,7 @@ import numpy as np
 from .control.controller import WholeBodyController
 from .metrics import Recorder, summarize, walking_summary, write_summary
 from .robot.description import load_description
+from .robot.model import RobotModel
 from .scenarios.config import RunConfig
 from .scenarios.references import make_planner
 from .safety.measured_barriers import MeasuredBarriers
@@ -69,11 +70,10 @@ class RunResult:
 
 def run_scenario(cfg: RunConfig, out_dir: Path | None = None, plots: bool = True, progress=None) -> RunResult:
     desc = load_description(cfg.robot)
-    ctrl = WholeBodyController(desc, formulation=cfg.formulation)
-    planner = make_planner(cfg, ctrl.robot)
-    specs = cfg.effective_barriers(float(planner.com0[2]))
-    ctrl = WholeBodyController(desc, robot=ctrl.robot, formulation=cfg.formulation, barriers=specs)
-    robot = ctrl.robot
+    robot = RobotModel(desc)
+    planner = make_planner(cfg, robot)
+    specs = cfg.effective_barriers(float(robot.standing_com()[2]))
+    ctrl = WholeBodyController(desc, robot=robot, formulation=cfg.formulation, barriers=specs)
     sim = MujocoSimulator(desc, robot.model, cfg.sim_dt, cfg.floor_friction)
     sim.reset(planner.q0)
     measured = MeasuredBarriers(sim.model, specs, desc.torso_frame, desc.base_link, desc.actuated_joints,

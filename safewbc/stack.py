@@ -40,6 +40,12 @@ class StackConfig(BaseModel):
     monitor: MonitorConfig = MonitorConfig()
     wbc_disabled_barriers: list[str] = Field(default_factory=list, description="fault injection: barriers the wbc leaves out")
 
+    @classmethod
+    def for_run(cls, cfg: RunConfig, mode: str = "lockstep", **fields) -> "StackConfig":
+        """The stack configuration of one scenario run (the scenario config embedded as JSON)."""
+        return cls(scenario=cfg.scenario, run=cfg.model_dump(mode="json", exclude={"scenario"}), mode=mode,
+                   robot=cfg.robot, **fields)
+
     def run_config(self) -> RunConfig:
         return make_config(self.scenario, [], **self.run)
 

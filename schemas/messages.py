@@ -17,7 +17,6 @@ frame, moments about the contact (sole) frame origin, on the robot.
 
 from __future__ import annotations
 
-import math
 from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
@@ -28,7 +27,8 @@ FloatList = list[float]
 
 
 class _Msg(BaseModel):
-    model_config = ConfigDict(extra="forbid", ser_json_inf_nan="null")
+    # every float field, lists and dicts included, must be finite: NaN/inf fail validation
+    model_config = ConfigDict(extra="forbid", ser_json_inf_nan="null", allow_inf_nan=False)
 
 
 class Header(_Msg):
@@ -37,13 +37,6 @@ class Header(_Msg):
     stamp_ns: int = Field(ge=0, description="sender wall clock at send, ns since epoch")
     t: float = Field(ge=0, description="robot/simulation time the content refers to, s")
     source: str = Field(min_length=1, max_length=64)
-
-
-def _finite(values, name: str):
-    for x in values:
-        if not math.isfinite(x):
-            raise ValueError(f"{name} must be finite")
-    return values
 
 
 class RobotState(_Msg):
@@ -58,18 +51,12 @@ class RobotState(_Msg):
     leg_contacts: int = Field(0, ge=0, description="cumulative count of contacts between the legs (collision groups) so far")
     mode: Literal["torque", "damping"] = "torque"
 
-    @field_validator("q", "v")
-    @classmethod
-    def _fin(cls, v, info):
-        return _finite(v, info.field_name)
-
     @field_validator("wrenches")
     @classmethod
     def _w(cls, v):
         for k, w in v.items():
             if len(w) != 6:
                 raise ValueError(f"wrench {k!r} must have 6 entries")
-            _finite(w, f"wrench {k}")
         return v
 
 
@@ -77,11 +64,6 @@ class TaskRef(_Msg):
     pos: FloatList
     vel: FloatList
     acc: FloatList
-
-    @field_validator("pos", "vel", "acc")
-    @classmethod
-    def _fin(cls, v, info):
-        return _finite(v, info.field_name)
 
 
 class SwingFootRef(_Msg):
@@ -112,11 +94,6 @@ class TorqueCommand(_Msg):
     torque: FloatList
     ok: bool
     fallback: bool
-
-    @field_validator("torque")
-    @classmethod
-    def _fin(cls, v):
-        return _finite(v, "torque")
 
 
 class BarrierDiag(_Msg):
@@ -211,13 +188,6 @@ class VelocityCommand(_Msg):
     vx: float
     vy: float
     yaw_rate: float
-
-    @field_validator("vx", "vy", "yaw_rate")
-    @classmethod
-    def _fin(cls, v, info):
-        if not math.isfinite(v):
-            raise ValueError(f"{info.field_name} must be finite")
-        return v
 
 
 __all__ = ["SCHEMA_VERSION", "Header", "RobotState", "TaskRef", "SwingFootRef", "TaskReferences", "TorqueCommand",

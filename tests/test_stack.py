@@ -24,7 +24,7 @@ from schemas import TOPICS
 
 def _stack(scenario, duration, mode="lockstep", **kw):
     cfg = make_config(scenario, duration=duration)
-    return StackConfig(scenario=scenario, run=cfg.model_dump(mode="json", exclude={"scenario"}), mode=mode, **kw)
+    return StackConfig.for_run(cfg, mode, **kw)
 
 
 def _launch(stack, out, hooks=(), timeout=120.0):

@@ -90,6 +90,11 @@ class RobotModel:
         q[2] -= min(self.data.oMf[fid].translation[2] for fid in self.contact_frame_ids.values())
         return q
 
+    def standing_com(self) -> np.ndarray:
+        """CoM of the standing configuration (scenario defaults such as a CoM floor refer to it)."""
+        q = self.standing_configuration()
+        return pin.centerOfMass(self.model, self.model.createData(), q).copy()
+
     # --- per-tick update ----------------------------------------------------------------------
     def update(self, q: np.ndarray, v: np.ndarray) -> None:
         """Run the full pipeline once: M, h = C q̇ + G, joint Jacobians, CoM, drift accelerations."""

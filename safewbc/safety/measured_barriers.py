@@ -27,11 +27,20 @@ class MeasuredBarriers:
         self.root = self._id(mujoco.mjtObj.mjOBJ_BODY, root_body, "root body")
         self.actuated = actuated_joints
         self.contact_frames = list(contact_frames or [])
-        for s in self.specs:  # fail early on names MuJoCo does not know
-            for attr in ("frame", "relative_to", "from_frame", "frame_a", "frame_b"):
-                name = getattr(s, attr, None)
-                if name is not None:
-                    self._pose_source(name)
+        # resolve every frame name once (fail early on names MuJoCo does not know); evaluate()
+        # runs on the monitor's per-state path
+        self._sources: dict[str, tuple[str, int]] = {}
+        names = list(self.contact_frames[:2]) + [torso_frame]
+        for s in self.specs:
+            names += [getattr(s, a, None) for a in ("frame", "relative_to", "from_frame", "frame_a", "frame_b")]
+        for name in names:
+            if name is not None and name not in self._sources:
+                self._sources[name] = self._find(name)
+        self._joint_ranges = {}
+        for s in self.specs:
+            if s.type == "joint_limits":
+                ids = [self._id(mujoco.mjtObj.mjOBJ_JOINT, j, "joint") for j in (actuated_joints if s.joints == "all" else s.joints)]
+                self._joint_ranges[s.name] = (model.jnt_qposadr[ids], model.jnt_range[ids, 0], model.jnt_range[ids, 1])
 
     def _id(self, kind, name: str, what: str) -> int:
         i = mujoco.mj_name2id(self.model, kind, name)
@@ -39,7 +48,7 @@ class MeasuredBarriers:
             raise ValueError(f"MuJoCo model has no {what} {name!r}")
         return i
 
-    def _pose_source(self, name: str) -> tuple[str, int]:
+    def _find(self, name: str) -> tuple[str, int]:
         b = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, name)
         if b >= 0:
             return "body", b
@@ -49,7 +58,7 @@ class MeasuredBarriers:
         raise ValueError(f"MuJoCo model has no body or site {name!r}")
 
     def _pose(self, data, name: str) -> tuple[np.ndarray, np.ndarray]:
-        kind, i = self._pose_source(name)
+        kind, i = self._sources[name]
         if kind == "body":
             return data.xpos[i], data.xmat[i].reshape(3, 3)
         return data.site_xpos[i], data.site_xmat[i].reshape(3, 3)
@@ -87,13 +96,9 @@ class MeasuredBarriers:
                 _, R = self._pose(data, s.frame or self.torso)
                 h = float(R[2, 2]) - math.cos(s.max_tilt)
             elif t == "joint_limits":
-                joints = self.actuated if s.joints == "all" else s.joints
-                h = math.inf
-                for j in joints:
-                    jid = self._id(mujoco.mjtObj.mjOBJ_JOINT, j, "joint")
-                    q = float(data.qpos[m.jnt_qposadr[jid]])
-                    lo, hi = m.jnt_range[jid]
-                    h = min(h, q - (lo + s.margin), (hi - s.margin) - q)
+                adr, lo, hi = self._joint_ranges[s.name]
+                q = data.qpos[adr]
+                h = float(min(np.min(q - (lo + s.margin)), np.min((hi - s.margin) - q)))
             elif t == "angular_momentum":
                 mujoco.mj_subtreeVel(m, data)
                 k = data.subtree_angmom[self.root]

@@ -27,7 +27,6 @@ from safewbc.robot.conventions import StateMap
 from safewbc.robot.description import load_description
 from safewbc.robot.loader import build_mujoco, build_pinocchio
 from safewbc.safety.measured_barriers import MeasuredBarriers
-from safewbc.scenarios.references import make_planner
 from safewbc.robot.model import RobotModel
 from safewbc.stack import StackConfig
 from safewbc.transport import Node
@@ -46,7 +45,7 @@ class SafetyChecker:
         self.model = build_mujoco(self.desc, cfg.sim_dt)
         self.data = mujoco.MjData(self.model)
         self.map = StateMap(build_pinocchio(self.desc).model, self.model, self.desc.actuated_joints)
-        standing_z = float(make_planner(cfg, RobotModel(self.desc)).com0[2])
+        standing_z = float(RobotModel(self.desc).standing_com()[2])
         self.specs = cfg.effective_barriers(standing_z)
         self.measured = MeasuredBarriers(self.model, self.specs, self.desc.torso_frame, self.desc.base_link, self.desc.actuated_joints,
                                      [c.name for c in self.desc.contacts])

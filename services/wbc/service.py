@@ -19,7 +19,6 @@ import numpy as np
 from safewbc.control.controller import References, TaskReference, WholeBodyController
 from safewbc.robot.description import load_description
 from safewbc.robot.model import RobotModel
-from safewbc.scenarios.references import make_planner
 from safewbc.stack import StackConfig
 from safewbc.transport import Node
 
@@ -36,7 +35,7 @@ class WbcService:
         cfg = self.cfg = stack.run_config()
         desc = load_description(cfg.robot)
         robot = RobotModel(desc)
-        standing_z = float(make_planner(cfg, robot).com0[2])
+        standing_z = float(robot.standing_com()[2])
         specs = [b for b in cfg.effective_barriers(standing_z) if b.name not in stack.wbc_disabled_barriers]
         if stack.wbc_disabled_barriers:
             log.warning("fault injection: barriers left out of the QP: %s", stack.wbc_disabled_barriers)
