@@ -40,6 +40,14 @@ def _progress(label: str):
     return show
 
 
+def _zmp_check(summary: dict) -> tuple[str, bool | None, str]:
+    measured = f"min margin {summary['zmp_margin_min_m']} m"
+    if summary.get("config", {}).get("passive_ankle"):
+        # with a passive stance ankle the CoP is wherever the ankle puts it: reported, not enforced (paper IV-C)
+        return ("ZMP margin (passive ankle: reported)", None, measured)
+    return ("ZMP inside support polygon", (summary["zmp_margin_min_m"] or -1) > 0, measured)
+
+
 def acceptance(summary: dict) -> list[tuple[str, bool, str]]:
     """The issue's acceptance criteria for a summary: (name, passed, measured)."""
     sc = summary["scenario"]
@@ -47,7 +55,7 @@ def acceptance(summary: dict) -> list[tuple[str, bool, str]]:
     checks = [
         ("no fall", not summary["fell"], f"fell={summary['fell']}"),
         ("zero QP failures", summary["qp_failures"] == 0, str(summary["qp_failures"])),
-        ("ZMP inside support polygon", (summary["zmp_margin_min_m"] or -1) > 0, f"min margin {summary['zmp_margin_min_m']} m"),
+        _zmp_check(summary),
         ("friction satisfied", (summary["friction_margin_min"] or -1) > 0, f"min margin {summary['friction_margin_min']}"),
         ("torques within limits", (summary["torque_ratio_max"] or 2) <= 1.0, f"max |u|/limit {summary['torque_ratio_max']}"),
     ]
@@ -67,6 +75,20 @@ def acceptance(summary: dict) -> list[tuple[str, bool, str]]:
         away = tasks.get("com_away_from_floor", {}).get("rmse") or [1, 1, 1]
         checks.append(("CoM floor h >= -1 mm", (b["h_min"] or -1) >= -0.001, f"h_min {b['h_min']} m"))
         checks.append(("CoM RMSE <= 5 mm away from the floor", max(away) <= 0.005, f"{[round(c * 1e3, 2) for c in away]} mm"))
+    if sc in ("walk", "push"):
+        cfg = summary.get("config", {})
+        b = summary["barriers"].get("swing_clearance", {})
+        checks.append(("no leg-leg contact", summary.get("leg_collisions", 1) == 0, f"{summary.get('leg_collisions')} MuJoCo contacts"))
+        if b.get("enforced"):
+            checks.append(("swing clearance h >= -1 mm", (b.get("h_min") if b.get("h_min") is not None else -1) >= -0.001, f"h_min {b.get('h_min')} m"))
+        else:
+            checks.append(("swing clearance (observed)", None, f"h_min {b.get('h_min')} m"))
+    if sc == "walk":
+        cmd = cfg.get("vx", 0.0)
+        speed = summary.get("speed_mean_mps")
+        checks.append((f"speed within 0.03 m/s of {cmd}", speed is not None and abs(speed - cmd) <= 0.03, f"{speed} m/s"))
+        checks.append(("lateral drift <= 0.15 m", (summary.get("lateral_drift_m") if summary.get("lateral_drift_m") is not None else 1) <= 0.15,
+                       f"{summary.get('lateral_drift_m')} m"))
     if sc == "bow":
         checks.append(("torso pitch RMSE <= 0.03 rad", torso[1] <= 0.03, f"{torso[1]} rad"))
         checks.append(("CoM horizontal RMSE <= 1 cm", max(com[:2]) <= 0.01, f"{[round(c * 1e3, 2) for c in com[:2]]} mm"))
@@ -77,8 +99,9 @@ def _print_summary(s: dict) -> bool:
     print(f"\n== {s['scenario']} ({s['robot']}, {s['duration_s']:.1f} s simulated) ==")
     ok = True
     for name, passed, measured in acceptance(s):
-        ok &= passed
-        print(f"  [{'PASS' if passed else 'FAIL'}] {name:32s} {measured}")
+        ok &= passed is not False
+        label = "INFO" if passed is None else "PASS" if passed else "FAIL"
+        print(f"  [{label}] {name:32s} {measured}")
     t = s["tick_us"]
     print(f"  controller tick: median {t['median']} us, p99 {t['p99']} us")
     return ok

@@ -65,6 +65,9 @@ def _barrier_figure(rec: Recorder, t, path: Path, scenario: str) -> Path:
 
 def write_plots(rec: Recorder, out_dir: Path, scenario: str) -> list[Path]:
     out_dir.mkdir(parents=True, exist_ok=True)
+    if not rec.samples:   # the run ended before the settling time: nothing to plot
+        print(f"plots: no samples after the {rec.settle_s} s settling time, no plots written")
+        return []
     t = _series(rec, "t")
     paths = [
         _tracking_figure(t, _series(rec, "com"), _series(rec, "com_ref"), ["x", "y", "z"], f"{scenario}: CoM position", "m", out_dir / "com.png"),

@@ -191,12 +191,15 @@ class WholeBodyController:
         self.com_task = ComTask(g.com.kp, g.com.kd, g.com.weight)
         self.torso_task = EulerZYXTask(r.frame_id(desc.torso_frame), g.torso.kp, g.torso.kd, g.torso.weight)
         self.arm_task = JointTask(r, desc.arm_joints, g.arms.kp, g.arms.kd, g.arms.weight, "arms") if desc.arm_joints else None
-        posture_joints = [j for j in desc.actuated_joints if j not in desc.arm_joints]
+        self.waist_task = JointTask(r, desc.waist_joints, g.waist.kp, g.waist.kd, g.waist.weight, "waist") if desc.waist_joints else None
+        posture_joints = [j for j in desc.actuated_joints if j not in desc.arm_joints and j not in desc.waist_joints]
         self.posture_task = JointTask(r, posture_joints, g.posture.kp, g.posture.kd, g.posture.weight, "posture")
         q0 = r.standing_configuration()
         self.posture_task.set_reference(q0[self.posture_task.q_idx])
         if self.arm_task:
             self.arm_task.set_reference(q0[self.arm_task.q_idx])
+        if self.waist_task:
+            self.waist_task.set_reference(q0[self.waist_task.q_idx])
         self.swing_tasks = {c.name: FramePoseTask(r.frame_id(c.name), g.swing_foot.kp, g.swing_foot.kd, g.swing_foot.weight)
                             for c in desc.contacts}
         self._domains: dict[tuple[str, ...], _Domain] = {}
@@ -222,6 +225,8 @@ class WholeBodyController:
         tasks: list[Task] = [self.com_task, self.torso_task, self.posture_task]
         if self.arm_task is not None:
             tasks.append(self.arm_task)
+        if self.waist_task is not None:
+            tasks.append(self.waist_task)
         tasks.extend(self.swing_tasks[f] for f in refs.swing_foot)
         return tasks
 

@@ -84,6 +84,7 @@ class Gains(_Strict):
     arms: TaskGains = TaskGains(kp=100.0, kd=20.0, weight=1.0)
     swing_foot: TaskGains = TaskGains(kp=400.0, kd=40.0, weight=10.0)
     posture: TaskGains = TaskGains(kp=25.0, kd=10.0, weight=0.001)
+    waist: TaskGains = TaskGains(kp=100.0, kd=20.0, weight=1.0)
 
 
 class Regularization(_Strict):
@@ -109,6 +110,8 @@ class RobotDescription(_Strict):
     torso_frame: str
     hand_frames: dict[str, str] = Field(default_factory=dict, description="side -> frame, e.g. left: left_rubber_hand")
     arm_joints: list[str] = Field(default_factory=list)
+    waist_joints: list[str] = Field(default_factory=list, description="held at the nominal posture by the waist task (G1: yaw and roll, "
+                                    "so the pelvis cannot swing under an upright torso)")
     nominal_posture: dict[str, float] = Field(default_factory=dict, description="joint -> angle (rad); others 0")
     friction: Friction = Friction()
     gains: Gains = Gains()
@@ -124,7 +127,7 @@ class RobotDescription(_Strict):
             raise ValueError("collision_groups takes exactly two groups (or none)")
         return v
 
-    @field_validator("actuated_joints", "arm_joints")
+    @field_validator("actuated_joints", "arm_joints", "waist_joints")
     @classmethod
     def _unique(cls, v: list[str]) -> list[str]:
         if len(set(v)) != len(v):
@@ -136,6 +139,10 @@ class RobotDescription(_Strict):
         act = set(self.actuated_joints)
         if missing := [j for j in self.arm_joints if j not in act]:
             raise ValueError(f"arm_joints not in actuated_joints: {missing}")
+        if missing := [j for j in self.waist_joints if j not in act]:
+            raise ValueError(f"waist_joints not in actuated_joints: {missing}")
+        if both := sorted(set(self.waist_joints) & set(self.arm_joints)):
+            raise ValueError(f"joints both in arm_joints and waist_joints: {both}")
         if missing := [j for j in self.nominal_posture if j not in act]:
             raise ValueError(f"nominal_posture names joints not in actuated_joints: {missing}")
         names = [c.name for c in self.contacts]

@@ -168,6 +168,7 @@ class WalkConfig(RunConfig):
     step_period: float = Field(0.4, ge=0.2, le=1.0, description="single-support duration T, s")
     ds_period: float = Field(0.02, ge=0.0, le=0.3, description="double-support force-blending window, s")
     drift_gain: float = Field(0.2, ge=0, le=5, description="1/s: lateral velocity correction toward the commanded path")
+    step_integral_gain: float = Field(0.3, ge=0, le=1, description="per-step integral gain on the measured speed and step width")
     com_height: float = Field(0.64, ge=0.45, le=0.75, description="constant CoM height H above the stance sole, m")
     step_width: float = Field(0.22, ge=0.12, le=0.4, description="nominal lateral foot distance W, m")
     min_step_width: float = Field(0.14, ge=0.05, le=0.3, description="minimum lateral foot distance, m")
@@ -176,8 +177,7 @@ class WalkConfig(RunConfig):
     swing_apex: float = Field(0.06, ge=0.02, le=0.15, description="swing apex height, m (paper 0.08 on Digit)")
     touchdown_force_ratio: float = Field(0.15, gt=0, lt=1, description="swing normal force / weight that means touchdown")
     touchdown_timeout: float = Field(0.1, gt=0, description="time-based touchdown fallback after T, s")
-    touchdown_descent: float = Field(0.2, gt=0, description="late touchdown: descent speed, m/s")
-    touchdown_depth: float = Field(0.0, ge=0, le=0.05, description="the swing reference ends this far below the ground, m")
+    touchdown_speed: float = Field(0.15, gt=0, le=1.0, description="downward speed of the swing-foot reference at T and after, m/s")
     start_shift_s: float = Field(1.0, ge=0.2, description="initial double support: CoM shift duration, s")
     start_shift: float = Field(0.7, ge=0.0, le=0.9, description="fraction of the way toward the first stance foot")
     first_stance: Literal["left", "right"] = "right"

@@ -10,7 +10,7 @@ Foot placement relative to the CoM at touchdown, deadbeat on L at the end of the
     u_x = (cosh(ℓT) L̂_y - L_y^des) / (m H ℓ sinh(ℓT)),  L_y^des = m H v_x ℓT sinh(ℓT) / (2 (cosh(ℓT) - 1))
     (L at the end of a step of the periodic orbit with mean speed v_x; ≈ 1.24 m H v_x for G1's T)
     u_y = (cosh(ℓT) L̂'_x - L'^des) / (m H ℓ sinh(ℓT)),  L'^des = ±½ m H W ℓ sinh(ℓT)/(1+cosh(ℓT)) + m H v_y
-(all in the heading frame). Swing foot: eq. (35) with s = 1 - e^{-5τ/T}, apex sin² profile.
+(all in the heading frame). Swing foot: eq. (35) with minimum-jerk blends (see `_swing_ref`).
 
 Phases: `start` (double support, CoM shifts toward the first stance foot) -> alternating single
 support (`ss`) separated by short double-support `ds` windows in which the contact forces are
@@ -70,6 +70,9 @@ class WalkPlanner(ScenarioPlanner):
         self.path_y = None                  # lateral position of the commanded path (heading frame)
         self.velocity_log: list[tuple[float, float, float, float]] = []
         self._schedule = sorted(cfg.velocity_changes, key=lambda c: c.t)
+        # step-to-step integral action (see `_correct_from_steps`)
+        self.bias_vx = self.bias_vy = self.bias_width = 0.0
+        self._touchdown_com: list[tuple[float, np.ndarray]] = []
 
     # --- commands --------------------------------------------------------------------------
     def set_velocity(self, vx: float, vy: float, yaw_rate: float) -> str | None:
@@ -129,21 +132,24 @@ class WalkPlanner(ScenarioPlanner):
         # a step lasts the single support plus the force-blending double support (the CoM keeps
         # moving about the old contact meanwhile): T_step = T + T_ds
         T = cfg.step_period + cfg.ds_period
-        remaining = max(0.0, T - (t - self.phase_t0))
+        # the centre of pressure reaches the new foot in the middle of the double support
+        remaining = max(0.0, cfg.step_period + 0.5 * cfg.ds_period - (t - self.phase_t0))
         xc, yc, Ly, Lx = self.alip_state(self.stance_pos)
         x_end, Ly_end = self._predict(xc, Ly, remaining)
         y_end, Lx_end = self._predict(yc, Lx, remaining)
         mH, mHl = self.m * self.H, self.m * self.H * self.ell
         cT, sT = math.cosh(self.ell * T), math.sinh(self.ell * T)
         vx, vy, _ = self.vel_cmd
-        vy = vy + self.lateral_correction()
+        vx = vx + self.bias_vx
+        vy = vy + self.bias_vy + self.lateral_correction()
+        width = cfg.step_width + self.bias_width
         # desired L_y at the end of the next step for the periodic orbit of mean speed v_x:
         # steps of length v_x T from -s/2 to +s/2 give L = m H v_x ℓT sinh(ℓT) / (2 (cosh(ℓT) - 1))
         Ly_des = mH * vx * self.ell * T * sT / (2.0 * (cT - 1.0))
         ux = (cT * Ly_end - Ly_des) / (mHl * sT)
         # at the end of the next step the new stance foot is the current swing foot
         sign = self.side(self.swing())  # left stance next: CoM ends moving right (L' < 0)
-        Lp_des = -sign * 0.5 * mH * cfg.step_width * self.ell * sT / (1 + cT) + mH * vy
+        Lp_des = -sign * 0.5 * mH * width * self.ell * sT / (1 + cT) + mH * vy
         uy = (cT * Lx_end - Lp_des) / (mHl * sT)
         # relative to the stance foot, in the heading frame, clamped to kinematic limits
         rel = np.array([x_end + ux, y_end + uy])
@@ -183,20 +189,35 @@ class WalkPlanner(ScenarioPlanner):
         contacts = (self.stance,) if self.phase == "ss" else (self.left, self.right)
         limits = {}
         swing_refs = {}
+        com = TaskReference(np.array([0.0, 0.0, com_z]), np.zeros(3), np.zeros(3))
+        com_axes = (False, False, True)
         if self.phase == "ds":
             a = min(1.0, (t - self.phase_t0) / cfg.ds_period)
             limits = {self.stance: max(a, 0.05) * 2 * self.weight, self.previous_stance: max(1 - a, 0.0) * 2 * self.weight}
+            com, com_axes = self._ds_com_reference(a, com_z), (True, True, True)
         else:
             tau = t - self.phase_t0
             self.target = self.foot_target(t)
             swing_refs[self.swing()] = (self._swing_ref(tau), R_heading)
-        com = TaskReference(np.array([0.0, 0.0, com_z]), np.zeros(3), np.zeros(3))
         passive = ()
         if cfg.passive_ankle and self.phase == "ss":
             side = "left" if self.stance == self.left else "right"
             passive = tuple(j for j in self.robot.desc.actuated_joints if j.startswith(side) and "ankle" in j)
         return References(contacts=contacts, com=com, torso=torso, arms=self.arms_reference(t), swing_foot=swing_refs,
-                          com_axes=(False, False, True), contact_force_max=limits, passive_joints=passive)
+                          com_axes=com_axes, contact_force_max=limits, passive_joints=passive)
+
+    def _ds_com_reference(self, a: float, com_z: float) -> TaskReference:
+        """Double support: the centre of pressure moves with the load from the old pivot to the
+        new one, p(a) = (1-a) p_old + a p_new, and the CoM follows the pendulum about it,
+        c̈_xy = ℓ² (c_xy - p(a)) (feed-forward only: the reference is the measured CoM), so the
+        momentum carried through the transfer is the one the foot placement planned with.
+        Left free, the QP lets the posture task choose the centre of pressure (the new toe)."""
+        r = self.robot
+        c, cd = r.com(), r.com_velocity()
+        p = (1 - a) * self.stance_pos + a * self.pivot(self.stance)
+        acc = np.zeros(3)
+        acc[:2] = self.ell**2 * (c[:2] - p[:2])
+        return TaskReference(np.array([c[0], c[1], com_z]), np.array([cd[0], cd[1], 0.0]), acc)
 
     def _start_refs(self, t: float, torso: TaskReference, com_z: float) -> References:
         """Double support: CoM to the walking height and part-way over the first stance foot."""
@@ -211,25 +232,34 @@ class WalkPlanner(ScenarioPlanner):
         return References(contacts=(self.left, self.right), com=com, torso=torso, arms=self.arms_reference(t))
 
     def _swing_ref(self, tau: float) -> TaskReference:
-        """Eq. (35): horizontal s-blend from the lift-off position to the moving target; vertical
-        apex·sin²(π τ / T) (zero velocity at lift-off and touchdown), then a slow descent past T."""
+        """Eq. (35): p = p(τ0) + s (u - p(τ0)) horizontally toward the moving target u, a height bump
+        vertically, reaching the ground at T with a small downward speed (so touchdown happens on
+        time, as the foot placement assumes) and continuing down past T until contact.
+
+        The paper's s = 1 - e^{-5τ/T} and 0.08 sin(2πτ/T) start with a velocity step (ṡ(0) = 5/T)
+        and an acceleration step: on G1 (a 0.2 m swing in T = 0.4 s) that is a 2.5 m/s step at
+        lift-off, 60-80 N m torque jumps at the hips and a pelvis spun up to 5 rad/s. We keep the
+        form of (35) with blends that start and end at rest with zero acceleration:
+        s = smoothstep5(τ/T) (minimum jerk) and z = 64 a x³(1-x)³, x = τ/T (apex a at T/2)."""
         cfg = self.cfg
         T = cfg.step_period
-        k = 5.0 / T
-        e = math.exp(-k * tau)
-        s, sd, sdd = 1 - e, k * e, -k * k * e
+        x = min(tau / T, 1.0)
+        s, sd, sdd = smoothstep5(x)
+        sd, sdd = sd / T, sdd / T**2
         p0, u = self.swing_start, self.target
         pos = p0 + s * (u - p0)
         vel = sd * (u - p0)
         acc = sdd * (u - p0)
-        w = math.pi / T
-        if tau < T:  # apex sin² profile, ending `touchdown_depth` below the ground so contact is sure
-            a, dpt, x = cfg.swing_apex, cfg.touchdown_depth, tau / T
-            z = a * math.sin(w * tau) ** 2 - dpt * x**3
-            zd = a * w * math.sin(2 * w * tau) - 3 * dpt * x**2 / T
-            zdd = 2 * a * w * w * math.cos(2 * w * tau) - 6 * dpt * x / T**2
-        else:  # late touchdown: keep going down slowly until contact
-            z, zd, zdd = -cfg.touchdown_descent * (tau - T), -cfg.touchdown_descent, 0.0
+        vt = cfg.touchdown_speed
+        if tau < T:  # bump plus a term that reaches the ground at T moving down at `touchdown_speed`
+            a = cfg.swing_apex
+            b, bd, bdd = x**3 * (1 - x) ** 3, 3 * x**2 * (1 - x) ** 2 * (1 - 2 * x), 6 * x * (1 - x) * (1 - 5 * x + 5 * x * x)
+            g, gd, gdd = x**4 - x**3, 4 * x**3 - 3 * x**2, 12 * x**2 - 6 * x   # g(1) = 0, g'(1) = 1
+            z = 64 * a * b - vt * T * g
+            zd = (64 * a * bd - vt * T * gd) / T
+            zdd = (64 * a * bdd - vt * T * gdd) / T**2
+        else:  # late touchdown: keep going down at the same speed until contact
+            z, zd, zdd = -vt * (tau - T), -vt, 0.0
         pos[2], vel[2], acc[2] = self.ground_z + z, zd, zdd
         return TaskReference(pos, vel, acc)
 
@@ -249,11 +279,33 @@ class WalkPlanner(ScenarioPlanner):
         by_contact = load is not None and tau > 0.5 * cfg.step_period and load > cfg.touchdown_force_ratio * self.weight
         by_time = tau > cfg.step_period + cfg.touchdown_timeout
         if by_contact or by_time:
+            self._correct_from_steps(t, sw)
             self.touchdowns.append((t, sw, "contact" if by_contact else "time"))
             self.steps += 1
             self.previous_stance = self.stance
             self.stance = sw
             self.phase, self.phase_t0 = "ds", t
+
+    def _correct_from_steps(self, t: float, landed: str) -> None:
+        """Integral action from step to step on what the robot actually did: the mean CoM velocity
+        over the last two steps (one gait cycle, so the lateral sway cancels) and the lateral
+        distance between the feet at touchdown. The deadbeat law is exact for the ALIP, not for
+        G1: the legs' own angular momentum about the CoM (≈ 1 N m s) biases every step the same
+        way, which would otherwise leave a constant speed and width error (measured: 0.16 m/s
+        and 0.31 m for commands 0.2 m/s and 0.22 m). Gains are per step; outputs are bounded."""
+        cfg = self.cfg
+        R = _rz(self.yaw).T
+        com = R @ self.robot.com()
+        self._touchdown_com.append((t, com))
+        self._touchdown_com = self._touchdown_com[-3:]
+        width = abs((R @ (self.pivot(landed) - self.stance_pos))[1])
+        k = cfg.step_integral_gain
+        self.bias_width = float(np.clip(self.bias_width + k * (cfg.step_width - width), -0.1, 0.1))
+        if len(self._touchdown_com) == 3 and self.phase_t0 > cfg.start_shift_s:
+            (t0, c0), (t2, c2) = self._touchdown_com[0], self._touchdown_com[2]
+            v = (c2 - c0) / max(t2 - t0, 1e-6)
+            self.bias_vx = float(np.clip(self.bias_vx + k * (self.vel_cmd[0] - v[0]), -0.2, 0.2))
+            self.bias_vy = float(np.clip(self.bias_vy + k * (self.vel_cmd[1] - v[1]), -0.1, 0.1))
 
     def _begin_ss(self, t: float) -> None:
         """Single support on `self.stance`: the other foot lifts off from where it is."""

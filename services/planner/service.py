@@ -64,7 +64,8 @@ class PlannerService:
             self.p_refs.put(msg.header.t, tick=msg.tick, contacts=list(refs.contacts), com=_task_ref(refs.com),
                             torso=_task_ref(refs.torso), arms=_task_ref(refs.arms) if refs.arms is not None else None,
                             swing_feet=swing, com_axes=list(refs.com_axes),
-                            contact_force_max={k: float(f) for k, f in refs.contact_force_max.items()})
+                            contact_force_max={k: float(f) for k, f in refs.contact_force_max.items()},
+                            passive_joints=list(refs.passive_joints))
         return 0
 
 

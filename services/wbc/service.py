@@ -92,7 +92,8 @@ class WbcService:
         if any(not (f >= 0) for f in msg.contact_force_max.values()) or set(msg.contact_force_max) - self.contacts:
             return self.node.drop("references", "wrong_schema", "contact_force_max must be >= 0 on known contacts")
         return References(contacts=tuple(msg.contacts), com=_ref(msg.com), torso=_ref(msg.torso), arms=arms, swing_foot=swing,
-                          com_axes=tuple(msg.com_axes), contact_force_max=dict(msg.contact_force_max))
+                          com_axes=tuple(msg.com_axes), contact_force_max=dict(msg.contact_force_max),
+                          passive_joints=tuple(msg.passive_joints))
 
     def _refs_for(self, tick: int) -> References | None:
         """Lockstep: the references of this tick (waiting up to command_timeout_s).

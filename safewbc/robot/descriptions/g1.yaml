@@ -64,6 +64,10 @@ arm_joints:
   - right_wrist_roll_joint
   - right_wrist_pitch_joint
   - right_wrist_yaw_joint
+# Waist yaw and roll held at zero: with only the (tiny-weight) posture task on them, the pelvis
+# swung ±0.2 rad in roll and yaw under the upright torso in every step, a centroidal angular
+# momentum of ±1.5 N m s that the ALIP model does not have. Waist pitch stays free (bowing).
+waist_joints: [waist_yaw_joint, waist_roll_joint]
 nominal_posture:
   left_hip_pitch_joint: -0.1
   left_knee_joint: 0.3
