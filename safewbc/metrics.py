@@ -37,6 +37,7 @@ class Sample:
     tick_us: dict
     barrier_h: dict            # measured in MuJoCo, per barrier spec name
     barrier_ctrl: dict         # the controller's per-tick barrier diagnostics (h, hdot, margin, slack)
+    swing: dict | None = None  # walking: {"frame", "pos", "ref", "stance", "stance_pos", "stance_rot"} (Figs. 11, 12)
 
 
 @dataclass
@@ -53,7 +54,7 @@ class Recorder:
 
     def record(self, t: float, model, data, wrenches: dict[str, np.ndarray], other_contacts: int, contacts: tuple[str, ...],
                com_ref, torso_ref, arms_ref, torque: np.ndarray, torque_limit: np.ndarray, ok: bool, fallback: bool,
-               tick_us: dict, barrier_ctrl: dict) -> Sample:
+               tick_us: dict, barrier_ctrl: dict, swing_refs: dict | None = None) -> Sample:
         """One sample from a MuJoCo state (`model`, `data` with kinematics computed) and the
         measured per-foot wrenches (world frame, about each sole site) — the same inputs whether
         they come from the in-process simulator or from a logged `RobotState`."""
@@ -90,6 +91,13 @@ class Recorder:
             barrier_h=self.measured.evaluate(data, contacts) if self.measured is not None else {},
             barrier_ctrl=barrier_ctrl,
         )
+        if swing_refs and len(contacts) == 1:
+            frame, ref = next(iter(swing_refs.items()))
+            st = contacts[0]
+            s.swing = {"frame": frame, "pos": data.site_xpos[self._site[frame]].copy(), "ref": np.array(ref, float),
+                       "stance": st, "stance_pos": data.site_xpos[self._site[st]].copy(),
+                       "stance_rot": data.site_xmat[self._site[st]].reshape(3, 3).copy(),
+                       "side": 1.0 if frame == self.desc.contacts[0].name else -1.0}   # as MeasuredBarriers
         self.samples.append(s)
         return s
 
@@ -214,10 +222,19 @@ def _json_default(o):
     raise TypeError(f"not JSON serializable: {type(o)}")
 
 
-def walking_summary(rec: Recorder, planner) -> dict:
+def lateral_from_stance(sw: dict, point: np.ndarray) -> float:
+    """Lateral distance of a point from the stance sole, in the stance sole's frame, positive away
+    from the stance foot toward the swing side (the y_sw of the paper's h = y_sw - d)."""
+    rel = sw["stance_rot"].T @ (np.asarray(point) - sw["stance_pos"])
+    return float(sw["side"] * rel[1])
+
+
+def walking_summary(rec: Recorder, touchdowns: list | None, leg_collisions: int | None, clearance: float | None = None) -> dict:
     """Walking metrics measured in MuJoCo: forward speed over the last 15 s (or the last three
-    quarters of a shorter run), lateral drift, steps taken (touchdowns)."""
-    touchdowns = getattr(planner, "touchdowns", None)
+    quarters of a shorter run), lateral drift (mean lateral CoM position over the last second
+    against the start, so the gait's sway does not count), steps taken (touchdowns), MuJoCo
+    contacts between the legs, and — with the clearance d — the smallest clearance h = y_sw - d
+    of the planner's swing-foot reference (the reference may cross; the measured foot must not)."""
     if touchdowns is None or len(rec.samples) < 2:
         return {}
     t = np.array([s.t for s in rec.samples])
@@ -226,10 +243,19 @@ def walking_summary(rec: Recorder, planner) -> dict:
     t0 = T - 15.0 if T > 20.0 else T * 0.25
     i0 = int(np.searchsorted(t, t0))
     speed = (com[-1, 0] - com[i0, 0]) / max(1e-9, t[-1] - t[i0])
-    return {
+    last = t >= T - 1.0
+    out = {
         "speed_mean_mps": _num(speed),
         "speed_window_s": [_num(t[i0], 3), _num(T, 3)],
-        "lateral_drift_m": _num(abs(com[-1, 1] - com[0, 1])),
+        "lateral_drift_m": _num(abs(float(np.mean(com[last, 1])) - com[0, 1])),
         "steps": len(touchdowns),
         "touchdowns_by_contact": sum(1 for _, _, how in touchdowns if how == "contact"),
+        "leg_collisions": leg_collisions,
     }
+    if clearance is not None:
+        ref_h = [(s.t, lateral_from_stance(s.swing, s.swing["ref"]) - clearance) for s in rec.samples if s.swing is not None]
+        if ref_h:
+            tm, hm = min(ref_h, key=lambda x: x[1])
+            out["swing_reference_clearance_min_m"] = _num(hm)
+            out["swing_reference_clearance_t_min_s"] = _num(tm, 3)
+    return out

@@ -63,6 +63,48 @@ def _barrier_figure(rec: Recorder, t, path: Path, scenario: str) -> Path:
     return path
 
 
+def _swing_figures(rec: Recorder, swing: list, out_dir: Path, scenario: str) -> list[Path]:
+    """Fig. 11: swing-foot position vs its reference (world); Fig. 12: the lateral distance from
+    the stance foot y_sw, measured and referenced, against the clearance boundary d."""
+    from .metrics import lateral_from_stance
+
+    ts = np.array([s.t for s in swing])
+    pos = np.array([s.swing["pos"] for s in swing])
+    ref = np.array([s.swing["ref"] for s in swing])
+    paths = []
+    fig, axes = plt.subplots(3, 1, figsize=(8, 6.6), sharex=True)
+    for i, name in enumerate("xyz"):
+        axes[i].plot(ts, pos[:, i], "b.", ms=1.5, label="actual (MuJoCo)")
+        axes[i].plot(ts, ref[:, i], "r.", ms=1.0, label="reference")
+        axes[i].set_ylabel(f"swing {name} [m]")
+        axes[i].grid(alpha=0.3)
+    axes[0].legend(loc="best", fontsize=8)
+    axes[0].set_title(f"{scenario}: swing-foot position in single support (Fig. 11)")
+    axes[-1].set_xlabel("time [s]")
+    fig.tight_layout()
+    fig.savefig(out_dir / "swing_foot.png", dpi=90)
+    plt.close(fig)
+    paths.append(out_dir / "swing_foot.png")
+    spec = next((sp for sp in rec.specs if sp.type == "swing_clearance"), None)
+    if spec is not None:
+        y = [lateral_from_stance(s.swing, s.swing["pos"]) for s in swing]
+        yr = [lateral_from_stance(s.swing, s.swing["ref"]) for s in swing]
+        fig, ax = plt.subplots(figsize=(8, 3))
+        ax.plot(ts, y, "b.", ms=1.5, label="y_sw measured (MuJoCo)")
+        ax.plot(ts, yr, "r.", ms=1.0, label="y_sw reference (ALIP planner)")
+        ax.axhline(spec.min, color="k", ls="--", lw=1, label=f"boundary d = {spec.min:g} m")
+        ax.set_ylabel("swing foot lateral\nfrom stance [m]")
+        ax.set_xlabel("time [s]")
+        ax.set_title(f"{scenario}: swing clearance h = y_sw - d, {'enforced' if spec.enforce else 'observed only'} (Fig. 12)")
+        ax.legend(loc="best", fontsize=8)
+        ax.grid(alpha=0.3)
+        fig.tight_layout()
+        fig.savefig(out_dir / "swing_clearance.png", dpi=90)
+        plt.close(fig)
+        paths.append(out_dir / "swing_clearance.png")
+    return paths
+
+
 def write_plots(rec: Recorder, out_dir: Path, scenario: str) -> list[Path]:
     out_dir.mkdir(parents=True, exist_ok=True)
     if not rec.samples:   # the run ended before the settling time: nothing to plot
@@ -81,6 +123,9 @@ def write_plots(rec: Recorder, out_dir: Path, scenario: str) -> list[Path]:
         paths.append(_tracking_figure(t, arms[:, moving], arms_ref[:, moving], short, f"{scenario}: arm joints (Fig. 10)", "rad", out_dir / "arms.png"))
     if rec.specs:
         paths.append(_barrier_figure(rec, t, out_dir / "barriers.png", scenario))
+    swing = [s for s in rec.samples if s.swing is not None]
+    if swing:
+        paths.extend(_swing_figures(rec, swing, out_dir, scenario))
     fig, ax = plt.subplots(figsize=(8, 2.5))
     ax.plot(t, _series(rec, "zmp_margin"), "k-", lw=1)
     ax.axhline(0, color="r", ls="--")

@@ -17,7 +17,7 @@ import numpy as np
 from schemas import EStop, GatewayStatus, RobotState, RunConfigMsg, SafetyStatus, ServiceEvent, TaskReferences, TorqueCommand, WbcDiagnostics
 
 from .mcap_log import messages_by_topic
-from .metrics import Recorder, summarize, write_summary
+from .metrics import Recorder, summarize, walking_summary, write_summary
 from .robot.conventions import StateMap
 from .robot.description import load_description
 from .robot.loader import build_mujoco
@@ -38,6 +38,15 @@ def _parse(rows, model):
         except ValueError:
             pass
     return out
+
+
+def _walking(cfg, rec, refs: dict, states: list) -> dict:
+    """Walking metrics from the wire: touchdowns as the planner announced them, leg contacts as
+    the gateway counted them (cumulative in every state)."""
+    if cfg.scenario not in ("walk", "push"):
+        return {}
+    touchdowns = [(r.header.t, None, r.touchdown) for _, r in sorted(refs.items()) if r.touchdown is not None]
+    return walking_summary(rec, touchdowns, states[-1].leg_contacts, getattr(cfg, "clearance", None))
 
 
 def build_report(mcap_path: str | Path, out_dir: str | Path | None = None, plots: bool = True, with_recorder: bool = False):
@@ -99,7 +108,7 @@ def build_report(mcap_path: str | Path, out_dir: str | Path | None = None, plots
                  for n, b in (dg.barriers.items() if dg is not None else [])}
         rec.record(st.header.t, mj, data, wrenches, st.other_contacts, tuple(r.contacts), r.com.pos, r.torso.pos,
                    r.arms.pos if r.arms is not None else None, np.asarray(c.torque), robot.torque_limit, ok, c.fallback,
-                   tick_us, bctrl)
+                   tick_us, bctrl, swing_refs={sf.frame: sf.ref.pos for sf in r.swing_feet})
 
     done = [e for e in events if e.service == "sim" and e.event == "done"]
     loop = json.loads(done[-1].detail) if done else {}
@@ -119,6 +128,7 @@ def build_report(mcap_path: str | Path, out_dir: str | Path | None = None, plots
         },
         "service_events": [f"{e.service}:{e.event}" + (f" ({e.detail[:120]})" if e.detail and e.event != "done" else "") for e in events],
         "config": cfg.model_dump(mode="json"),
+        **_walking(cfg, rec, refs, states),
     })
     if out_dir is not None:
         out = Path(out_dir)

@@ -94,7 +94,7 @@ def run_scenario(cfg: RunConfig, out_dir: Path | None = None, plots: bool = True
         wrenches, _, others = sim.foot_contacts()
         s = rec.record(t, sim.model, sim.data, wrenches, others, refs.contacts, refs.com.pos, refs.torso.pos,
                        refs.arms.pos if refs.arms is not None else None, out.torque, robot.torque_limit, out.ok,
-                       out.fallback, out.timings_us, out.barriers)
+                       out.fallback, out.timings_us, out.barriers, swing_refs={f: r.pos for f, (r, _) in refs.swing_foot.items()})
         if s.other_contacts > 0 or s.base_height < 0.5 * base0:
             fell = True
             break
@@ -107,7 +107,8 @@ def run_scenario(cfg: RunConfig, out_dir: Path | None = None, plots: bool = True
     summary = summarize(rec, cfg.scenario, desc.name, sim.time, fell, ctrl.failures,
                         extra={"control_hz": cfg.control_hz, "sim_dt": cfg.sim_dt, "formulation": cfg.formulation,
                                "barrier_events": list(ctrl.barrier_log), "pushes": pushes.log, "leg_collisions": legs,
-                               **walking_summary(rec, planner), "config": cfg.model_dump(mode="json")})
+                               **walking_summary(rec, getattr(planner, "touchdowns", None), legs, getattr(cfg, "clearance", None)),
+                               "config": cfg.model_dump(mode="json")})
     if out_dir is not None:
         write_summary(summary, out_dir)
         if plots:

@@ -171,8 +171,11 @@ class WalkConfig(RunConfig):
     step_integral_gain: float = Field(0.3, ge=0, le=1, description="per-step integral gain on the measured speed and step width")
     com_height: float = Field(0.64, ge=0.45, le=0.75, description="constant CoM height H above the stance sole, m")
     step_width: float = Field(0.22, ge=0.12, le=0.4, description="nominal lateral foot distance W, m")
-    min_step_width: float = Field(0.14, ge=0.05, le=0.3, description="minimum lateral foot distance, m")
-    max_step_width: float = Field(0.34, ge=0.15, le=0.5)
+    min_step_width: float = Field(0.05, ge=0.05, le=0.3, description="minimum lateral distance of the sole centres, m (G1's soles are "
+                                  "5 cm wide: they never overlap). Below the clearance d on purpose: after a push the ALIP may ask for "
+                                  "a crossing step, which only the swing-clearance barrier prevents (paper IV-D)")
+    max_step_width: float = Field(0.5, ge=0.15, le=0.6, description="maximum lateral foot distance, m (G1's hip-roll reach; the 30 N "
+                                  "push recovery uses 0.5 m)")
     max_step_length: float = Field(0.3, ge=0.05, le=0.5, description="|forward step| relative to the stance foot, m")
     swing_apex: float = Field(0.06, ge=0.02, le=0.15, description="swing apex height, m (paper 0.08 on Digit)")
     touchdown_force_ratio: float = Field(0.15, gt=0, lt=1, description="swing normal force / weight that means touchdown")
@@ -182,11 +185,12 @@ class WalkConfig(RunConfig):
     start_shift: float = Field(0.7, ge=0.0, le=0.9, description="fraction of the way toward the first stance foot")
     first_stance: Literal["left", "right"] = "right"
     clearance: float = Field(0.10, ge=0.0, le=0.3, description="swing-clearance barrier d, m (paper 0.07 on Digit)")
+    clearance_barrier: bool = Field(True, description="False: the swing-clearance barrier is only observed (the unconstrained run of IV-D)")
     passive_ankle: bool = Field(True, description="stance ankle torque zero in single support (paper's ALIP); False: active ankle with CoP rows")
 
     def default_barriers(self, standing_com_z: float) -> list:
         from ..barrier_specs import SwingClearanceSpec
-        return [SwingClearanceSpec(name="swing_clearance", min=self.clearance, domains=["single"])]
+        return [SwingClearanceSpec(name="swing_clearance", min=self.clearance, domains=["single"], enforce=self.clearance_barrier)]
 
 
 class PushConfig(WalkConfig):

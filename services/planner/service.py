@@ -58,14 +58,17 @@ class PlannerService:
             if self.stack.mode == "realtime":
                 while not self.states.empty():
                     msg = self.states.get_nowait()
+            n_td = len(getattr(self.planner, "touchdowns", ()))
             refs = self.planner.references(msg.header.t, np.asarray(msg.q), np.asarray(msg.v),
                                            {k: np.asarray(w) for k, w in msg.wrenches.items()})
+            tds = getattr(self.planner, "touchdowns", ())
+            touchdown = tds[-1][2] if len(tds) > n_td else None
             swing = [{"frame": f, "ref": _task_ref(r), "rotation": np.asarray(rot).ravel().tolist()} for f, (r, rot) in refs.swing_foot.items()]
             self.p_refs.put(msg.header.t, tick=msg.tick, contacts=list(refs.contacts), com=_task_ref(refs.com),
                             torso=_task_ref(refs.torso), arms=_task_ref(refs.arms) if refs.arms is not None else None,
                             swing_feet=swing, com_axes=list(refs.com_axes),
                             contact_force_max={k: float(f) for k, f in refs.contact_force_max.items()},
-                            passive_joints=list(refs.passive_joints))
+                            passive_joints=list(refs.passive_joints), touchdown=touchdown)
         return 0
 
 
