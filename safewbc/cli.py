@@ -26,7 +26,12 @@ SUITE = [
     ("bow", "bow", {"duration": 8.0}, "lockstep"),
     ("arms", "arms", {"duration": 30.0}, "lockstep"),
     ("squat_com_floor", "squat_com_floor", {"duration": 20.0}, "lockstep"),
+    ("walk", "walk", {"duration": 20.0}, "lockstep"),
 ]
+# Paper IV-D: push magnitudes tried on the unconstrained controller (clearance barrier observed
+# only), from the paper's 30 N up, until one makes the swing foot cross h = y_sw - d >= 0 or the
+# legs touch; then the barrier runs at that magnitude and at 30 N.
+PUSH_SEARCH_N = [30.0, 40.0, 50.0, 60.0, 80.0, 100.0]
 # Realtime timing depends on the machine; it is measured (benchmarks/loop_benchmark.py) and can be
 # added to the suite with --realtime.
 REALTIME = [("squat_realtime", "squat", {"duration": 20.0}, "realtime")]
@@ -79,13 +84,19 @@ def acceptance(summary: dict) -> list[tuple[str, bool, str]]:
         cfg = summary.get("config", {})
         b = summary["barriers"].get("swing_clearance", {})
         checks.append(("no leg-leg contact", summary.get("leg_collisions", 1) == 0, f"{summary.get('leg_collisions')} MuJoCo contacts"))
-        if b.get("enforced"):
-            checks.append(("swing clearance h >= -1 mm", (b.get("h_min") if b.get("h_min") is not None else -1) >= -0.001, f"h_min {b.get('h_min')} m"))
-        else:
+        if not b.get("enforced"):
             checks.append(("swing clearance (observed)", None, f"h_min {b.get('h_min')} m"))
+        else:
+            checks.append(("swing clearance h >= -1 mm", (b.get("h_min") if b.get("h_min") is not None else -1) >= -0.001, f"h_min {b.get('h_min')} m"))
+            if sc == "push":
+                ref = summary.get("swing_reference_clearance_min_m")
+                checks.append(("planner reference crosses h = 0", ref is not None and ref < 0, f"reference h_min {ref} m"))
     if sc == "walk":
-        cmd = cfg.get("vx", 0.0)
-        speed = summary.get("speed_mean_mps")
+        changes = cfg.get("velocity_changes") or []
+        if changes:   # the command in force at the end, measured from 2 s after it was given
+            cmd, speed = sorted(changes, key=lambda c: c["t"])[-1]["vx"], summary.get("speed_after_last_change_mps")
+        else:
+            cmd, speed = cfg.get("vx", 0.0), summary.get("speed_mean_mps")
         checks.append((f"speed within 0.03 m/s of {cmd}", speed is not None and abs(speed - cmd) <= 0.03, f"{speed} m/s"))
         checks.append(("lateral drift <= 0.15 m", (summary.get("lateral_drift_m") if summary.get("lateral_drift_m") is not None else 1) <= 0.15,
                        f"{summary.get('lateral_drift_m')} m"))
@@ -120,48 +131,112 @@ def cmd_run(args) -> int:
     return 0 if ok else 1
 
 
-def cmd_suite(args) -> int:
-    """Every experiment through the distributed stack (or in one process with --local)."""
+def _suite_run(name: str, cfg, mode: str, root: Path, local: bool) -> tuple[dict | None, int]:
+    """One suite entry: (summary, launch exit code); summary None when nothing was logged."""
     from .runner import run_scenario
 
+    out = root / name
+    if local:
+        summary = run_scenario(cfg, out, progress=_progress(name)).summary
+        sys.stderr.write("\n")
+        return summary, 0
+    from .launch import Launch
+    from .report import build_report
+    from .stack import StackConfig
+
+    rc = Launch(StackConfig.for_run(cfg, mode), out, progress=True).run()
+    if not (out / "run.mcap").exists():
+        print(f"{name}: no log written (launch exit code {rc})")
+        return None, rc
+    return build_report(out / "run.mcap", out), rc
+
+
+def _crossed(summary: dict) -> bool:
+    h = summary["barriers"].get("swing_clearance", {}).get("h_min")
+    return (h is not None and h < 0) or (summary.get("leg_collisions") or 0) > 0
+
+
+def cmd_suite(args) -> int:
+    """Every experiment through the distributed stack (or in one process with --local)."""
     root = Path(args.out)
     all_ok = True
     results = {}
-    for name, scenario, fields, mode in SUITE + (REALTIME if args.realtime else []):
-        if args.only and name not in args.only:
-            continue
-        cfg = make_config(scenario, [], **fields)
-        out = root / name
-        if args.local:
-            if mode == "realtime":
-                continue
-            summary = run_scenario(cfg, out, progress=_progress(name)).summary
-            sys.stderr.write("\n")
-            rc = 0
-        else:
-            from .launch import Launch
-            from .report import build_report
-            from .stack import StackConfig
 
-            stack = StackConfig.for_run(cfg, mode)
-            rc = Launch(stack, out, progress=True).run()
-            if not (out / "run.mcap").exists():
-                print(f"{name}: no log written (launch exit code {rc})")
-                all_ok = False
-                continue
-            summary = build_report(out / "run.mcap", out)
-        passed = _print_summary(summary) and rc == 0
+    def record(name, summary, rc, mode, passed=None):
+        nonlocal all_ok
+        if summary is None:
+            all_ok = False
+            results[name] = {"passed": False, "mode": mode, "summary": None}
+            return
+        ok = _print_summary(summary) and rc == 0 if passed is None else (passed and rc == 0)
         loop = summary.get("loop", {})
         if "state_to_command_us" in loop:
             lat = loop["state_to_command_us"]
             print(f"  loop ({loop.get('mode')}): state->command median {lat['median']:.0f} us, p99 {lat['p99']:.0f} us, "
                   f"max {lat['max']:.0f} us; late commands {loop.get('late_commands')} ({100 * loop.get('late_share', 0):.2f} %)")
-        all_ok &= passed
-        results[name] = {"passed": passed, "mode": "local" if args.local else mode, "summary": str(out / "summary.json")}
+        all_ok &= ok
+        results[name] = {"passed": ok, "mode": "local" if args.local else mode, "summary": str(root / name / "summary.json")}
+
+    for name, scenario, fields, mode in SUITE + (REALTIME if args.realtime else []):
+        if args.only and name not in args.only:
+            continue
+        if args.local and mode == "realtime":
+            continue
+        summary, rc = _suite_run(name, make_config(scenario, [], **fields), mode, root, args.local)
+        record(name, summary, rc, mode)
+    if not args.only or "push" in args.only:
+        _push_experiment(root, args.local, record, results)
     root.mkdir(parents=True, exist_ok=True)
     (root / "suite.json").write_text(json.dumps(results, indent=2))
     print(f"\nsuite: {'ALL PASSED' if all_ok else 'SOME CHECKS FAILED'} -> {root}/")
     return 0 if all_ok else 1
+
+
+def _push_experiment(root: Path, local: bool, record, results: dict) -> None:
+    """Paper IV-D: the smallest push (from 30 N up) that makes the unconstrained controller cross
+    the clearance or collide, then the barrier at that magnitude and at 30 N."""
+    found = None
+    tried = []
+    for force in PUSH_SEARCH_N:
+        name = f"push_unconstrained_{force:g}N"
+        summary, rc = _suite_run(name, make_config("push", [], push_force=force, clearance_barrier=False), "lockstep", root, local)
+        if summary is None:
+            record(name, None, rc, "lockstep")
+            return
+        crossed = _crossed(summary)
+        h = summary["barriers"]["swing_clearance"]["h_min"]
+        tried.append({"force_n": force, "h_min_m": h, "leg_collisions": summary.get("leg_collisions"), "fell": summary["fell"],
+                      "crossed": crossed})
+        print(f"\n== {name}: swing clearance h_min {h} m, leg contacts {summary.get('leg_collisions')}, fell={summary['fell']} "
+              f"-> {'CROSSED' if crossed else 'held'} ==")
+        results[name] = {"passed": True, "mode": "local" if local else "lockstep", "summary": str(root / name / "summary.json"),
+                         "crossed": crossed}
+        if crossed:
+            found = force
+            break
+    results["push_search"] = {"tried": tried, "smallest_crossing_force_n": found, "passed": found is not None}
+    if found is None:
+        print(f"\npush search: no magnitude in {PUSH_SEARCH_N} N made the unconstrained controller cross")
+        record("push_search", {"barriers": {}}, 1, "lockstep", passed=False)
+        return
+    print(f"\npush search: smallest crossing magnitude {found:g} N")
+    for force in sorted({30.0, found}):
+        name = f"push_barrier_{force:g}N"
+        summary, rc = _suite_run(name, make_config("push", [], push_force=force), "lockstep", root, local)
+        record(name, summary, rc, "lockstep")
+    side = {}
+    for force in sorted({30.0, found}):
+        for kind in ("unconstrained", "barrier"):
+            f = root / f"push_{kind}_{force:g}N" / "summary.json"
+            if f.exists():
+                s = json.loads(f.read_text())
+                side[f"{kind}_{force:g}N"] = {k: s.get(k) for k in ("fell", "leg_collisions", "steps", "swing_reference_clearance_min_m")} | {
+                    "swing_clearance_h_min_m": s["barriers"]["swing_clearance"]["h_min"]}
+    results["push_side_by_side"] = side
+    print("\npush, side by side:")
+    for k, v in side.items():
+        print(f"  {k:26s} h_min {v['swing_clearance_h_min_m']} m, reference h_min {v['swing_reference_clearance_min_m']} m, "
+              f"leg contacts {v['leg_collisions']}, fell={v['fell']}")
 
 
 def cmd_launch(args) -> int:

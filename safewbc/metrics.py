@@ -229,7 +229,8 @@ def lateral_from_stance(sw: dict, point: np.ndarray) -> float:
     return float(sw["side"] * rel[1])
 
 
-def walking_summary(rec: Recorder, touchdowns: list | None, leg_collisions: int | None, clearance: float | None = None) -> dict:
+def walking_summary(rec: Recorder, touchdowns: list | None, leg_collisions: int | None, clearance: float | None = None,
+                    velocity_changes: list | None = None) -> dict:
     """Walking metrics measured in MuJoCo: forward speed over the last 15 s (or the last three
     quarters of a shorter run), lateral drift (mean lateral CoM position over the last second
     against the start, so the gait's sway does not count), steps taken (touchdowns), MuJoCo
@@ -252,6 +253,11 @@ def walking_summary(rec: Recorder, touchdowns: list | None, leg_collisions: int 
         "touchdowns_by_contact": sum(1 for _, _, how in touchdowns if how == "contact"),
         "leg_collisions": leg_collisions,
     }
+    if velocity_changes:
+        tc = max(c.t for c in velocity_changes) + 2.0
+        j = int(np.searchsorted(t, tc))
+        if j < len(t) - 1:
+            out["speed_after_last_change_mps"] = _num((com[-1, 0] - com[j, 0]) / max(1e-9, t[-1] - t[j]))
     if clearance is not None:
         ref_h = [(s.t, lateral_from_stance(s.swing, s.swing["ref"]) - clearance) for s in rec.samples if s.swing is not None]
         if ref_h:

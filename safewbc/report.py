@@ -46,7 +46,8 @@ def _walking(cfg, rec, refs: dict, states: list) -> dict:
     if cfg.scenario not in ("walk", "push"):
         return {}
     touchdowns = [(r.header.t, None, r.touchdown) for _, r in sorted(refs.items()) if r.touchdown is not None]
-    return walking_summary(rec, touchdowns, states[-1].leg_contacts, getattr(cfg, "clearance", None))
+    return walking_summary(rec, touchdowns, states[-1].leg_contacts, getattr(cfg, "clearance", None),
+                               getattr(cfg, "velocity_changes", None))
 
 
 def build_report(mcap_path: str | Path, out_dir: str | Path | None = None, plots: bool = True, with_recorder: bool = False):

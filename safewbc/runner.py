@@ -107,7 +107,8 @@ def run_scenario(cfg: RunConfig, out_dir: Path | None = None, plots: bool = True
     summary = summarize(rec, cfg.scenario, desc.name, sim.time, fell, ctrl.failures,
                         extra={"control_hz": cfg.control_hz, "sim_dt": cfg.sim_dt, "formulation": cfg.formulation,
                                "barrier_events": list(ctrl.barrier_log), "pushes": pushes.log, "leg_collisions": legs,
-                               **walking_summary(rec, getattr(planner, "touchdowns", None), legs, getattr(cfg, "clearance", None)),
+                               **walking_summary(rec, getattr(planner, "touchdowns", None), legs, getattr(cfg, "clearance", None),
+                               getattr(cfg, "velocity_changes", None)),
                                "config": cfg.model_dump(mode="json")})
     if out_dir is not None:
         write_summary(summary, out_dir)

@@ -72,6 +72,7 @@ class WalkPlanner(ScenarioPlanner):
         self._schedule = sorted(cfg.velocity_changes, key=lambda c: c.t)
         # step-to-step integral action (see `_correct_from_steps`)
         self.bias_vx = self.bias_vy = self.bias_width = 0.0
+        self._integral_hold = 0   # touchdowns to wait before integrating again (after a new command)
         self._touchdown_com: list[tuple[float, np.ndarray]] = []
 
     # --- commands --------------------------------------------------------------------------
@@ -84,7 +85,13 @@ class WalkPlanner(ScenarioPlanner):
                 return f"{name} is not finite"
             if abs(val) > lim:
                 return f"|{name}| = {abs(val):g} exceeds the limit {lim:g}"
-        self.vel_cmd = np.array([vx, vy, yaw_rate], float)
+        new = np.array([vx, vy, yaw_rate], float)
+        if not np.array_equal(new, self.vel_cmd):
+            # the speed integrators start again: their error during the transition to the new
+            # speed is not model error (it would wind up and overshoot)
+            self.bias_vx = self.bias_vy = 0.0
+            self._integral_hold = 3
+        self.vel_cmd = new
         self.velocity_log.append((self.last_t, vx, vy, yaw_rate))
         return None
 
@@ -301,7 +308,9 @@ class WalkPlanner(ScenarioPlanner):
         width = abs((R @ (self.pivot(landed) - self.stance_pos))[1])
         k = cfg.step_integral_gain
         self.bias_width = float(np.clip(self.bias_width + k * (cfg.step_width - width), -0.1, 0.1))
-        if len(self._touchdown_com) == 3 and self.phase_t0 > cfg.start_shift_s:
+        if self._integral_hold > 0:
+            self._integral_hold -= 1
+        elif len(self._touchdown_com) == 3 and self.phase_t0 > cfg.start_shift_s:
             (t0, c0), (t2, c2) = self._touchdown_com[0], self._touchdown_com[2]
             v = (c2 - c0) / max(t2 - t0, 1e-6)
             self.bias_vx = float(np.clip(self.bias_vx + k * (self.vel_cmd[0] - v[0]), -0.2, 0.2))

@@ -1,0 +1,76 @@
+"""ALIP walking and the push experiment (paper IV-C, IV-D), judged in MuJoCo — shorter runs than
+the README's suite (which walks 20 s and runs the push search), same checks.
+"""
+
+import numpy as np
+import pytest
+
+from safewbc.cli import acceptance
+from safewbc.launch import Launch
+from safewbc.report import build_report
+from safewbc.runner import run_scenario
+from safewbc.scenarios.config import make_config
+from safewbc.stack import StackConfig
+
+
+def _failed(summary):
+    return [(name, measured) for name, ok, measured in acceptance(summary) if ok is False]
+
+
+@pytest.fixture(scope="module")
+def walk_6s(tmp_path_factory):
+    return run_scenario(make_config("walk", duration=6.0), tmp_path_factory.mktemp("walk"), plots=False)
+
+
+def test_walks_at_the_commanded_speed_without_falling_or_touching_legs(walk_6s):
+    s = walk_6s.summary
+    assert _failed(s) == []                              # includes speed within 0.03 m/s, drift <= 0.15 m
+    assert s["steps"] >= 10 and s["touchdowns_by_contact"] == s["steps"]
+    assert s["leg_collisions"] == 0 and s["qp_failures"] == 0
+    assert abs(s["speed_mean_mps"] - 0.2) <= 0.03
+    assert s["barriers"]["swing_clearance"]["h_min"] >= -0.001
+
+
+def test_swing_foot_tracks_its_reference_in_mujoco(walk_6s):
+    """Fig. 11: measured swing-foot position against the planner's reference, single support."""
+    swing = [s.swing for s in walk_6s.recorder.samples if s.swing is not None and s.t > 2.0]
+    assert len(swing) > 1000
+    err = np.array([sw["pos"] - sw["ref"] for sw in swing])
+    rmse = np.sqrt(np.mean(err**2, axis=0))
+    assert np.all(rmse < 0.02), rmse
+
+
+def test_walking_in_place_and_a_velocity_change_are_followed(tmp_path):
+    s = run_scenario(make_config("walk", ["velocity_changes=[{t: 4.0, vx: 0.0}]"], duration=8.0), tmp_path, plots=False).summary
+    assert not s["fell"] and s["qp_failures"] == 0
+    assert abs(s["speed_after_last_change_mps"]) <= 0.03   # measured from 2 s after the command to the end
+    assert _failed(s) == []
+
+
+def test_push_barrier_holds_where_the_unconstrained_controller_crosses(tmp_path):
+    """IV-D at the paper's 30 N: without the barrier the swing foot crosses h = y_sw - d; with it
+    h stays >= -1 mm, no leg contact, no fall — while the planner's reference crosses."""
+    free = run_scenario(make_config("push", ["clearance_barrier=false"]), tmp_path / "free", plots=False).summary
+    safe = run_scenario(make_config("push"), tmp_path / "safe", plots=False).summary
+    assert free["pushes"] and safe["pushes"] and free["pushes"][0]["force"] == safe["pushes"][0]["force"]
+    assert free["barriers"]["swing_clearance"]["enforced"] is False
+    assert free["barriers"]["swing_clearance"]["h_min"] < -0.01
+    assert safe["barriers"]["swing_clearance"]["h_min"] >= -0.001
+    assert safe["swing_reference_clearance_min_m"] < 0
+    assert safe["leg_collisions"] == 0 and not safe["fell"] and safe["qp_failures"] == 0
+    assert _failed(safe) == []
+
+
+def test_walking_through_the_stack_reproduces_the_single_process_run(tmp_path):
+    """Passive ankles, force blending, touchdowns: all of it crosses the wire unchanged."""
+    cfg = make_config("walk", duration=2.5)
+    launch = Launch(StackConfig.for_run(cfg, "lockstep"), tmp_path / "stack", progress=False, wall_timeout_s=120.0)
+    assert launch.run() == 0
+    assert all(p.poll() is not None for p in launch.procs.values())
+    dist, rec = build_report(tmp_path / "stack" / "run.mcap", tmp_path / "stack", plots=False, with_recorder=True)
+    local = run_scenario(cfg, tmp_path / "local", plots=False)
+    assert len(rec.samples) == len(local.recorder.samples)
+    for a, b in zip(local.recorder.samples, rec.samples):
+        assert np.array_equal(a.com, b.com)
+    assert dist["steps"] == local.summary["steps"] >= 3
+    assert dist["leg_collisions"] == local.summary["leg_collisions"] == 0
