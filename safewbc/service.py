@@ -69,7 +69,7 @@ def service_main(name: str, run: Callable[[Node, StackConfig, threading.Event, a
         rc = 1
     finally:
         try:
-            events.put(0.0, service=name, event="stop", detail=json.dumps({"exit_code": rc, "rejected": dict(node.rejected)}))
+            events.put(0.0, service=name, event="stop", detail=json.dumps({"exit_code": rc, "rejected": dict(node.rejected), **node.stats}))
         except Exception:
             pass
         node.close()

@@ -47,6 +47,7 @@ class Node:
         self.name, self.robot = name, robot
         self.session = zenoh.open(config)
         self.rejected: Counter = Counter()
+        self.stats: dict = {}   # service-specific counters reported in the stop event
         self._seq: dict[str, int] = {}
         self._last_seq: dict[tuple[str, str], int] = {}
         self._lock = threading.Lock()

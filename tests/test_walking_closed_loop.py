@@ -74,3 +74,36 @@ def test_walking_through_the_stack_reproduces_the_single_process_run(tmp_path):
         assert np.array_equal(a.com, b.com)
     assert dist["steps"] == local.summary["steps"] >= 3
     assert dist["leg_collisions"] == local.summary["leg_collisions"] == 0
+
+
+def test_velocity_commands_over_zenoh_are_validated_and_the_last_valid_one_kept(tmp_path):
+    """A joystick on `cmd_vel`: a valid command is applied; NaN, out-of-range and wrong-schema
+    commands are dropped with a reason, and the valid command stays in force."""
+    import json
+
+    from safewbc.transport import Node, zenoh_config
+
+    def joystick(launch):
+        ports = json.loads((launch.out / "zenoh" / "launcher.json5").read_text())["connect"]["endpoints"]
+        node = Node("joystick", "g1", zenoh_config(connect=ports))
+        try:
+            pub = node.publisher("cmd_vel")
+            pub.put(0.0, vx=0.1, vy=0.0, yaw_rate=0.1)                     # valid
+            pub.put(0.0, vx=0.9, vy=0.0, yaw_rate=0.0)                     # beyond max_vx = 0.5
+            head = '{"header": {"schema_version": 1, "seq": 99, "stamp_ns": 0, "t": 0, "source": "joystick"}'
+            node.session.put("safewbc/g1/cmd_vel", head + ', "vx": NaN, "vy": 0, "yaw_rate": 0}')   # NaN
+            node.session.put("safewbc/g1/cmd_vel", head.replace("99", "100") + ', "speed": 1}')       # wrong schema
+        finally:
+            node.close()
+
+    cfg = make_config("walk", duration=2.5)
+    launch = Launch(StackConfig.for_run(cfg, "lockstep"), tmp_path, progress=False, wall_timeout_s=120.0, hooks=[(0.5, joystick)])
+    assert launch.run() == 0
+    from safewbc.mcap_log import messages_by_topic
+    from schemas import ServiceEvent
+    events = [ServiceEvent.model_validate_json(raw) for _, raw in messages_by_topic(tmp_path / "run.mcap")["safewbc/g1/events"]]
+    stop = next(json.loads(e.detail) for e in events if e.service == "planner" and e.event == "stop")
+    assert stop["cmd_vel_accepted"] == 1
+    assert stop["cmd_vel_in_force"] == pytest.approx([0.1, 0.0, 0.1])
+    assert stop["rejected"].get("out_of_range", 0) == 1
+    assert sum(n for reason, n in stop["rejected"].items() if reason != "out_of_range") >= 2   # NaN and wrong schema

@@ -134,6 +134,10 @@ class _LeastSquaresCost:
             self.g[t.indices] += t.weight * (t.drift - t.target)
 
 
+MAX_ITER = 25      # outer iterations per solve (see _ProxQP)
+MAX_ITER_IN = 20   # inner iterations per outer one
+
+
 class _ProxQP:
     """A dense ProxSuite QP of fixed shape, initialized once and warm-started afterwards."""
 
@@ -153,8 +157,12 @@ class _ProxQP:
         # ProxSuite's default infeasibility thresholds (1e-4) declare feasible, strictly convex
         # problems of this size infeasible (seen with warm starts, rank-deficient loop rows and
         # Γ = 1e-6 < eps_dual_inf); a truly infeasible problem still ends at max_iter.
-        # bounded inner iterations: a hard problem fails in milliseconds instead of seconds
-        self.qp.settings.max_iter_in = 150
+        # Bounded work: ProxSuite counts inner iterations (`info.iter`) and bounds outer ones
+        # (max_iter) and inner ones per outer (max_iter_in). Normal ticks take 1-20 inner
+        # iterations (G1: squat, arms, walking); with 200 x 150 a hard single-support problem took
+        # 7000-21000 iterations, 0.4-0.9 s per solve. 25 x 20 caps a failing solve at 500
+        # iterations (~25 ms here), so the damping fallback comes within the tick's budget scale.
+        self.qp.settings.max_iter_in = MAX_ITER_IN
         self.qp.settings.eps_primal_inf = 1e-12
         self.qp.settings.eps_dual_inf = 1e-12
         self._initialized = False
@@ -213,7 +221,7 @@ class InverseDynamicsQPBase:
 
     def __init__(self, nv: int, nu: int, n_lambda: int, n_lambda_rows: int, n_qdd_rows: int,
                  B: np.ndarray, torque_limit: np.ndarray, gamma: tuple[float, float, float],
-                 eps_abs: float = 1e-7, max_iter: int = 200, soft=None, slack_weight: float = 1e4):
+                 eps_abs: float = 1e-7, max_iter: int = MAX_ITER, soft=None, slack_weight: float = 1e4):
         self.nv, self.nu, self.nl = nv, nu, n_lambda
         self.n_lrows, self.n_qrows = n_lambda_rows, n_qdd_rows
         self.torque_limit = np.asarray(torque_limit, dtype=float).copy()
@@ -287,7 +295,7 @@ class _QPBlocks:
 class FullInverseDynamicsQP(InverseDynamicsQPBase):
     """Eq. (16) over X = [q̈, u, λ] exactly as in the paper."""
 
-    def __init__(self, nv, nu, n_lambda, n_lambda_rows, n_qdd_rows, B, torque_limit, gamma, eps_abs=1e-7, max_iter=200,
+    def __init__(self, nv, nu, n_lambda, n_lambda_rows, n_qdd_rows, B, torque_limit, gamma, eps_abs=1e-7, max_iter=MAX_ITER,
                  soft=None, slack_weight=1e4):
         super().__init__(nv, nu, n_lambda, n_lambda_rows, n_qdd_rows, B, torque_limit, gamma, eps_abs, max_iter, soft, slack_weight)
         nx = nv + nu + n_lambda
@@ -342,7 +350,7 @@ class ReducedInverseDynamicsQP(InverseDynamicsQPBase):
     actuated rows form the identity after row selection), which holds for joint motors.
     """
 
-    def __init__(self, nv, nu, n_lambda, n_lambda_rows, n_qdd_rows, B, torque_limit, gamma, eps_abs=1e-7, max_iter=200,
+    def __init__(self, nv, nu, n_lambda, n_lambda_rows, n_qdd_rows, B, torque_limit, gamma, eps_abs=1e-7, max_iter=MAX_ITER,
                  soft=None, slack_weight=1e4):
         super().__init__(nv, nu, n_lambda, n_lambda_rows, n_qdd_rows, B, torque_limit, gamma, eps_abs, max_iter, soft, slack_weight)
         rows, cols = np.nonzero(B)

@@ -48,6 +48,9 @@ class PlannerService:
             self.node.drop("cmd_vel", "out_of_range", reason)
         else:
             log.info("velocity command: vx %.3f vy %.3f yaw %.3f", msg.vx, msg.vy, msg.yaw_rate)
+            st = self.node.stats
+            st["cmd_vel_accepted"] = st.get("cmd_vel_accepted", 0) + 1
+            st["cmd_vel_in_force"] = [float(x) for x in self.planner.vel_cmd]
 
     def run(self) -> int:
         while not self.stop.is_set():
