@@ -98,8 +98,12 @@ def acceptance(summary: dict) -> list[tuple[str, bool, str]]:
         else:
             cmd, speed = cfg.get("vx", 0.0), summary.get("speed_mean_mps")
         checks.append((f"speed within 0.03 m/s of {cmd}", speed is not None and abs(speed - cmd) <= 0.03, f"{speed} m/s"))
-        checks.append(("lateral drift <= 0.15 m", (summary.get("lateral_drift_m") if summary.get("lateral_drift_m") is not None else 1) <= 0.15,
-                       f"{summary.get('lateral_drift_m')} m"))
+        if cfg.get("yaw_rate", 0.0) == 0.0:
+            checks.append(("lateral drift <= 0.15 m", (summary.get("lateral_drift_m") if summary.get("lateral_drift_m") is not None else 1) <= 0.15,
+                           f"{summary.get('lateral_drift_m')} m"))
+        else:
+            yr = summary.get("yaw_rate_mean_rps")
+            checks.append((f"yaw rate within 0.05 rad/s of {cfg['yaw_rate']}", yr is not None and abs(yr - cfg["yaw_rate"]) <= 0.05, f"{yr} rad/s"))
     if sc == "bow":
         checks.append(("torso pitch RMSE <= 0.03 rad", torso[1] <= 0.03, f"{torso[1]} rad"))
         checks.append(("CoM horizontal RMSE <= 1 cm", max(com[:2]) <= 0.01, f"{[round(c * 1e3, 2) for c in com[:2]]} mm"))

@@ -229,11 +229,22 @@ def lateral_from_stance(sw: dict, point: np.ndarray) -> float:
     return float(sw["side"] * rel[1])
 
 
+def commanded_lateral_path(cfg, T: float) -> float:
+    """Lateral displacement the commands ask for by time T: vy (and the scheduled changes'
+    vy) integrated from the end of the initial double support."""
+    t0 = getattr(cfg, "start_shift_s", 0.0)
+    points = [(t0, getattr(cfg, "vy", 0.0))] + [(max(c.t, t0), c.vy) for c in sorted(getattr(cfg, "velocity_changes", []), key=lambda c: c.t)]
+    total = 0.0
+    for (ta, vy), (tb, _) in zip(points, points[1:] + [(max(T, t0), 0.0)]):
+        total += vy * max(0.0, min(tb, T) - ta)
+    return total
+
+
 def walking_summary(rec: Recorder, touchdowns: list | None, leg_collisions: int | None, clearance: float | None = None,
-                    velocity_changes: list | None = None) -> dict:
+                    velocity_changes: list | None = None, lateral_path_m: float = 0.0) -> dict:
     """Walking metrics measured in MuJoCo: forward speed over the last 15 s (or the last three
     quarters of a shorter run), lateral drift (mean lateral CoM position over the last second
-    against the start, so the gait's sway does not count), steps taken (touchdowns), MuJoCo
+    against the commanded path `lateral_path_m`, so the gait's sway does not count), steps taken (touchdowns), MuJoCo
     contacts between the legs, and — with the clearance d — the smallest clearance h = y_sw - d
     of the planner's swing-foot reference (the reference may cross; the measured foot must not)."""
     if touchdowns is None or len(rec.samples) < 2:
@@ -243,12 +254,18 @@ def walking_summary(rec: Recorder, touchdowns: list | None, leg_collisions: int 
     T = t[-1]
     t0 = T - 15.0 if T > 20.0 else T * 0.25
     i0 = int(np.searchsorted(t, t0))
-    speed = (com[-1, 0] - com[i0, 0]) / max(1e-9, t[-1] - t[i0])
+    # forward speed along the measured heading (torso yaw), so a turning walk is measured too
+    yaw = np.unwrap(np.array([s.torso[0] for s in rec.samples]))
+    d = np.diff(com[i0:, :2], axis=0)
+    heading = np.stack([np.cos(yaw[i0:-1]), np.sin(yaw[i0:-1])], axis=1)
+    speed = float(np.sum(d * heading)) / max(1e-9, t[-1] - t[i0])
     last = t >= T - 1.0
     out = {
         "speed_mean_mps": _num(speed),
         "speed_window_s": [_num(t[i0], 3), _num(T, 3)],
-        "lateral_drift_m": _num(abs(float(np.mean(com[last, 1])) - com[0, 1])),
+        "yaw_rate_mean_rps": _num((yaw[-1] - yaw[i0]) / max(1e-9, t[-1] - t[i0])),
+        # straight walking only: lateral distance from the commanded path (None when turning)
+        "lateral_drift_m": _num(abs(float(np.mean(com[last, 1])) - com[0, 1] - lateral_path_m)) if abs(yaw[-1] - yaw[0]) < 0.1 else None,
         "steps": len(touchdowns),
         "touchdowns_by_contact": sum(1 for _, _, how in touchdowns if how == "contact"),
         "leg_collisions": leg_collisions,

@@ -17,7 +17,7 @@ import numpy as np
 from schemas import EStop, GatewayStatus, RobotState, RunConfigMsg, SafetyStatus, ServiceEvent, TaskReferences, TorqueCommand, WbcDiagnostics
 
 from .mcap_log import messages_by_topic
-from .metrics import Recorder, summarize, walking_summary, write_summary
+from .metrics import Recorder, commanded_lateral_path, summarize, walking_summary, write_summary
 from .robot.conventions import StateMap
 from .robot.description import load_description
 from .robot.loader import build_mujoco
@@ -47,7 +47,8 @@ def _walking(cfg, rec, refs: dict, states: list) -> dict:
         return {}
     touchdowns = [(r.header.t, None, r.touchdown) for _, r in sorted(refs.items()) if r.touchdown is not None]
     return walking_summary(rec, touchdowns, states[-1].leg_contacts, getattr(cfg, "clearance", None),
-                               getattr(cfg, "velocity_changes", None))
+                               getattr(cfg, "velocity_changes", None),
+                               commanded_lateral_path(cfg, rec.samples[-1].t - 0.5 if rec.samples else 0.0))
 
 
 def build_report(mcap_path: str | Path, out_dir: str | Path | None = None, plots: bool = True, with_recorder: bool = False):

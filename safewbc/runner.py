@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from .control.controller import WholeBodyController
-from .metrics import Recorder, summarize, walking_summary, write_summary
+from .metrics import Recorder, commanded_lateral_path, summarize, walking_summary, write_summary
 from .robot.description import load_description
 from .robot.model import RobotModel
 from .scenarios.config import RunConfig
@@ -108,7 +108,8 @@ def run_scenario(cfg: RunConfig, out_dir: Path | None = None, plots: bool = True
                         extra={"control_hz": cfg.control_hz, "sim_dt": cfg.sim_dt, "formulation": cfg.formulation,
                                "barrier_events": list(ctrl.barrier_log), "pushes": pushes.log, "leg_collisions": legs,
                                **walking_summary(rec, getattr(planner, "touchdowns", None), legs, getattr(cfg, "clearance", None),
-                               getattr(cfg, "velocity_changes", None)),
+                               getattr(cfg, "velocity_changes", None),
+                               commanded_lateral_path(cfg, rec.samples[-1].t - 0.5 if rec.samples else 0.0)),
                                "config": cfg.model_dump(mode="json")})
     if out_dir is not None:
         write_summary(summary, out_dir)

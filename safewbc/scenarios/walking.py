@@ -206,6 +206,10 @@ class WalkPlanner(ScenarioPlanner):
             tau = t - self.phase_t0
             self.target = self.foot_target(t)
             swing_refs[self.swing()] = (self._swing_ref(tau), R_heading)
+            if not cfg.passive_ankle:
+                # active ankle: the CoM follows the pendulum about the pivot as if the ankle were
+                # passive; the ankle torque (CoP rows of the stance sole) absorbs model errors
+                com, com_axes = self._ds_com_reference(1.0, com_z), (True, True, True)
         passive = ()
         if cfg.passive_ankle and self.phase == "ss":
             side = "left" if self.stance == self.left else "right"
