@@ -199,7 +199,9 @@ class WalkPlanner(ScenarioPlanner):
         com = TaskReference(np.array([0.0, 0.0, com_z]), np.zeros(3), np.zeros(3))
         com_axes = (False, False, True)
         if self.phase == "ds":
-            a = min(1.0, (t - self.phase_t0) / cfg.ds_period)
+            # the blend reaches 1 on the last double-support tick, so the old foot is already
+            # unloaded (in the QP) when single support drops its contact: no torque step
+            a = min(1.0, (t - self.phase_t0 + 1.0 / cfg.control_hz) / cfg.ds_period)
             limits = {self.stance: max(a, 0.05) * 2 * self.weight, self.previous_stance: max(1 - a, 0.0) * 2 * self.weight}
             com, com_axes = self._ds_com_reference(a, com_z), (True, True, True)
         else:
