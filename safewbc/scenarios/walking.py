@@ -16,6 +16,10 @@ Phases: `start` (double support, CoM shifts toward the first stance foot) -> alt
 support (`ss`) separated by short double-support `ds` windows in which the contact forces are
 blended (the new stance foot loads while the old one unloads), so the QP never sees a force jump.
 Touchdown is detected from the measured normal force of the swing foot (time-based fallback).
+In double support the CoM follows the pendulum about a CoP ramping from the old pivot to the new
+one (`_ds_com_reference`). The deadbeat law is exact for the ALIP only: integral action from step
+to step on the measured speed and step width removes the constant bias G1's heavy legs leave
+(`_correct_from_steps`).
 """
 
 from __future__ import annotations
