@@ -17,7 +17,7 @@ frame, moments about the contact (sole) frame origin, on the robot.
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
@@ -85,6 +85,7 @@ class TaskReferences(_Msg):
     com_axes: list[bool] = Field(default_factory=lambda: [True, True, True], min_length=3, max_length=3)
     contact_force_max: dict[str, float] = Field(default_factory=dict, description="N, normal-force upper bounds (contact blending)")
     passive_joints: list[str] = Field(default_factory=list, description="joints commanded to zero torque (ALIP's passive stance ankle)")
+    torque_fraction: dict[str, Annotated[float, Field(ge=0, le=1)]] = Field(default_factory=dict, description="joint -> share of its motor limit (active ankle)")
     touchdown: Literal["contact", "time"] | None = Field(None, description="walking: a touchdown was detected at this state, and how")
 
 

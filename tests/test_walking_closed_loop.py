@@ -107,3 +107,13 @@ def test_velocity_commands_over_zenoh_are_validated_and_the_last_valid_one_kept(
     assert stop["cmd_vel_in_force"] == pytest.approx([0.1, 0.0, 0.1])
     assert stop["rejected"].get("out_of_range", 0) == 1
     assert sum(n for reason, n in stop["rejected"].items() if reason != "out_of_range") >= 2   # NaN and wrong schema
+
+
+def test_active_ankle_mode_walks_with_the_zmp_inside_the_stance_sole(tmp_path):
+    """passive_ankle=false: the stance ankle keeps a bounded torque and the CoP rows of the stance
+    sole; the ZMP check is then enforced and must hold (measured in MuJoCo)."""
+    s = run_scenario(make_config("walk", ["passive_ankle=false"], duration=6.0), tmp_path, plots=False).summary
+    assert _failed(s) == []
+    names = [name for name, ok, _ in acceptance(s) if ok is True]
+    assert "ZMP inside support polygon" in names and s["zmp_margin_min_m"] > 0
+    assert not s["fell"] and s["qp_failures"] == 0 and abs(s["speed_mean_mps"] - 0.2) <= 0.03

@@ -186,6 +186,8 @@ class WalkConfig(RunConfig):
     first_stance: Literal["left", "right"] = "right"
     clearance: float = Field(0.10, ge=0.0, le=0.3, description="swing-clearance barrier d, m (paper 0.07 on Digit)")
     clearance_barrier: bool = Field(True, description="False: the swing-clearance barrier is only observed (the unconstrained run of IV-D)")
+    active_ankle_torque_fraction: float = Field(0.1, gt=0, le=1, description="passive_ankle=false: share of the stance ankle's motor "
+                                                "limits available in single support (more lets the QP saturate the CoP to absorb the swing leg)")
     passive_ankle: bool = Field(True, description="stance ankle torque zero in single support (paper's ALIP); False: active ankle with CoP rows")
 
     def default_barriers(self, standing_com_z: float) -> list:

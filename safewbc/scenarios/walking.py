@@ -212,16 +212,17 @@ class WalkPlanner(ScenarioPlanner):
             tau = t - self.phase_t0
             self.target = self.foot_target(t)
             swing_refs[self.swing()] = (self._swing_ref(tau), R_heading)
-            if not cfg.passive_ankle:
-                # active ankle: the CoM follows the pendulum about the pivot as if the ankle were
-                # passive; the ankle torque (CoP rows of the stance sole) absorbs model errors
-                com, com_axes = self._ds_com_reference(1.0, com_z), (True, True, True)
-        passive = ()
-        if cfg.passive_ankle and self.phase == "ss":
+        passive, fraction = (), {}
+        if self.phase == "ss":
             side = "left" if self.stance == self.left else "right"
-            passive = tuple(j for j in self.robot.desc.actuated_joints if j.startswith(side) and "ankle" in j)
+            ankle = tuple(j for j in self.robot.desc.actuated_joints if j.startswith(side) and "ankle" in j)
+            if cfg.passive_ankle:
+                passive = ankle
+            else:   # active ankle: the CoP rows of the stance sole plus a bounded ankle torque
+                fraction = {j: cfg.active_ankle_torque_fraction for j in ankle}
         return References(contacts=contacts, com=com, torso=torso, arms=self.arms_reference(t), swing_foot=swing_refs,
-                          com_axes=com_axes, contact_force_max=limits, passive_joints=passive)
+                          com_axes=com_axes, contact_force_max=limits, passive_joints=passive,
+                          torque_fraction=fraction)
 
     def _ds_com_reference(self, a: float, com_z: float) -> TaskReference:
         """Double support: the centre of pressure moves with the load from the old pivot to the
@@ -246,7 +247,13 @@ class WalkPlanner(ScenarioPlanner):
         goal = np.array([x_pivots, self.support_center[1] + cfg.start_shift * (r_st[1] - self.support_center[1]), com_z])
         d = goal - self.com_start
         com = TaskReference(self.com_start + s * d, ds / T * d, dds / T**2 * d)
-        return References(contacts=(self.left, self.right), com=com, torso=torso, arms=self.arms_reference(t))
+        limits = {}
+        t_blend = T - cfg.ds_period
+        if cfg.ds_period > 0 and t >= t_blend:   # unload the first swing foot before it lifts off
+            a = min(1.0, (t - t_blend + 1.0 / cfg.control_hz) / cfg.ds_period)
+            limits = {self.swing(): (1 - a) * 2 * self.weight}
+        return References(contacts=(self.left, self.right), com=com, torso=torso, arms=self.arms_reference(t),
+                          contact_force_max=limits)
 
     def _swing_ref(self, tau: float) -> TaskReference:
         """Eq. (35): p = p(τ0) + s (u - p(τ0)) horizontally toward the moving target u, a height bump

@@ -93,7 +93,7 @@ class WbcService:
             return self.node.drop("references", "wrong_schema", "contact_force_max must be >= 0 on known contacts")
         return References(contacts=tuple(msg.contacts), com=_ref(msg.com), torso=_ref(msg.torso), arms=arms, swing_foot=swing,
                           com_axes=tuple(msg.com_axes), contact_force_max=dict(msg.contact_force_max),
-                          passive_joints=tuple(msg.passive_joints))
+                          passive_joints=tuple(msg.passive_joints), torque_fraction=dict(msg.torque_fraction))
 
     def _refs_for(self, tick: int) -> References | None:
         """Lockstep: the references of this tick (waiting up to command_timeout_s).
