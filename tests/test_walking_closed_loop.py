@@ -117,3 +117,11 @@ def test_active_ankle_mode_walks_with_the_zmp_inside_the_stance_sole(tmp_path):
     names = [name for name, ok, _ in acceptance(s) if ok is True]
     assert "ZMP inside support polygon" in names and s["zmp_margin_min_m"] > 0
     assert not s["fell"] and s["qp_failures"] == 0 and abs(s["speed_mean_mps"] - 0.2) <= 0.03
+
+
+def test_turning_follows_the_yaw_rate_and_the_speed_along_the_heading(tmp_path):
+    s = run_scenario(make_config("walk", ["yaw_rate=0.2"], duration=6.0), tmp_path, plots=False).summary
+    assert not s["fell"] and s["qp_failures"] == 0
+    assert abs(s["yaw_rate_mean_rps"] - 0.2) <= 0.05 and abs(s["speed_mean_mps"] - 0.2) <= 0.03
+    assert s["lateral_drift_m"] is None            # not defined for a turning walk
+    assert _failed(s) == []

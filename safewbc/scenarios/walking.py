@@ -319,8 +319,7 @@ class WalkPlanner(ScenarioPlanner):
         and 0.31 m for commands 0.2 m/s and 0.22 m). Gains are per step; outputs are bounded."""
         cfg = self.cfg
         R = _rz(self.yaw).T
-        com = R @ self.robot.com()
-        self._touchdown_com.append((t, com))
+        self._touchdown_com.append((t, self.robot.com().copy()))   # world: the heading turns between touchdowns
         self._touchdown_com = self._touchdown_com[-3:]
         width = abs((R @ (self.pivot(landed) - self.stance_pos))[1])
         k = cfg.step_integral_gain
@@ -329,7 +328,7 @@ class WalkPlanner(ScenarioPlanner):
             self._integral_hold -= 1
         elif len(self._touchdown_com) == 3 and self.phase_t0 > cfg.start_shift_s:
             (t0, c0), (t2, c2) = self._touchdown_com[0], self._touchdown_com[2]
-            v = (c2 - c0) / max(t2 - t0, 1e-6)
+            v = R @ (c2 - c0) / max(t2 - t0, 1e-6)      # mean velocity over the cycle, heading frame
             self.bias_vx = float(np.clip(self.bias_vx + k * (self.vel_cmd[0] - v[0]), -0.2, 0.2))
             self.bias_vy = float(np.clip(self.bias_vy + k * (self.vel_cmd[1] - v[1]), -0.1, 0.1))
 
