@@ -84,8 +84,8 @@ class TaskReferences(_Msg):
     swing_feet: list[SwingFootRef] = Field(default_factory=list)
     com_axes: list[bool] = Field(default_factory=lambda: [True, True, True], min_length=3, max_length=3)
     contact_force_max: dict[str, float] = Field(default_factory=dict, description="N, normal-force upper bounds (contact blending)")
-    passive_joints: list[str] = Field(default_factory=list, description="joints commanded to zero torque (ALIP's passive stance ankle)")
-    torque_fraction: dict[str, Annotated[float, Field(ge=0, le=1)]] = Field(default_factory=dict, description="joint -> share of its motor limit (active ankle)")
+    torque_fraction: dict[str, Annotated[float, Field(ge=0, le=1)]] = Field(
+        default_factory=dict, description="joint -> share of its motor limit this tick; 0 = passive (ALIP's stance ankle)")
     touchdown: Literal["contact", "time"] | None = Field(None, description="walking: a touchdown was detected at this state, and how")
 
 

@@ -112,10 +112,6 @@ def auto_poles(eta: np.ndarray, poles, margin: float = 1e-3) -> list[float]:
 
 # --- barrier types -------------------------------------------------------------------------
 
-def _skew(w):
-    return np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
-
-
 class Barrier:
     """Base: a named scalar safe set with relative degree `relative_degree`."""
 
@@ -260,9 +256,15 @@ class AngularMomentumBarrier(Barrier):
     def __init__(self, name: str, max_norm: float):
         super().__init__(name)
         self.max_sq = float(max_norm) ** 2
+        self._data = None
 
     def evaluate(self, robot: RobotModel) -> BarrierState:
-        m, d = robot.model, robot.data
+        # its own Data: the centroidal pass rewrites data.com, which the tasks and the barriers
+        # evaluated after this one read from the shared robot.data
+        m = robot.model
+        if self._data is None:
+            self._data = m.createData()
+        d = self._data
         pin.computeCentroidalMapTimeVariation(m, d, robot.q, robot.v)
         Ag = d.Ag[3:]
         k = Ag @ robot.v

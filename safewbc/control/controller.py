@@ -42,8 +42,8 @@ class References:
     swing_foot: dict[str, tuple[TaskReference, np.ndarray]] = field(default_factory=dict)  # frame -> (pos ref, rotation)
     com_axes: tuple[bool, bool, bool] = (True, True, True)   # walking: only the height is a task
     contact_force_max: dict[str, float] = field(default_factory=dict)  # N; blends (un)loading at contact switches
-    passive_joints: tuple[str, ...] = ()  # zero torque this tick (the paper's passive stance ankle for ALIP)
-    torque_fraction: dict[str, float] = field(default_factory=dict)  # joint -> share of its motor limit this tick (else 1)
+    # joint -> share of its motor limit this tick (else 1); 0 = passive, the paper's stance ankle for ALIP
+    torque_fraction: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass
@@ -129,7 +129,7 @@ class _Domain:
         self.qp = make_qp(formulation, robot.nv, robot.nu, self.n_lambda, len(self.bounds), nb, robot.B,
                           robot.torque_limit, self.gamma, soft=soft, slack_weight=max(weights, default=1e4))
         self._diagnostic_qp = None
-        self.passive: tuple = ((), ())   # (passive joints, torque fractions) the QP's torque limits were set for
+        self.torque_fraction: dict[str, float] = {}   # what the QP's torque limits were set for
         self._force_limits = (INF,) * nc   # the bounds set above
 
     def diagnostic_qp(self, robot: RobotModel):
@@ -258,16 +258,13 @@ class WholeBodyController:
         terms = [t.compute(r) for t in tasks]
         dom = self.domain(tuple(refs.contacts))
         dom.set_force_limits(refs.contact_force_max)
-        shaped = (tuple(refs.passive_joints), tuple(sorted(refs.torque_fraction.items())))
-        if shaped != dom.passive:
-            dom.passive = shaped
+        if refs.torque_fraction != dom.torque_fraction:
+            dom.torque_fraction = dict(refs.torque_fraction)
             limit = r.torque_limit.copy()
             for j, frac in refs.torque_fraction.items():
                 if not 0.0 <= frac <= 1.0:
                     raise ValueError(f"torque_fraction of {j!r} must be in [0, 1], got {frac}")
                 limit[self.desc.actuated_joints.index(j)] *= frac
-            for j in refs.passive_joints:
-                limit[self.desc.actuated_joints.index(j)] = 0.0
             dom.qp.set_torque_limit(limit)
         dom.update(r)
         try:

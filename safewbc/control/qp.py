@@ -166,7 +166,6 @@ class _ProxQP:
         self.qp.settings.eps_primal_inf = 1e-12
         self.qp.settings.eps_dual_inf = 1e-12
         self._initialized = False
-        self.retries = 0
 
     def solve(self) -> tuple[bool, str, np.ndarray, int]:
         """Warm-started solve; if it fails, one cold retry (fresh preconditioner, no initial guess).
@@ -193,7 +192,6 @@ class _ProxQP:
         self._initialized = True
         ok, status, x, it = self._result()
         if first is not None:
-            self.retries += 1
             status = f"{status} (cold retry after {first})"
         return ok, status, x, it
 

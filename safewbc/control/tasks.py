@@ -104,7 +104,6 @@ class EulerZYXTask(Task):
         self.name = name
         super().__init__(kp, kd, weight)
         self.frame_id = frame_id
-        self.angles = np.zeros(3)
 
     def compute(self, robot: RobotModel) -> TaskTerm:
         R = robot.placement(self.frame_id).rotation
@@ -112,7 +111,6 @@ class EulerZYXTask(Task):
         omega = (J_omega @ robot.v).tolist()
         omega_dot_drift = robot.frame_drift(self.frame_id, WORLD_ALIGNED)[3:].tolist()
         theta, theta_dot, drift, E_inv = euler_zyx_kinematics(R.tolist(), omega, omega_dot_drift)
-        self.angles = np.array(theta)
         # y = wrap(theta - theta_d), ẏ = theta_dot - theta_dot_d, y* of eq. (15), per component
         kp, kd = self.kp, self.kd
         y, yd, target = [], [], []
@@ -133,7 +131,7 @@ class JointTask(Task):
         super().__init__(kp, kd, weight)
         self.joints = list(joints)
         self.v_idx = robot.joint_v_indices(joints)
-        self.q_idx = self.v_idx + 1
+        self.q_idx = robot.joint_q_indices(joints)
         self._q_sel, self._v_sel = as_index(self.q_idx), as_index(self.v_idx)  # slices when contiguous
 
     def compute(self, robot: RobotModel) -> TaskTerm:

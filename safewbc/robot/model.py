@@ -33,7 +33,6 @@ class RobotModel:
         self.nu = len(desc.actuated_joints)
         self.contact_frame_ids = {c.name: fid for c, fid in zip(desc.contacts, built.contact_frame_ids)}
         self.actuated_v_index = np.array([self.model.joints[self.model.getJointId(j)].idx_v for j in desc.actuated_joints])
-        self.actuated_q_index = np.array([self.model.joints[self.model.getJointId(j)].idx_q for j in desc.actuated_joints])
         self.torque_limit = np.asarray(self.model.effortLimit)[self.actuated_v_index].copy()
         self.mass = float(sum(i.mass for i in self.model.inertias))
         # B maps motor torques (description order) to generalized forces (paper eq. 1)
@@ -60,6 +59,7 @@ class RobotModel:
         # tick); like a copy filled in place, its values are those of the last `update`.
         self._M_is_view = self._symmetric_M and np.shares_memory(self.data.M, self.data.M)
         self.M = self.data.M if self._M_is_view else np.zeros((self.nv, self.nv))
+        self.h = self.data.nle   # a view of Pinocchio's buffer: C q̇ + G after every `update`
 
     # --- indices and frames ---------------------------------------------------------------
     def frame_id(self, name: str) -> int:
@@ -69,16 +69,19 @@ class RobotModel:
             raise KeyError(f"robot {self.desc.name!r} has no frame {name!r}")
         return self.model.getFrameId(name)
 
-    def joint_v_indices(self, joints: list[str]) -> np.ndarray:
+    def _joint_indices(self, joints: list[str], attr: str) -> np.ndarray:
         out = []
         for j in joints:
             if not self.model.existJointName(j):
                 raise KeyError(f"robot {self.desc.name!r} has no joint {j!r}")
-            out.append(self.model.joints[self.model.getJointId(j)].idx_v)
+            out.append(getattr(self.model.joints[self.model.getJointId(j)], attr))
         return np.array(out, dtype=int)
 
+    def joint_v_indices(self, joints: list[str]) -> np.ndarray:
+        return self._joint_indices(joints, "idx_v")
+
     def joint_q_indices(self, joints: list[str]) -> np.ndarray:
-        return self.joint_v_indices(joints) + 1  # one extra configuration coordinate (quaternion)
+        return self._joint_indices(joints, "idx_q")
 
     # --- nominal state ----------------------------------------------------------------------
     def standing_configuration(self) -> np.ndarray:
@@ -110,7 +113,6 @@ class RobotModel:
                 np.copyto(self.M, d.M)
             else:  # Pinocchio versions whose crba fills only the upper triangle
                 self.M[:] = np.triu(d.M) + np.triu(d.M, 1).T
-        self.h = d.nle.copy()
         self._cache.clear()
 
     def com(self) -> np.ndarray:
@@ -154,5 +156,3 @@ class RobotModel:
             self._cache[key] = a
         return a
 
-    def frame_velocity(self, fid: int, ref=WORLD_ALIGNED) -> np.ndarray:
-        return pin.getFrameVelocity(self.model, self.data, fid, ref).vector

@@ -62,7 +62,6 @@ class WalkPlanner(ScenarioPlanner):
         self.phase = "start"
         self.stance = self.right if cfg.first_stance == "right" else self.left
         self.phase_t0 = 0.0
-        self.steps = 0
         self.swing_start = np.zeros(3)
         self.target = np.zeros(3)
         self.stance_pos = np.zeros(3)
@@ -72,7 +71,6 @@ class WalkPlanner(ScenarioPlanner):
         self._dt = 0.0
         self.touchdowns: list[tuple[float, str, str]] = []  # (t, foot, "contact"|"time")
         self.path_y = None                  # lateral position of the commanded path (heading frame)
-        self.velocity_log: list[tuple[float, float, float, float]] = []
         self._schedule = sorted(cfg.velocity_changes, key=lambda c: c.t)
         # step-to-step integral action (see `_correct_from_steps`)
         self.bias_vx = self.bias_vy = self.bias_width = 0.0
@@ -96,7 +94,6 @@ class WalkPlanner(ScenarioPlanner):
             self.bias_vx = self.bias_vy = 0.0
             self._integral_hold = 3
         self.vel_cmd = new
-        self.velocity_log.append((self.last_t, vx, vy, yaw_rate))
         return None
 
     def pivot(self, foot: str) -> np.ndarray:
@@ -212,17 +209,15 @@ class WalkPlanner(ScenarioPlanner):
             tau = t - self.phase_t0
             self.target = self.foot_target(t)
             swing_refs[self.swing()] = (self._swing_ref(tau), R_heading)
-        passive, fraction = (), {}
+        fraction = {}
         if self.phase == "ss":
+            # passive stance ankle (zero torque, the paper's ALIP), or active: the CoP rows of the
+            # stance sole plus a bounded share of the ankle's motor limits
             side = "left" if self.stance == self.left else "right"
-            ankle = tuple(j for j in self.robot.desc.actuated_joints if j.startswith(side) and "ankle" in j)
-            if cfg.passive_ankle:
-                passive = ankle
-            else:   # active ankle: the CoP rows of the stance sole plus a bounded ankle torque
-                fraction = {j: cfg.active_ankle_torque_fraction for j in ankle}
+            share = 0.0 if cfg.passive_ankle else cfg.active_ankle_torque_fraction
+            fraction = {j: share for j in self.robot.desc.actuated_joints if j.startswith(side) and "ankle" in j}
         return References(contacts=contacts, com=com, torso=torso, arms=self.arms_reference(t), swing_foot=swing_refs,
-                          com_axes=com_axes, contact_force_max=limits, passive_joints=passive,
-                          torque_fraction=fraction)
+                          com_axes=com_axes, contact_force_max=limits, torque_fraction=fraction)
 
     def _ds_com_reference(self, a: float, com_z: float) -> TaskReference:
         """Double support: the centre of pressure moves with the load from the old pivot to the
@@ -305,7 +300,6 @@ class WalkPlanner(ScenarioPlanner):
         if by_contact or by_time:
             self._correct_from_steps(t, sw)
             self.touchdowns.append((t, sw, "contact" if by_contact else "time"))
-            self.steps += 1
             self.previous_stance = self.stance
             self.stance = sw
             self.phase, self.phase_t0 = "ds", t

@@ -71,7 +71,7 @@ class PlannerService:
                             torso=_task_ref(refs.torso), arms=_task_ref(refs.arms) if refs.arms is not None else None,
                             swing_feet=swing, com_axes=list(refs.com_axes),
                             contact_force_max={k: float(f) for k, f in refs.contact_force_max.items()},
-                            passive_joints=list(refs.passive_joints), touchdown=touchdown,
+                            touchdown=touchdown,
                             torque_fraction={k: float(f) for k, f in refs.torque_fraction.items()})
         return 0
 

@@ -66,7 +66,8 @@ class WbcService:
         if refs is None:
             return
         with self.cond:
-            self.refs[msg.tick] = refs
+            if self.stack.mode == "lockstep":
+                self.refs[msg.tick] = refs
             self.latest_refs = refs
             self.latest_refs_at = time.monotonic()
             self.cond.notify_all()
@@ -93,7 +94,7 @@ class WbcService:
             return self.node.drop("references", "wrong_schema", "contact_force_max must be >= 0 on known contacts")
         return References(contacts=tuple(msg.contacts), com=_ref(msg.com), torso=_ref(msg.torso), arms=arms, swing_foot=swing,
                           com_axes=tuple(msg.com_axes), contact_force_max=dict(msg.contact_force_max),
-                          passive_joints=tuple(msg.passive_joints), torque_fraction=dict(msg.torque_fraction))
+                          torque_fraction=dict(msg.torque_fraction))
 
     def _refs_for(self, tick: int) -> References | None:
         """Lockstep: the references of this tick (waiting up to command_timeout_s).
