@@ -23,6 +23,7 @@ from .robot.description import load_description
 from .robot.loader import build_mujoco
 from .robot.model import RobotModel
 from .safety.measured_barriers import MeasuredBarriers
+from .sim.mujoco_sim import load_state
 from .stack import StackConfig
 
 
@@ -77,8 +78,7 @@ def build_report(mcap_path: str | Path, out_dir: str | Path | None = None, plots
     data = mujoco.MjData(mj)
     smap = StateMap(robot.model, mj, desc.actuated_joints)
     rec = Recorder(desc, cfg.settle_s, specs=specs,
-                   measured=MeasuredBarriers(mj, specs, desc.torso_frame, desc.base_link, desc.actuated_joints,
-                                     [c.name for c in desc.contacts]))
+                   measured=MeasuredBarriers.for_description(mj, specs, desc))
 
     states = _parse(by_topic.get(k("state"), []), RobotState)
     refs = {m.tick: m for m in _parse(by_topic.get(k("references"), []), TaskReferences)}
@@ -96,12 +96,7 @@ def build_report(mcap_path: str | Path, out_dir: str | Path | None = None, plots
         r, c, dg = refs.get(st.tick), cmds.get(st.tick), diags.get(st.tick)
         if r is None or c is None:
             continue  # a tick without an answer (e.g. after the wbc died) has nothing to score
-        q = np.asarray(st.q)
-        data.qpos[:] = smap.qpos_from_q(q)
-        data.qvel[:] = smap.qvel_from_v(q, np.asarray(st.v))
-        mujoco.mj_kinematics(mj, data)
-        mujoco.mj_comPos(mj, data)
-        mujoco.mj_comVel(mj, data)
+        load_state(mj, data, smap, np.asarray(st.q), np.asarray(st.v))
         wrenches = {name: np.asarray(w) for name, w in st.wrenches.items()}
         ok = dg.ok if dg is not None else c.ok
         failures += 0 if ok else 1

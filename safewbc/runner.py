@@ -76,8 +76,7 @@ def run_scenario(cfg: RunConfig, out_dir: Path | None = None, plots: bool = True
     ctrl = WholeBodyController(desc, robot=robot, formulation=cfg.formulation, barriers=specs)
     sim = MujocoSimulator(desc, robot.model, cfg.sim_dt, cfg.floor_friction)
     sim.reset(planner.q0)
-    measured = MeasuredBarriers(sim.model, specs, desc.torso_frame, desc.base_link, desc.actuated_joints,
-                                     [c.name for c in desc.contacts])
+    measured = MeasuredBarriers.for_description(sim.model, specs, desc)
     rec = Recorder(desc, cfg.settle_s, specs=specs, measured=measured)
     n_ticks = int(round(cfg.duration * cfg.control_hz))
     base0 = float(planner.q0[2])

@@ -19,6 +19,11 @@ _AXES = {"x": 0, "y": 1, "z": 2}
 class MeasuredBarriers:
     """h for each spec from (MjModel, MjData) after mj_forward / mj_step."""
 
+    @classmethod
+    def for_description(cls, model: mujoco.MjModel, specs, desc) -> "MeasuredBarriers":
+        """The usual construction: frames and joints named by a RobotDescription."""
+        return cls(model, specs, desc.torso_frame, desc.base_link, desc.actuated_joints, [c.name for c in desc.contacts])
+
     def __init__(self, model: mujoco.MjModel, specs, torso_frame: str, root_body: str, actuated_joints: list[str],
                  contact_frames: list[str] | None = None):
         self.model = model

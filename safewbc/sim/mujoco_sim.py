@@ -17,6 +17,20 @@ from ..robot.description import RobotDescription
 from ..robot.loader import FLOOR_GEOM, build_mujoco
 
 
+
+def sync_kinematics(model: mujoco.MjModel, data: mujoco.MjData) -> None:
+    """Positions, CoM and velocities of every body for the current qpos/qvel (no dynamics)."""
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_comPos(model, data)
+    mujoco.mj_comVel(model, data)
+
+
+def load_state(model: mujoco.MjModel, data: mujoco.MjData, smap, q: np.ndarray, v: np.ndarray) -> None:
+    """Write a (Pinocchio-convention) measured state into MuJoCo and update the kinematics."""
+    data.qpos[:] = smap.qpos_from_q(q)
+    data.qvel[:] = smap.qvel_from_v(q, v)
+    sync_kinematics(model, data)
+
 class MujocoSimulator:
     def __init__(self, desc: RobotDescription, pin_model: pin.Model, timestep: float = 1e-3, floor_friction: float = 1.0):
         self.desc = desc
@@ -69,10 +83,7 @@ class MujocoSimulator:
         self.sync_kinematics()
 
     def sync_kinematics(self) -> None:
-        m, d = self.model, self.data
-        mujoco.mj_kinematics(m, d)
-        mujoco.mj_comPos(m, d)
-        mujoco.mj_comVel(m, d)
+        sync_kinematics(self.model, self.data)
 
     # --- measurements ------------------------------------------------------------------
     def com(self) -> np.ndarray:

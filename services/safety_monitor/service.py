@@ -25,9 +25,10 @@ from safewbc.mcap_log import McapLogger
 from safewbc.metrics import measured_cop
 from safewbc.robot.conventions import StateMap
 from safewbc.robot.description import load_description
-from safewbc.robot.loader import build_mujoco, build_pinocchio
-from safewbc.safety.measured_barriers import MeasuredBarriers
+from safewbc.robot.loader import build_mujoco
 from safewbc.robot.model import RobotModel
+from safewbc.safety.measured_barriers import MeasuredBarriers
+from safewbc.sim.mujoco_sim import load_state
 from safewbc.stack import StackConfig
 from safewbc.transport import Node
 from schemas.topics import topic_of_key
@@ -44,15 +45,15 @@ class SafetyChecker:
         self.desc = load_description(cfg.robot)
         self.model = build_mujoco(self.desc, cfg.sim_dt)
         self.data = mujoco.MjData(self.model)
-        self.map = StateMap(build_pinocchio(self.desc).model, self.model, self.desc.actuated_joints)
-        standing_z = float(RobotModel(self.desc).standing_com()[2])
-        self.specs = cfg.effective_barriers(standing_z)
-        self.measured = MeasuredBarriers(self.model, self.specs, self.desc.torso_frame, self.desc.base_link, self.desc.actuated_joints,
-                                     [c.name for c in self.desc.contacts])
+        robot = RobotModel(self.desc)
+        self.map = StateMap(robot.model, self.model, self.desc.actuated_joints)
+        self.specs = cfg.effective_barriers(float(robot.standing_com()[2]))
+        self.measured = MeasuredBarriers.for_description(self.model, self.specs, self.desc)
         self.site = {c.name: mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, c.name) for c in self.desc.contacts}
         self.weight = 9.81 * float(np.sum(self.model.body_mass))
         self.limit = np.abs(self.model.actuator_ctrlrange[:, 1])  # actuator order
         self.ctrl_index = self.map.ctrl_index_of_actuator
+        self.limit_ctrl = self.limit[self.ctrl_index]   # torque limits in command order
         self.passive_ankle = bool(getattr(cfg, "passive_ankle", False))
         self.violation_since: float | None = None
         self.status: dict = {"ok": True, "violations": [], "barriers": {}, "zmp_margin": None, "cop_margins": {},
@@ -74,19 +75,14 @@ class SafetyChecker:
     def on_command(self, torque: list[float]) -> None:
         u = np.asarray(torque)
         if u.shape == self.ctrl_index.shape:
-            self.status["torque_ratio"] = float(np.max(np.abs(u) / self.limit[self.ctrl_index]))
+            self.status["torque_ratio"] = float(np.max(np.abs(u) / self.limit_ctrl))
 
     def on_state(self, msg) -> bool:
         """Evaluate one measured state; True when the e-stop condition is reached."""
         if len(msg.q) != self.model.nq or len(msg.v) != self.model.nv:
             return False
-        q = np.asarray(msg.q)
-        m, d = self.model, self.data
-        d.qpos[:] = self.map.qpos_from_q(q)
-        d.qvel[:] = self.map.qvel_from_v(q, np.asarray(msg.v))
-        mujoco.mj_kinematics(m, d)
-        mujoco.mj_comPos(m, d)
-        mujoco.mj_comVel(m, d)
+        d = self.data
+        load_state(self.model, d, self.map, np.asarray(msg.q), np.asarray(msg.v))
         self.last_state_wall = time.monotonic()
         self.checks += 1
         violations = []

@@ -34,7 +34,7 @@ from safewbc.stack import StackConfig
 from safewbc.transport import Node
 
 log = logging.getLogger("safewbc.sim")
-PEERS = ("planner", "wbc", "safety_monitor")
+PEERS = ("wbc", "planner", "safety_monitor")
 
 
 class DampingRamp:
@@ -96,11 +96,14 @@ class Gateway:
         if torque.shape != (self.robot.nu,):
             self.node.drop("command", "wrong_schema", f"torque has {torque.size} entries, expected {self.robot.nu}")
             return
+        torque = np.clip(torque, -self.limit, self.limit)   # applied as is from here on
         now = time.perf_counter()
         with self.cond:
             sent = self.state_sent_at.pop(msg.tick, None)
             if sent is not None:
                 self.latency_s.append(now - sent)
+            for old in [k for k in self.state_sent_at if k < msg.tick]:
+                del self.state_sent_at[old]   # states whose command never came (realtime skips)
             self.commands[msg.tick] = (torque, now)
             self.latest_cmd = (msg.tick, torque, now)
             self.cond.notify_all()
@@ -121,10 +124,20 @@ class Gateway:
             self.cond.notify_all()
 
     def _lost_peer(self) -> str | None:
-        for p in ("wbc", "planner", "safety_monitor"):
+        for p in PEERS:
             if not self.alive.get(p, False):
                 return f"{p} liveliness lost"
         return None
+
+    def _damp_on_estop_or_lost_peer(self, check_peers: bool = True) -> bool:
+        """Under the lock: enter damping on an e-stop or (optionally) a lost peer; True if so."""
+        if self.estop_reason is not None:
+            self._enter_damping(f"e-stop: {self.estop_reason}")
+            return True
+        if check_peers and (lost := self._lost_peer()):
+            self._enter_damping(lost)
+            return True
+        return False
 
     # --- mode --------------------------------------------------------------------------------
     def _enter_damping(self, reason: str) -> None:
@@ -178,13 +191,7 @@ class Gateway:
                     for old in [k for k in self.commands if k < tick]:
                         del self.commands[old]
                     return torque
-                if self.stop.is_set():
-                    return None
-                if self.estop_reason is not None:
-                    self._enter_damping(f"e-stop: {self.estop_reason}")
-                    return None
-                if lost := self._lost_peer():
-                    self._enter_damping(lost)
+                if self.stop.is_set() or self._damp_on_estop_or_lost_peer():
                     return None
                 if time.monotonic() > deadline:
                     self._enter_damping(f"no command for tick {tick} within {self.stack.command_timeout_s} s")
@@ -214,8 +221,7 @@ class Gateway:
                 break
             with self.cond:
                 self._check_rearm()
-                if self.estop_reason is not None:
-                    self._enter_damping(f"e-stop: {self.estop_reason}")
+                self._damp_on_estop_or_lost_peer(check_peers=False)
             warmup = realtime and tick < self.stack.realtime_warmup_ticks
             if self.mode == "torque" and (not realtime or warmup):
                 # realtime starts with a few lockstep ticks (the wbc's first solves set up the
@@ -224,7 +230,7 @@ class Gateway:
                 if warmup:
                     wall0 = time.perf_counter() - (tick + 1) * self.period
                 if cmd is not None:
-                    self.torque = np.clip(cmd, -self.limit, self.limit)
+                    self.torque = cmd
                     self.applied += 1
             for sub in range(cfg.decimation):
                 if realtime and not warmup:
@@ -256,17 +262,13 @@ class Gateway:
         """Realtime: apply the newest command; count it late if the one answering this tick's
         state had not arrived when the next state was due; watchdog on command age."""
         with self.cond:
-            if self.estop_reason is not None:
-                self._enter_damping(f"e-stop: {self.estop_reason}")
-            if self.mode != "torque":
-                return
-            if lost := self._lost_peer():
-                self._enter_damping(lost)
+            self._damp_on_estop_or_lost_peer(check_peers=False)
+            if self.mode != "torque" or self._damp_on_estop_or_lost_peer():
                 return
             latest = self.latest_cmd
             now = time.perf_counter()
             if latest is not None:
-                self.torque = np.clip(latest[1], -self.limit, self.limit)
+                self.torque = latest[1]
             if sub == self.cfg.decimation - 1:
                 if tick not in self.commands:
                     self.late += 1
