@@ -166,13 +166,13 @@ def cmd_suite(args) -> int:
     all_ok = True
     results = {}
 
-    def record(name, summary, rc, mode, passed=None):
+    def record(name, summary, rc, mode):
         nonlocal all_ok
         if summary is None:
             all_ok = False
             results[name] = {"passed": False, "mode": mode, "summary": None}
             return
-        ok = _print_summary(summary) and rc == 0 if passed is None else (passed and rc == 0)
+        ok = _print_summary(summary) and rc == 0
         loop = summary.get("loop", {})
         if "state_to_command_us" in loop:
             lat = loop["state_to_command_us"]
@@ -189,24 +189,27 @@ def cmd_suite(args) -> int:
         summary, rc = _suite_run(name, make_config(scenario, [], **fields), mode, root, args.local)
         record(name, summary, rc, mode)
     if not args.only or "push" in args.only:
-        _push_experiment(root, args.local, record, results)
+        all_ok = _push_experiment(root, args.local, record, results) and all_ok
     root.mkdir(parents=True, exist_ok=True)
     (root / "suite.json").write_text(json.dumps(results, indent=2))
     print(f"\nsuite: {'ALL PASSED' if all_ok else 'SOME CHECKS FAILED'} -> {root}/")
     return 0 if all_ok else 1
 
 
-def _push_experiment(root: Path, local: bool, record, results: dict) -> None:
+def _push_experiment(root: Path, local: bool, record, results: dict) -> bool:
     """Paper IV-D: the smallest push (from 30 N up) that makes the unconstrained controller cross
-    the clearance or collide, then the barrier at that magnitude and at 30 N."""
+    the clearance or collide, then the barrier at that magnitude and at 30 N. False when no
+    magnitude crossed (the barrier runs report through `record`)."""
     found = None
     tried = []
+    runs: dict[str, dict] = {}
     for force in PUSH_SEARCH_N:
         name = f"push_unconstrained_{force:g}N"
         summary, rc = _suite_run(name, make_config("push", [], push_force=force, clearance_barrier=False), "lockstep", root, local)
         if summary is None:
             record(name, None, rc, "lockstep")
-            return
+            return False
+        runs[f"unconstrained_{force:g}N"] = summary
         crossed = _crossed(summary)
         h = summary["barriers"]["swing_clearance"]["h_min"]
         tried.append({"force_n": force, "h_min_m": h, "leg_collisions": summary.get("leg_collisions"), "fell": summary["fell"],
@@ -221,26 +224,22 @@ def _push_experiment(root: Path, local: bool, record, results: dict) -> None:
     results["push_search"] = {"tried": tried, "smallest_crossing_force_n": found, "passed": found is not None}
     if found is None:
         print(f"\npush search: no magnitude in {PUSH_SEARCH_N} N made the unconstrained controller cross")
-        record("push_search", {"barriers": {}}, 1, "lockstep", passed=False)
-        return
+        return False
     print(f"\npush search: smallest crossing magnitude {found:g} N")
     for force in sorted({30.0, found}):
         name = f"push_barrier_{force:g}N"
         summary, rc = _suite_run(name, make_config("push", [], push_force=force), "lockstep", root, local)
         record(name, summary, rc, "lockstep")
-    side = {}
-    for force in sorted({30.0, found}):
-        for kind in ("unconstrained", "barrier"):
-            f = root / f"push_{kind}_{force:g}N" / "summary.json"
-            if f.exists():
-                s = json.loads(f.read_text())
-                side[f"{kind}_{force:g}N"] = {k: s.get(k) for k in ("fell", "leg_collisions", "steps", "swing_reference_clearance_min_m")} | {
-                    "swing_clearance_h_min_m": s["barriers"]["swing_clearance"]["h_min"]}
+        if summary is not None:
+            runs[f"barrier_{force:g}N"] = summary
+    side = {name: {k: s.get(k) for k in ("fell", "leg_collisions", "steps", "swing_reference_clearance_min_m")}
+                  | {"swing_clearance_h_min_m": s["barriers"]["swing_clearance"]["h_min"]} for name, s in sorted(runs.items())}
     results["push_side_by_side"] = side
     print("\npush, side by side:")
     for k, v in side.items():
         print(f"  {k:26s} h_min {v['swing_clearance_h_min_m']} m, reference h_min {v['swing_reference_clearance_min_m']} m, "
               f"leg contacts {v['leg_collisions']}, fell={v['fell']}")
+    return True
 
 
 def cmd_launch(args) -> int:

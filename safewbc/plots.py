@@ -17,6 +17,13 @@ def _series(rec: Recorder, attr: str) -> np.ndarray:
     return np.array([getattr(s, attr) for s in rec.samples])
 
 
+def _save(fig, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
 def _tracking_figure(t, actual, ref, labels, title, unit, path: Path) -> Path:
     n = actual.shape[1]
     fig, axes = plt.subplots(n, 1, figsize=(8, 2.2 * n), sharex=True, squeeze=False)
@@ -29,10 +36,7 @@ def _tracking_figure(t, actual, ref, labels, title, unit, path: Path) -> Path:
     axes[0, 0].legend(loc="best", fontsize=8)
     axes[0, 0].set_title(title)
     axes[-1, 0].set_xlabel("time [s]")
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def _barrier_figure(rec: Recorder, t, path: Path, scenario: str) -> Path:
@@ -57,10 +61,7 @@ def _barrier_figure(rec: Recorder, t, path: Path, scenario: str) -> Path:
         ax.grid(alpha=0.3)
     axes[0, 0].set_title(f"{scenario}: barrier values measured in MuJoCo")
     axes[-1, 0].set_xlabel("time [s]")
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def _swing_figures(rec: Recorder, swing: list, out_dir: Path, scenario: str) -> list[Path]:
@@ -71,7 +72,6 @@ def _swing_figures(rec: Recorder, swing: list, out_dir: Path, scenario: str) -> 
     ts = np.array([s.t for s in swing])
     pos = np.array([s.swing["pos"] for s in swing])
     ref = np.array([s.swing["ref"] for s in swing])
-    paths = []
     fig, axes = plt.subplots(3, 1, figsize=(8, 6.6), sharex=True)
     for i, name in enumerate("xyz"):
         axes[i].plot(ts, pos[:, i], "b.", ms=1.5, label="actual (MuJoCo)")
@@ -81,10 +81,7 @@ def _swing_figures(rec: Recorder, swing: list, out_dir: Path, scenario: str) -> 
     axes[0].legend(loc="best", fontsize=8)
     axes[0].set_title(f"{scenario}: swing-foot position in single support (Fig. 11)")
     axes[-1].set_xlabel("time [s]")
-    fig.tight_layout()
-    fig.savefig(out_dir / "swing_foot.png", dpi=90)
-    plt.close(fig)
-    paths.append(out_dir / "swing_foot.png")
+    paths = [_save(fig, out_dir / "swing_foot.png")]
     spec = next((sp for sp in rec.specs if sp.type == "swing_clearance"), None)
     if spec is not None:
         y = [lateral_from_stance(s.swing, s.swing["pos"]) for s in swing]
@@ -98,10 +95,7 @@ def _swing_figures(rec: Recorder, swing: list, out_dir: Path, scenario: str) -> 
         ax.set_title(f"{scenario}: swing clearance h = y_sw - d, {'enforced' if spec.enforce else 'observed only'} (Fig. 12)")
         ax.legend(loc="best", fontsize=8)
         ax.grid(alpha=0.3)
-        fig.tight_layout()
-        fig.savefig(out_dir / "swing_clearance.png", dpi=90)
-        plt.close(fig)
-        paths.append(out_dir / "swing_clearance.png")
+        paths.append(_save(fig, out_dir / "swing_clearance.png"))
     return paths
 
 
@@ -133,8 +127,5 @@ def write_plots(rec: Recorder, out_dir: Path, scenario: str) -> list[Path]:
     ax.set_xlabel("time [s]")
     ax.set_title(f"{scenario}: measured ZMP distance to the support polygon boundary (> 0 inside)")
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(out_dir / "zmp_margin.png", dpi=90)
-    plt.close(fig)
-    paths.append(out_dir / "zmp_margin.png")
+    paths.append(_save(fig, out_dir / "zmp_margin.png"))
     return paths
