@@ -160,8 +160,9 @@ class _ProxQP:
         # Bounded work: ProxSuite counts inner iterations (`info.iter`) and bounds outer ones
         # (max_iter) and inner ones per outer (max_iter_in). Normal ticks take 1-20 inner
         # iterations (G1: squat, arms, walking); with 200 x 150 a hard single-support problem took
-        # 7000-21000 iterations, 0.4-0.9 s per solve. 25 x 20 caps a failing solve at 500
-        # iterations (~25 ms here), so the damping fallback comes within the tick's budget scale.
+        # 7000-21000 iterations and 0.6-0.9 s per failing tick. With 25 x 20 a failing tick (warm
+        # solve, cold retry, diagnostic solve) costs ~30 ms: p99 tick of
+        # `safewbc run walk --duration 4 --set passive_ankle=false --set active_ankle_torque_fraction=1`.
         self.qp.settings.max_iter_in = MAX_ITER_IN
         self.qp.settings.eps_primal_inf = 1e-12
         self.qp.settings.eps_dual_inf = 1e-12
