@@ -15,6 +15,7 @@ import mujoco
 import numpy as np
 
 from schemas import EStop, GatewayStatus, RobotState, RunConfigMsg, SafetyStatus, ServiceEvent, TaskReferences, TorqueCommand, WbcDiagnostics
+from schemas.topics import PREFIX, key
 
 from .mcap_log import messages_by_topic
 from .metrics import Recorder, commanded_lateral_path, summarize, walking_summary, write_summary
@@ -60,11 +61,11 @@ def build_report(mcap_path: str | Path, out_dir: str | Path | None = None, plots
     by_topic = messages_by_topic(mcap_path)
     robot_name = None
     for t in by_topic:
-        if t.startswith("safewbc/") and t.endswith("/config"):
+        if t.startswith(f"{PREFIX}/") and t.endswith("/config"):
             robot_name = t.split("/")[1]
     if robot_name is None:
         raise ReportError(f"{mcap_path}: no run configuration in the log")
-    k = lambda name: f"safewbc/{robot_name}/{name}"  # noqa: E731
+    k = lambda name: key(robot_name, name)  # noqa: E731
     cfg_msgs = _parse(by_topic.get(k("config"), []), RunConfigMsg)
     if not cfg_msgs:
         raise ReportError(f"{mcap_path}: unreadable run configuration")

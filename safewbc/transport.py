@@ -24,9 +24,6 @@ from schemas import SCHEMA_VERSION, TOPICS, Header, key, liveliness_key
 
 log = logging.getLogger("safewbc.transport")
 
-DROP_REASONS = ("malformed", "wrong_schema", "wrong_version", "out_of_order", "stale")
-
-
 def zenoh_config(mode: str = "peer", listen: list[str] | None = None, connect: list[str] | None = None,
                  config_file: str | Path | None = None) -> zenoh.Config:
     """A Zenoh config: from a file (json5) if given, else loopback peers without multicast scouting."""

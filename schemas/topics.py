@@ -22,9 +22,6 @@ class Topic:
     publisher: str
     rate: str
 
-    def key(self, robot: str) -> str:
-        return key(robot, self.name)
-
 
 TOPICS: dict[str, Topic] = {t.name: t for t in [
     Topic("state", m.RobotState, "sim", "control rate (500 Hz default)"),

@@ -31,7 +31,7 @@ from safewbc.safety.measured_barriers import MeasuredBarriers
 from safewbc.sim.mujoco_sim import load_state
 from safewbc.stack import StackConfig
 from safewbc.transport import Node
-from schemas.topics import topic_of_key
+from schemas.topics import key, topic_of_key
 
 log = logging.getLogger("safewbc.safety_monitor")
 
@@ -65,11 +65,11 @@ class SafetyChecker:
     def _margin(self, contacts: tuple[str, ...], poses, point: np.ndarray) -> float:
         """Signed distance of `point` to the support polygon of the loaded soles (> 0 inside); the
         polygon's half-planes are rebuilt only when a sole moved > 1 mm / 1 mrad."""
-        key = np.concatenate([np.concatenate([p, R[:, 0]]) for R, p in poses])
+        pose_key = np.concatenate([np.concatenate([p, R[:, 0]]) for R, p in poses])
         cached = self._polygons.get(contacts)
-        if cached is None or np.max(np.abs(cached[0] - key)) > 1e-3:
+        if cached is None or np.max(np.abs(cached[0] - pose_key)) > 1e-3:
             A, b = halfplanes(support_polygon(poses, [self.desc.contact(c).sole for c in contacts]))
-            cached = self._polygons[contacts] = (key.copy(), A, b)
+            cached = self._polygons[contacts] = (pose_key.copy(), A, b)
         return float(np.min(cached[2] - cached[1] @ point))
 
     def on_command(self, torque: list[float]) -> None:
@@ -142,7 +142,7 @@ class MonitorService:
         self.estopped = False
         self.t = 0.0
         self.lock = threading.Lock()
-        node.subscribe_raw(f"safewbc/{stack.robot}/**", self._on_sample)
+        node.subscribe_raw(key(stack.robot, "**"), self._on_sample)
         node.watch_liveliness(self._on_liveliness)
         # the run configuration goes into the log first, so `safewbc report` needs nothing else
         node.publisher("config").put(0.0, scenario=stack.scenario, mode=stack.mode, config=stack.model_dump(mode="json"))
