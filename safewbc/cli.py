@@ -110,6 +110,19 @@ def acceptance(summary: dict) -> list[tuple[str, bool, str]]:
     return checks
 
 
+def _print_loop(loop: dict) -> None:
+    """The distributed loop's timing line (state->command latency at the sim, late commands)."""
+    if "state_to_command_us" not in loop:
+        return
+    lat = loop["state_to_command_us"]
+    line = f"  loop ({loop.get('mode')}): state->command median {lat['median']:.0f} us, p99 {lat['p99']:.0f} us, max {lat['max']:.0f} us"
+    if loop.get("late_share") is not None:
+        line += f"; late commands {loop.get('late_commands')} of {loop.get('realtime_ticks')} ({100 * loop['late_share']:.2f} %)"
+    print(line)
+    if loop.get("scheduling"):
+        print("  scheduling: " + ", ".join(f"{k} {v}" for k, v in sorted(loop["scheduling"].items())))
+
+
 def _print_summary(s: dict) -> bool:
     print(f"\n== {s['scenario']} ({s['robot']}, {s['duration_s']:.1f} s simulated) ==")
     ok = True
@@ -173,11 +186,7 @@ def cmd_suite(args) -> int:
             results[name] = {"passed": False, "mode": mode, "summary": None}
             return
         ok = _print_summary(summary) and rc == 0
-        loop = summary.get("loop", {})
-        if "state_to_command_us" in loop:
-            lat = loop["state_to_command_us"]
-            print(f"  loop ({loop.get('mode')}): state->command median {lat['median']:.0f} us, p99 {lat['p99']:.0f} us, "
-                  f"max {lat['max']:.0f} us; late commands {loop.get('late_commands')} ({100 * loop.get('late_share', 0):.2f} %)")
+        _print_loop(summary.get("loop", {}))
         all_ok &= ok
         results[name] = {"passed": ok, "mode": "local" if args.local else mode, "summary": str(root / name / "summary.json")}
 
@@ -255,11 +264,7 @@ def cmd_launch(args) -> int:
     from .report import build_report
     summary = build_report(mcap, out)
     ok = _print_summary(summary)
-    loop = summary.get("loop", {})
-    if "state_to_command_us" in loop:
-        lat = loop["state_to_command_us"]
-        print(f"  loop ({loop.get('mode')}): state->command median {lat['median']:.0f} us, p99 {lat['p99']:.0f} us, "
-              f"max {lat['max']:.0f} us; late commands {loop.get('late_commands')} ({100 * loop.get('late_share', 0):.2f} %)")
+    _print_loop(summary.get("loop", {}))
     print(f"  wrote {mcap}, {out / 'summary.json'} and plots")
     return rc or (0 if ok else 1)
 

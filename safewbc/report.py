@@ -110,6 +110,11 @@ def build_report(mcap_path: str | Path, out_dir: str | Path | None = None, plots
 
     done = [e for e in events if e.service == "sim" and e.event == "done"]
     loop = json.loads(done[-1].detail) if done else {}
+    for e in events:
+        if e.event == "start" and e.detail.startswith("{"):
+            sched = json.loads(e.detail).get("scheduling")
+            if sched:
+                loop.setdefault("scheduling", {})[e.service] = sched
     fell = loop.get("end") == "fell"
     duration = done[-1].header.t if done else states[-1].header.t
     summary = summarize(rec, cfg.scenario, desc.name, duration, fell, failures, extra={

@@ -50,7 +50,7 @@ class PushInjector:
     def _resolve(sim: MujocoSimulator, p) -> np.ndarray | None:
         if not p.toward_stance:
             return np.asarray(p.force, float)
-        wrenches, _, _ = sim.foot_contacts()
+        wrenches, _ = sim.foot_contacts()
         weight = 9.81 * float(np.sum(sim.model.body_mass))
         loaded = [c for c, w in wrenches.items() if w[2] > 0.05 * weight]
         if len(loaded) != 1:
@@ -90,7 +90,7 @@ def run_scenario(cfg: RunConfig, out_dir: Path | None = None, plots: bool = True
         refs = planner.references(t, q, v, sim.foot_contacts()[0])
         out = ctrl.compute(q, v, refs)
         sim.set_torque(out.torque)
-        wrenches, _, others = sim.foot_contacts()
+        wrenches, others = sim.foot_contacts()
         s = rec.record(t, sim.model, sim.data, wrenches, others, refs.contacts, refs.com.pos, refs.torso.pos,
                        refs.arms.pos if refs.arms is not None else None, out.torque, robot.torque_limit, out.ok,
                        out.fallback, out.timings_us, out.barriers, swing_refs={f: r.pos for f, (r, _) in refs.swing_foot.items()})

@@ -16,6 +16,7 @@ import sys
 import threading
 from typing import Callable
 
+from .realtime import request_fifo, thread_policies
 from .stack import StackConfig, load_stack
 from .transport import Node, zenoh_config
 
@@ -50,6 +51,11 @@ def service_main(name: str, run: Callable[[Node, StackConfig, threading.Event, a
     except Exception as e:
         log.error("%s", e)
         return 2
+    scheduling = "default scheduler"
+    if stack.mode == "realtime" and name in stack.realtime_priority:
+        # before the Zenoh session opens: its threads inherit the scheduling class
+        scheduling = request_fifo(stack.realtime_priority[name])
+        (log.info if scheduling.startswith("SCHED_FIFO") else log.warning)("scheduling: %s", scheduling)
     try:
         node = Node(name, stack.robot, zenoh_config(args.mode, args.listen, args.connect, args.zenoh_config))
     except Exception as e:
@@ -58,7 +64,7 @@ def service_main(name: str, run: Callable[[Node, StackConfig, threading.Event, a
     events = node.publisher("events")
     rc = 1
     try:
-        events.put(0.0, service=name, event="start", detail="")
+        events.put(0.0, service=name, event="start", detail=json.dumps({"scheduling": scheduling}))
         rc = run(node, stack, stop, args)
     except Exception as e:  # report, then exit non-zero
         log.exception("failed")
@@ -69,7 +75,8 @@ def service_main(name: str, run: Callable[[Node, StackConfig, threading.Event, a
         rc = 1
     finally:
         try:
-            events.put(0.0, service=name, event="stop", detail=json.dumps({"exit_code": rc, "rejected": dict(node.rejected), **node.stats}))
+            events.put(0.0, service=name, event="stop", detail=json.dumps({"exit_code": rc, "rejected": dict(node.rejected),
+                                                                        "thread_policies": thread_policies(), **node.stats}))
         except Exception:
             pass
         node.close()

@@ -10,7 +10,7 @@ import json
 from pathlib import Path
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from .scenarios.config import ConfigError, RunConfig, make_config
 
@@ -36,9 +36,23 @@ class StackConfig(BaseModel):
     stale_command_periods: float = Field(3.0, gt=0, description="realtime watchdog: command older than this many control periods")
     damping_ramp_s: float = Field(0.02, gt=0, description="torque ramp into damping mode (no torque spikes)")
     realtime_warmup_ticks: int = Field(50, ge=1, description="realtime: the first ticks run in lockstep before the wall clock starts")
+    realtime_priority: dict[str, int] = Field(
+        default_factory=lambda: {"sim": 80, "wbc": 70},
+        description="realtime: SCHED_FIFO priority (1-99) per service; services not listed keep the default scheduler")
     mcap_path: str = "run.mcap"
     monitor: MonitorConfig = MonitorConfig()
     wbc_disabled_barriers: list[str] = Field(default_factory=list, description="fault injection: barriers the wbc leaves out")
+
+    @field_validator("realtime_priority")
+    @classmethod
+    def _priorities(cls, v: dict[str, int]) -> dict[str, int]:
+        services = ("sim", "wbc", "planner", "safety_monitor")
+        for name, prio in v.items():
+            if name not in services:
+                raise ValueError(f"realtime_priority: unknown service {name!r} (services: {', '.join(services)})")
+            if not 1 <= prio <= 99:
+                raise ValueError(f"realtime_priority: {name} priority {prio} outside 1-99")
+        return v
 
     @classmethod
     def for_run(cls, cfg: RunConfig, mode: str = "lockstep", **fields) -> "StackConfig":

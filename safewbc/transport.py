@@ -18,11 +18,18 @@ from pathlib import Path
 from typing import Callable
 
 import zenoh
-from pydantic import ValidationError
+from pydantic import BaseModel, ConfigDict, ValidationError
 
 from schemas import SCHEMA_VERSION, TOPICS, Header, key, liveliness_key
 
 log = logging.getLogger("safewbc.transport")
+
+
+class _Envelope(BaseModel):
+    """Any message, read for its header only (pass-through logging)."""
+    model_config = ConfigDict(extra="ignore")
+    header: Header
+
 
 def zenoh_config(mode: str = "peer", listen: list[str] | None = None, connect: list[str] | None = None,
                  config_file: str | Path | None = None) -> zenoh.Config:
@@ -100,21 +107,15 @@ class Node:
         return msg
 
     def check(self, topic: str, model, raw: bytes, check_order: bool = True, max_age_s: float | None = None):
-        """(message, None, None) for a good sample, else (None, reason, detail); counts nothing."""
+        """(message, None, None) for a good sample, else (None, reason, detail); counts nothing.
+
+        Fast path: one `model_validate_json` (pydantic's own JSON parser, ~6x cheaper than
+        json.loads + model_validate). Only a sample that fails it is parsed again, to name the
+        reason (malformed / wrong_version / wrong_schema)."""
         try:
-            obj = json.loads(raw)
-        except (ValueError, UnicodeDecodeError):
-            return None, "malformed", "not JSON"
-        if not isinstance(obj, dict) or not isinstance(obj.get("header"), dict):
-            return None, "wrong_schema", "no header"
-        version = obj["header"].get("schema_version")
-        if version != SCHEMA_VERSION:
-            return None, "wrong_version", f"schema_version {version!r} != {SCHEMA_VERSION}"
-        try:
-            msg = model.model_validate(obj)
-        except ValidationError as e:
-            first = e.errors()[0]
-            return None, "wrong_schema", f"{'.'.join(map(str, first['loc']))}: {first['msg']}"
+            msg = model.model_validate_json(raw)
+        except ValidationError:
+            return (None, *self._why_invalid(model, raw))
         h = msg.header
         if check_order:
             k = (topic, h.source)
@@ -129,19 +130,34 @@ class Node:
                 return None, "stale", f"{age * 1e3:.1f} ms old"
         return msg, None, None
 
-    def check_header(self, raw: bytes):
-        """Light check for pass-through (logging): JSON object with a current-version header.
-        Returns (header dict, None) or (None, reason: detail)."""
+    @staticmethod
+    def _why_invalid(model, raw: bytes) -> tuple[str, str]:
+        """(reason, detail) for a sample that failed validation against `model`."""
         try:
             obj = json.loads(raw)
         except (ValueError, UnicodeDecodeError):
-            return None, "malformed: not JSON"
-        h = obj.get("header") if isinstance(obj, dict) else None
-        if not isinstance(h, dict):
-            return None, "wrong_schema: no header"
-        if h.get("schema_version") != SCHEMA_VERSION:
-            return None, f"wrong_version: schema_version {h.get('schema_version')!r} != {SCHEMA_VERSION}"
-        return h, None
+            return "malformed", "not JSON"
+        if not isinstance(obj, dict) or not isinstance(obj.get("header"), dict):
+            return "wrong_schema", "no header"
+        version = obj["header"].get("schema_version")
+        if version != SCHEMA_VERSION:
+            return "wrong_version", f"schema_version {version!r} != {SCHEMA_VERSION}"
+        try:
+            model.model_validate(obj)
+        except ValidationError as e:
+            first = e.errors()[0]
+            return "wrong_schema", f"{'.'.join(map(str, first['loc']))}: {first['msg']}"
+        return "wrong_schema", "not valid as JSON of this model"   # valid as a Python object only
+
+    def check_header(self, raw: bytes):
+        """Light check for pass-through (logging): valid JSON with a valid current-version header
+        (the rest of the message is parsed, not validated). Returns (Header, None) or
+        (None, "reason: detail")."""
+        try:
+            return _Envelope.model_validate_json(raw).header, None
+        except ValidationError:
+            reason, detail = self._why_invalid(_Envelope, raw)
+            return None, f"{reason}: {detail}"
 
     def drop(self, topic: str, reason: str, detail: str) -> None:
         """Count and log a dropped input (also for checks done by the service itself)."""

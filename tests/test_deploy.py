@@ -134,7 +134,7 @@ def test_service_entry_point_parses_the_compose_arguments(compose, name, monkeyp
 
     def fake_load_stack(path):
         seen["stack"] = path
-        return types.SimpleNamespace(robot="g1")
+        return types.SimpleNamespace(robot="g1", mode="lockstep", realtime_priority={})
 
     def fake_zenoh_config(mode, listen, connect, config_file):
         seen["zenoh"] = (mode, listen, connect, config_file)

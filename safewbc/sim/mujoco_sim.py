@@ -44,9 +44,9 @@ class MujocoSimulator:
         self.site_id = {c.name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, c.name) for c in desc.contacts}
         self.base_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, desc.base_link)
         self.ctrl_low, self.ctrl_high = m.actuator_ctrlrange[:, 0].copy(), m.actuator_ctrlrange[:, 1].copy()
-        self._f6 = np.zeros(6)
         groups = desc.collision_groups or [[], []]
-        self._group_of_body = {mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, link): i for i, g in enumerate(groups) for link in g}
+        group_of_body = {mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, link): i for i, g in enumerate(groups) for link in g}
+        self._group_of_geom = np.array([group_of_body.get(int(b), -1) for b in m.geom_bodyid])  # -1: no group
 
     # --- state -------------------------------------------------------------------------
     def reset(self, q: np.ndarray, v: np.ndarray | None = None) -> None:
@@ -99,44 +99,47 @@ class MujocoSimulator:
 
     def leg_contacts(self) -> int:
         """Number of active MuJoCo contacts between the two collision groups (legs)."""
-        m, d = self.model, self.data
-        n = 0
-        for i in range(d.ncon):
-            c = d.contact[i]
-            a = self._group_of_body.get(int(m.geom_bodyid[c.geom1]))
-            b = self._group_of_body.get(int(m.geom_bodyid[c.geom2]))
-            if a is not None and b is not None and a != b:
-                n += 1
-        return n
+        n = self.data.ncon
+        if n == 0:
+            return 0
+        group = self._group_of_geom
+        a, b = group[self.data.contact.geom1[:n]], group[self.data.contact.geom2[:n]]
+        return int(np.count_nonzero((a >= 0) & (b >= 0) & (a != b)))
 
-    def foot_contacts(self) -> tuple[dict[str, np.ndarray], list[tuple[np.ndarray, np.ndarray]], int]:
-        """Measured floor contacts.
-
-        Returns (per-contact world wrench [f; m about the sole site], list of (point, force)
-        world pairs for every floor contact on a foot, number of floor contacts on other bodies).
-        """
+    def foot_contacts(self) -> tuple[dict[str, np.ndarray], int]:
+        """Measured floor contacts: (per-contact world wrench [f; m about the sole site], number of
+        floor contacts on bodies that are not feet). Vectorized over MuJoCo's contact list (this
+        runs at the control rate in the gateway)."""
         m, d = self.model, self.data
         wrenches = {name: np.zeros(6) for name in self.foot_body}
-        body_to_name = {b: n for n, b in self.foot_body.items()}
-        points, others = [], 0
-        for i in range(d.ncon):
-            c = d.contact[i]
-            if c.geom1 == self.floor_id:
-                other, sign = c.geom2, 1.0
-            elif c.geom2 == self.floor_id:
-                other, sign = c.geom1, -1.0
-            else:
+        n = d.ncon
+        if n == 0:
+            return wrenches, 0
+        con = d.contact
+        g1, g2 = con.geom1[:n], con.geom2[:n]
+        on_floor = (g1 == self.floor_id) | (g2 == self.floor_id)
+        if not on_floor.any():
+            return wrenches, 0
+        idx = np.flatnonzero(on_floor)
+        f6 = np.empty((idx.size, 6))
+        for row, i in enumerate(idx):
+            mujoco.mj_contactForce(m, d, int(i), f6[row])
+        sign = np.where(g1[idx] == self.floor_id, 1.0, -1.0)      # force on the robot
+        robot_geom = np.where(g1[idx] == self.floor_id, g2[idx], g1[idx])
+        frames = con.frame[:n][idx].reshape(-1, 3, 3)
+        f_world = sign[:, None] * np.einsum("kij,ki->kj", frames, f6[:, :3])   # frame rows are the contact axes
+        body = m.geom_bodyid[robot_geom]
+        pos = con.pos[:n][idx]
+        others = idx.size
+        for name, bid in self.foot_body.items():
+            mine = body == bid
+            if not mine.any():
                 continue
-            mujoco.mj_contactForce(m, d, i, self._f6)
-            frame = c.frame.reshape(3, 3)
-            f_world = sign * frame.T @ self._f6[:3]  # force on the robot, world frame
-            name = body_to_name.get(int(m.geom_bodyid[other]))
-            if name is None:
-                others += 1
-                continue
-            p = c.pos.copy()
-            site = d.site_xpos[self.site_id[name]]
-            wrenches[name][:3] += f_world
-            wrenches[name][3:] += np.cross(p - site, f_world)
-            points.append((p, f_world))
-        return wrenches, points, others
+            others -= int(np.count_nonzero(mine))
+            f, r = f_world[mine], pos[mine] - d.site_xpos[self.site_id[name]]
+            moment = np.column_stack((r[:, 1] * f[:, 2] - r[:, 2] * f[:, 1],
+                                      r[:, 2] * f[:, 0] - r[:, 0] * f[:, 2],
+                                      r[:, 0] * f[:, 1] - r[:, 1] * f[:, 0]))
+            wrenches[name][:3] = f.sum(axis=0)
+            wrenches[name][3:] = moment.sum(axis=0)
+        return wrenches, others

@@ -15,6 +15,7 @@ import numpy as np
 from safewbc.robot.description import load_description
 from safewbc.robot.model import RobotModel
 from safewbc.scenarios.references import make_planner
+from safewbc.realtime import settle_heap
 from safewbc.stack import StackConfig
 from safewbc.transport import Node
 
@@ -77,4 +78,6 @@ class PlannerService:
 
 
 def run(node: Node, stack: StackConfig, stop: threading.Event, _args) -> int:
-    return PlannerService(node, stack, stop).run()
+    service = PlannerService(node, stack, stop)
+    settle_heap()
+    return service.run()

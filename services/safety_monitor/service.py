@@ -29,6 +29,7 @@ from safewbc.robot.loader import build_mujoco
 from safewbc.robot.model import RobotModel
 from safewbc.safety.measured_barriers import MeasuredBarriers
 from safewbc.sim.mujoco_sim import load_state
+from safewbc.realtime import settle_heap
 from safewbc.stack import StackConfig
 from safewbc.transport import Node
 from schemas.topics import key, topic_of_key
@@ -168,8 +169,7 @@ class MonitorService:
                 self.logger.write_rejected(key_expr, raw, why)
                 self.node.drop(topic.name, *why.split(": ", 1))
                 return
-            stamp, seq = h.get("stamp_ns"), h.get("seq")
-            self.logger.write(key_expr, raw, stamp if isinstance(stamp, int) else None, seq if isinstance(seq, int) else 0)
+            self.logger.write(key_expr, raw, h.stamp_ns, h.seq)
             return
         msg, reason, detail = self.node.check(topic.name, topic.model, raw, check_order=True)
         if msg is None:
@@ -217,4 +217,6 @@ class MonitorService:
 
 
 def run(node: Node, stack: StackConfig, stop: threading.Event, _args) -> int:
-    return MonitorService(node, stack, stop).run()
+    service = MonitorService(node, stack, stop)
+    settle_heap()
+    return service.run()

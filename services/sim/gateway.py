@@ -30,6 +30,7 @@ from safewbc.robot.description import load_description
 from safewbc.robot.model import RobotModel
 from safewbc.runner import PushInjector
 from safewbc.sim.mujoco_sim import MujocoSimulator
+from safewbc.realtime import settle_heap
 from safewbc.stack import StackConfig
 from safewbc.transport import Node
 
@@ -76,6 +77,7 @@ class Gateway:
         self.estop_reason: str | None = None
         self.rearm_requested = False
         self.late = 0
+        self.realtime_ticks = 0   # ticks run on the wall clock (after the lockstep warm-up)
         self.applied = 0
         self.pushes = PushInjector(self.cfg.pushes)
         self.leg_contacts = 0
@@ -100,8 +102,8 @@ class Gateway:
         now = time.perf_counter()
         with self.cond:
             sent = self.state_sent_at.pop(msg.tick, None)
-            if sent is not None:
-                self.latency_s.append(now - sent)
+            if sent is not None and (self.stack.mode == "lockstep" or msg.tick >= self.stack.realtime_warmup_ticks):
+                self.latency_s.append(now - sent)   # realtime: the wall-clock ticks only (not the warm-up)
             for old in [k for k in self.state_sent_at if k < msg.tick]:
                 del self.state_sent_at[old]   # states whose command never came (realtime skips)
             self.commands[msg.tick] = (torque, now)
@@ -174,7 +176,7 @@ class Gateway:
 
     def _publish_state(self, tick: int) -> None:
         q, v = self.sim.state()
-        wrenches, _, others = self.sim.foot_contacts()
+        wrenches, others = self.sim.foot_contacts()
         with self.cond:
             self.state_sent_at[tick] = time.perf_counter()
         self.p_state.put(self.sim.time, tick=tick, q=q.tolist(), v=v.tolist(),
@@ -235,10 +237,10 @@ class Gateway:
             for sub in range(cfg.decimation):
                 if realtime and not warmup:
                     target = wall0 + (tick * cfg.decimation + sub) * cfg.sim_dt
-                    while (d := target - time.perf_counter()) > 0:
-                        # always sleep (never spin): a spinning loop holds the GIL and delays the
-                        # Zenoh thread that delivers the commands
-                        time.sleep(min(d, 0.0002))
+                    if (d := target - time.perf_counter()) > 0:
+                        # one sleep per physics step (never spin: a spinning loop holds the GIL
+                        # and delays the Zenoh thread that delivers the commands)
+                        time.sleep(d)
                     self._realtime_command(tick, sub, stale_s)
                 if self.mode == "damping":
                     _, v = self.sim.state()
@@ -270,6 +272,7 @@ class Gateway:
             if latest is not None:
                 self.torque = latest[1]
             if sub == self.cfg.decimation - 1:
+                self.realtime_ticks += 1
                 if tick not in self.commands:
                     self.late += 1
                 self.commands.clear()
@@ -285,11 +288,15 @@ class Gateway:
     def timing_stats(self, n_ticks: int) -> dict:
         lat = np.array(self.latency_s) * 1e6
         out = {"mode": self.stack.mode, "ticks": n_ticks, "commands_applied": self.applied, "late_commands": self.late,
-               "late_share": self.late / max(1, n_ticks), "rejected": dict(self.node.rejected)}
+               "realtime_ticks": self.realtime_ticks,
+               "late_share": self.late / self.realtime_ticks if self.realtime_ticks else None,
+               "rejected": dict(self.node.rejected)}
         if lat.size:
             out["state_to_command_us"] = {"median": float(np.median(lat)), "p99": float(np.percentile(lat, 99)), "max": float(lat.max())}
         return out
 
 
 def run(node: Node, stack: StackConfig, stop: threading.Event, _args) -> int:
-    return Gateway(node, stack, stop).run()
+    service = Gateway(node, stack, stop)
+    settle_heap()
+    return service.run()

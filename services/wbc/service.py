@@ -19,6 +19,7 @@ import numpy as np
 from safewbc.control.controller import References, TaskReference, WholeBodyController
 from safewbc.robot.description import load_description
 from safewbc.robot.model import RobotModel
+from safewbc.realtime import settle_heap
 from safewbc.stack import StackConfig
 from safewbc.transport import Node
 
@@ -148,4 +149,6 @@ class WbcService:
 
 
 def run(node: Node, stack: StackConfig, stop: threading.Event, _args) -> int:
-    return WbcService(node, stack, stop).run()
+    service = WbcService(node, stack, stop)
+    settle_heap()
+    return service.run()

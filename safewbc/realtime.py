@@ -1,0 +1,57 @@
+"""Process-level realtime settings of a service: scheduling class and a settled heap.
+
+On this kind of machine (a 2-vCPU VM, five Python processes) the control loop's latency is set by
+how fast the sim's and the wbc's threads get a CPU back when a message arrives, not by the
+computation: with the default scheduler a state or command waited ~550 us per Zenoh hop behind
+the monitor and the planner; with SCHED_FIFO on the sim and the wbc, ~250 us
+(benchmarks/loop_benchmark.py). A hardware deployment does the same (PREEMPT_RT + SCHED_FIFO
+for the gateway and the controller).
+
+`request_fifo` is called before the Zenoh session opens, so Zenoh's threads and the Python
+threads that deliver samples inherit the class. It never fails silently: the outcome, refused or
+granted, is returned as text that the service logs and publishes in its `start` event, and the
+report shows it next to the loop timing.
+"""
+
+from __future__ import annotations
+
+import gc
+import os
+
+
+def request_fifo(priority: int) -> str:
+    """Put the calling thread (and the threads it creates from now on) in SCHED_FIFO at
+    `priority`. Returns what was obtained, e.g. "SCHED_FIFO 80" or
+    "SCHED_OTHER (SCHED_FIFO 80 refused: [Errno 1] Operation not permitted)"."""
+    if not hasattr(os, "sched_setscheduler"):
+        return f"SCHED_OTHER (SCHED_FIFO {priority} unavailable on this OS)"
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except OSError as e:
+        return f"SCHED_OTHER (SCHED_FIFO {priority} refused: {e})"
+    return f"SCHED_FIFO {priority}"
+
+
+def thread_policies() -> dict[str, int]:
+    """How many of this process's threads run under each scheduling class (Linux /proc)."""
+    names = {getattr(os, n): n for n in ("SCHED_OTHER", "SCHED_FIFO", "SCHED_RR", "SCHED_BATCH", "SCHED_IDLE") if hasattr(os, n)}
+    counts: dict[str, int] = {}
+    try:
+        tids = os.listdir("/proc/self/task")
+    except OSError:
+        return counts
+    for tid in tids:
+        try:
+            policy = names.get(os.sched_getscheduler(int(tid)), "other")
+        except OSError:  # the thread ended meanwhile
+            continue
+        counts[policy] = counts.get(policy, 0) + 1
+    return counts
+
+
+def settle_heap() -> None:
+    """Collect once and move every object that exists now (models, robot data, modules) to the
+    permanent generation, so that the collections the loop triggers scan only young objects
+    (a full collection over the start-up heap is a multi-millisecond pause)."""
+    gc.collect()
+    gc.freeze()
