@@ -18,6 +18,8 @@ from .scenarios.config import ConfigError, RunConfig, make_config
 class MonitorConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
     status_hz: float = Field(50.0, gt=0, le=1000)
+    drain_hz: float = Field(200.0, gt=0, le=5000, description="how often the monitor checks and logs what arrived (bounds its e-stop latency)")
+    inbox_capacity: int = Field(16384, ge=256, description="samples buffered between two drains; when full the oldest are dropped (counted as missing_from_log), publishers never block")
     barrier_tolerance: float = Field(0.002, ge=0, description="h below -tolerance is a violation")
     zmp_tolerance: float = Field(0.005, ge=0, description="m outside the measured support polygon")
     friction_tolerance: float = Field(0.05, ge=0, description="friction margin below -tolerance")
@@ -33,7 +35,7 @@ class StackConfig(BaseModel):
     robot: str = "g1"
     start_timeout_s: float = Field(60.0, gt=0)
     command_timeout_s: float = Field(5.0, gt=0, description="lockstep: longest wait for the command of a tick")
-    stale_command_periods: float = Field(3.0, gt=0, description="realtime watchdog: command older than this many control periods")
+    stale_command_periods: float = Field(10.0, gt=0, description="realtime watchdog: command older than this many control periods")
     damping_ramp_s: float = Field(0.02, gt=0, description="torque ramp into damping mode (no torque spikes)")
     realtime_warmup_ticks: int = Field(50, ge=1, description="realtime: the first ticks run in lockstep before the wall clock starts")
     realtime_priority: dict[str, int] = Field(

@@ -93,11 +93,13 @@ class Node:
         self._undeclare.append(sub)
         return sub
 
-    def subscribe_raw(self, key_expr: str, callback: Callable[[str, bytes], None]):
-        """Unvalidated subscription (the logger records raw bytes and validates separately)."""
-        sub = self.session.declare_subscriber(key_expr, lambda s: callback(str(s.key_expr), s.payload.to_bytes()))
+    def inbox(self, key_expr: str, capacity: int) -> "Inbox":
+        """Unvalidated subscription whose samples wait in Zenoh's own ring buffer until the
+        caller drains them (the logger: no Python thread wakes per sample; a full ring drops
+        the oldest samples instead of blocking the publishers)."""
+        sub = self.session.declare_subscriber(key_expr, zenoh.handlers.RingChannel(capacity))
         self._undeclare.append(sub)
-        return sub
+        return Inbox(sub)
 
     def validate(self, topic: str, model, raw: bytes, check_order: bool = True, max_age_s: float | None = None):
         """The message, or None after counting and logging why it was dropped."""
@@ -213,6 +215,21 @@ class Node:
             except Exception:
                 pass
         self.session.close()
+
+
+class Inbox:
+    """Samples of a ring-buffered subscription, drained in arrival order."""
+
+    def __init__(self, sub):
+        self.sub = sub
+
+    def drain(self, limit: int = 100_000):
+        """(key expression, raw bytes) of every sample waiting now (at most `limit`)."""
+        for _ in range(limit):
+            sample = self.sub.try_recv()
+            if sample is None:
+                return
+            yield str(sample.key_expr), sample.payload.to_bytes()
 
 
 class Pub:

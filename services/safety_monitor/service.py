@@ -7,6 +7,11 @@ support polygon of the loaded feet; torque limits from the commands actually sen
 `safety/status` at a steady rate and `safety/estop` when a violation persists longer than
 `estop_after_ms` of robot time. Every sample under `safewbc/<robot>/**` is written to the MCAP log
 (raw bytes), invalid ones to the `_rejected` channel, liveliness changes as `events`.
+
+Samples wait in Zenoh's ring buffer and the main loop drains them `drain_hz` times a second (no
+Python thread wakes per sample: at 500 Hz four messages arrive per control tick); the e-stop
+latency grows by at most one drain period. A full ring drops its oldest samples rather than
+blocking the control loop's publishers; the gaps are counted (`missing_from_log`).
 """
 
 from __future__ import annotations
@@ -142,8 +147,11 @@ class MonitorService:
         self.p_events = node.publisher("events")
         self.estopped = False
         self.t = 0.0
-        self.lock = threading.Lock()
-        node.subscribe_raw(key(stack.robot, "**"), self._on_sample)
+        self.last_logged_seq: dict[tuple[str, str], int] = {}
+        self.missing = 0
+        # every sample waits in Zenoh's ring until the loop drains it: no thread wakes per sample
+        # (at 500 Hz four messages arrive per tick), and the loop below processes them in batches
+        self.inbox = node.inbox(key(stack.robot, "**"), stack.monitor.inbox_capacity)
         node.watch_liveliness(self._on_liveliness)
         # the run configuration goes into the log first, so `safewbc report` needs nothing else
         node.publisher("config").put(0.0, scenario=stack.scenario, mode=stack.mode, config=stack.model_dump(mode="json"))
@@ -162,40 +170,51 @@ class MonitorService:
             self.node.drop(key_expr, "wrong_schema", "unknown topic")
             return
         if topic.name not in self.CONSUMED:
-            # pass-through topics are logged after a light check (JSON + header version); their
+            # pass-through topics are logged after a light check (JSON with a valid header); their
             # consumers validate them fully. This keeps the monitor off the control loop's CPU.
             h, why = self.node.check_header(raw)
             if h is None:
                 self.logger.write_rejected(key_expr, raw, why)
                 self.node.drop(topic.name, *why.split(": ", 1))
                 return
-            self.logger.write(key_expr, raw, h.stamp_ns, h.seq)
+            self._log(key_expr, raw, h)
             return
         msg, reason, detail = self.node.check(topic.name, topic.model, raw, check_order=True)
         if msg is None:
             self.logger.write_rejected(key_expr, raw, f"{reason}: {detail}")
             self.node.drop(topic.name, reason, detail)
             return
-        self.logger.write(key_expr, raw, msg.header.stamp_ns, msg.header.seq)
-        with self.lock:
-            if topic.name == "state":
-                self.t = msg.header.t
-                if self.checker.on_state(msg) and not self.estopped:
-                    self.estopped = True
-                    reason = "; ".join(self.checker.status["violations"])
-                    log.error("E-STOP at t=%.3f s: %s", self.t, reason)
-                    self.p_estop.put(self.t, reason=reason[:500])
-            elif topic.name == "command":
-                self.checker.on_command(msg.torque)
-            elif topic.name == "events" and msg.service == "sim" and msg.event == "done":
-                # the run is over: keep logging the others' stop events for a moment, then close
-                threading.Timer(1.0, self.stop.set).start()
+        self._log(key_expr, raw, msg.header)
+        if topic.name == "state":
+            self.t = msg.header.t
+            if self.checker.on_state(msg) and not self.estopped:
+                self.estopped = True
+                reason = "; ".join(self.checker.status["violations"])
+                log.error("E-STOP at t=%.3f s: %s", self.t, reason)
+                self.p_estop.put(self.t, reason=reason[:500])
+        elif topic.name == "command":
+            self.checker.on_command(msg.torque)
+        elif topic.name == "events" and msg.service == "sim" and msg.event == "done":
+            # the run is over: keep logging the others' stop events for a moment, then close
+            threading.Timer(1.0, self.stop.set).start()
+
+    def _log(self, key_expr: str, raw: bytes, h) -> None:
+        """Write a sample to the MCAP log; a gap in a sender's sequence numbers means samples
+        that never reached the log (the inbox overflowed): counted, never hidden."""
+        k = (key_expr, h.source)
+        last = self.last_logged_seq.get(k)
+        if last is not None and h.seq > last + 1:
+            if self.missing == 0:
+                log.warning("samples missing from the log: %s from %s seq %d after %d", key_expr, h.source, h.seq, last)
+            self.missing += h.seq - last - 1
+            self.node.stats["missing_from_log"] = self.missing
+        self.last_logged_seq[k] = h.seq
+        self.logger.write(key_expr, raw, h.stamp_ns, h.seq)
 
     def _publish_status(self) -> None:
-        with self.lock:
-            st = dict(self.checker.status)
-            age = None if self.checker.last_state_wall is None else (time.monotonic() - self.checker.last_state_wall) * 1e3
-            t = self.t
+        st = dict(self.checker.status)
+        age = None if self.checker.last_state_wall is None else (time.monotonic() - self.checker.last_state_wall) * 1e3
+        t = self.t
         self.p_status.put(t, ok=st["ok"], violations=st["violations"],
                           barriers={k: v for k, v in st["barriers"].items() if math.isfinite(v)},
                           zmp_margin=_finite_or_none(st["zmp_margin"]), zmp_enforced=not self.checker.passive_ankle,
@@ -203,13 +222,24 @@ class MonitorService:
                           friction_margin=_finite_or_none(st["friction_margin"]), torque_ratio=_finite_or_none(st["torque_ratio"]),
                           last_state_age_ms=age, rejected=dict(self.node.rejected))
 
+    def _drain(self) -> None:
+        for key_expr, raw in self.inbox.drain():
+            self._on_sample(key_expr, raw)
+
     def run(self) -> int:
-        period = 1.0 / self.stack.monitor.status_hz
+        """Every 1/drain_hz: check and log what arrived; every 1/status_hz: publish the status."""
+        mon = self.stack.monitor
+        drain_period, status_period = 1.0 / mon.drain_hz, 1.0 / mon.status_hz
+        next_status = time.monotonic()
         try:
             while not self.stop.is_set():
                 t0 = time.monotonic()
-                self._publish_status()
-                self.stop.wait(max(0.0, period - (time.monotonic() - t0)))
+                self._drain()
+                if t0 >= next_status:
+                    self._publish_status()
+                    next_status = max(next_status + status_period, t0)
+                self.stop.wait(max(0.0, drain_period - (time.monotonic() - t0)))
+            self._drain()   # what arrived before the stop
         finally:
             self.logger.close()
         log.info("log closed: %s (%d channels written)", self.stack.mcap_path, len(self.logger.counts))
