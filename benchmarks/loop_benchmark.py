@@ -1,10 +1,15 @@
 """Realtime loop timing of the distributed stack (not a test): sim 1 kHz, control 500 Hz and 1 kHz.
 
-Runs `safewbc launch squat --mode realtime` for 20 s at each control rate and records the
-state-to-command latency at the sim (median, p99, max), the share of late commands and the
-tracking numbers, into benchmarks/results/loop_benchmark.json.
+Runs `safewbc launch squat --mode realtime` for 20 s per run, repeated (this VM's scheduling
+noise varies from minute to minute), with the default SCHED_FIFO priorities for sim and wbc and,
+for comparison at 500 Hz, with every service on the default scheduler. Records the
+state-to-command latency at the sim (median, p99, max over the wall-clock ticks), the share of
+late commands (the command answering state k not there when state k+1 is due), whether the
+watchdog tripped and when, the controller tick, the tracking numbers, and the VM's CPU steal
+share during the run (time the hypervisor ran someone else while this VM wanted the CPU), into
+benchmarks/results/loop_benchmark.json.
 
-    .venv/bin/python benchmarks/loop_benchmark.py [--duration 20]
+    .venv/bin/python benchmarks/loop_benchmark.py [--duration 20] [--repeat 3]
 """
 
 from __future__ import annotations
@@ -22,36 +27,59 @@ from safewbc.scenarios.config import make_config
 from safewbc.stack import StackConfig
 
 
-def run(control_hz: float, duration: float, affinity=None) -> dict:
+def cpu_times() -> list[int]:
+    """Aggregate CPU jiffies from /proc/stat: user nice system idle iowait irq softirq steal."""
+    with open("/proc/stat") as f:
+        return [int(x) for x in f.readline().split()[1:9]]
+
+
+def run(control_hz: float, duration: float, priorities: dict | None = None) -> dict:
     cfg = make_config("squat", duration=duration, control_hz=control_hz)
-    stack = StackConfig.for_run(cfg, "realtime")
+    extra = {} if priorities is None else {"realtime_priority": priorities}
+    stack = StackConfig.for_run(cfg, "realtime", **extra)
     with tempfile.TemporaryDirectory() as d:
-        rc = Launch(stack, Path(d), progress=False, wall_timeout_s=duration * 4 + 60, affinity=affinity).run()
+        before = cpu_times()
+        rc = Launch(stack, Path(d), progress=False, wall_timeout_s=duration * 4 + 60).run()
+        used = [b - a for a, b in zip(before, cpu_times())]
         s = build_report(Path(d) / "run.mcap", None, plots=False)
+        damping = [ln for ln in (Path(d) / "logs" / "sim.log").read_text().splitlines() if "DAMPING" in ln]
+        monitor_stop = [e for e in s["service_events"] if e.startswith("safety_monitor:stop")]
     loop = s.get("loop", {})
-    return {"control_hz": control_hz, "launch_rc": rc, "fell": s["fell"], "qp_failures": s["qp_failures"],
+    return {"control_hz": control_hz, "scheduling": loop.get("scheduling"), "launch_rc": rc, "end": loop.get("end"),
+            "fell": s["fell"], "qp_failures": s["qp_failures"],
             "com_rmse_m": s["tasks"]["com"]["rmse"], "torso_rmse_rad": s["tasks"]["torso"]["rmse"],
             "tick_us": s["tick_us"], "state_to_command_us": loop.get("state_to_command_us"),
-            "late_commands": loop.get("late_commands"), "late_share": loop.get("late_share"),
-            "gateway_modes": s["safety"]["gateway_modes"], "damping_reasons": s["safety"]["damping_reasons"]}
+            "realtime_ticks": loop.get("realtime_ticks"), "late_commands": loop.get("late_commands"),
+            "late_share": loop.get("late_share"), "damping": damping[:1], "monitor_stop": monitor_stop[:1],
+            # CPU time the hypervisor gave to others while this VM wanted it (host noise)
+            "steal_share": used[7] / max(1, sum(used)), "busy_share": 1 - (used[3] + used[4]) / max(1, sum(used))}
 
 
 def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--duration", type=float, default=20.0)
+    p.add_argument("--repeat", type=int, default=3)
     args = p.parse_args()
-    out = {"date": time.strftime("%Y-%m-%d %H:%M"), "machine": platform.processor() or platform.machine(), "runs": []}
-    for hz in (500.0, 1000.0):
-        r = run(hz, args.duration)
+    out = {"date": time.strftime("%Y-%m-%d %H:%M"), "machine": platform.processor() or platform.machine(),
+           "duration_s": args.duration, "runs": []}
+    plan = [(500.0, None)] * args.repeat + [(500.0, {})] * max(1, args.repeat - 1) + [(1000.0, None)] * max(1, args.repeat - 1)
+    for hz, prio in plan:
+        r = run(hz, args.duration, prio)
         out["runs"].append(r)
         lat = r["state_to_command_us"] or {}
-        print(f"control {hz:.0f} Hz: late {r['late_commands']} ({100 * (r['late_share'] or 0):.2f} %), state->command median "
-              f"{lat.get('median', float('nan')):.0f} us p99 {lat.get('p99', float('nan')):.0f} us max {lat.get('max', float('nan')):.0f} us; "
-              f"fell {r['fell']}, CoM RMSE {r['com_rmse_m']}, modes {r['gateway_modes']} {r['damping_reasons']}")
+        share = r["late_share"]
+        print(f"control {hz:.0f} Hz, {'FIFO sim/wbc' if prio is None else 'default scheduler'}: "
+              f"late {r['late_commands']} of {r['realtime_ticks']} ({100 * share if share is not None else float('nan'):.1f} %), "
+              f"state->command median {lat.get('median', float('nan')):.0f} us p99 {lat.get('p99', float('nan')):.0f} us "
+              f"max {lat.get('max', float('nan')):.0f} us; tick median {r['tick_us']['median']:.0f} us; end {r['end']}; "
+              f"CoM RMSE {r['com_rmse_m']}; steal {100 * r['steal_share']:.1f} %, busy {100 * r['busy_share']:.0f} %; {r['damping'][0].split('WARNING ')[-1] if r['damping'] else 'no damping'}", flush=True)
     path = Path(__file__).parent / "results" / "loop_benchmark.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(out, indent=2))
-    print(f"saved {path}")
+    # one line per invocation: the VM's noise varies over the day, keep every window measured
+    with open(path.with_name("loop_benchmark_history.jsonl"), "a") as f:
+        f.write(json.dumps(out) + "\n")
+    print(f"saved {path} (and appended to loop_benchmark_history.jsonl)")
 
 
 if __name__ == "__main__":

@@ -53,6 +53,11 @@ services:
     # from a freshly reset robot state). A restart policy would silently bring it back into
     # torque mode. It exits by itself when the run's duration is reached.
     restart: "no"
+    # realtime mode: run.json's realtime_priority puts the gateway in SCHED_FIFO (80). The image
+    # runs as a non-root user, which may use SCHED_FIFO up to its RLIMIT_RTPRIO; without this
+    # limit the service logs "SCHED_FIFO 80 refused" and runs on the default scheduler.
+    ulimits:
+      rtprio: 99
 
   planner:
     <<: *service
@@ -67,6 +72,8 @@ services:
     # A restarted wbc cannot take control back by itself: when its liveliness token disappears
     # the gateway switches to damping and stays there until an explicit gateway/rearm.
     restart: on-failure
+    ulimits:
+      rtprio: 99                    # SCHED_FIFO 70 in realtime mode (see sim)
 
 networks:
   safewbc:

@@ -187,6 +187,17 @@ def test_sim_is_never_restarted_automatically(compose):
 
 # --- Zenoh configs ---------------------------------------------------------------------------------
 
+def test_realtime_services_may_use_their_fifo_priority(compose):
+    """The services that ask for SCHED_FIFO in realtime get an RLIMIT_RTPRIO that allows it
+    (the image runs as non-root)."""
+    from safewbc.stack import StackConfig
+    prio = StackConfig(scenario="squat", run={}).realtime_priority
+    assert set(prio) == {"sim", "wbc"}
+    for name, p in prio.items():
+        rt = compose["services"][name]["ulimits"]["rtprio"]
+        assert rt >= p, (name, rt, p)
+
+
 def test_every_zenoh_config_loads_and_disables_multicast():
     files = sorted(ZENOH_DIR.glob("*.json5"))
     assert {f.name for f in files} >= {"router.json5", "client.json5", "client-remote.json5"}

@@ -1,12 +1,15 @@
 """The distributed stack: four OS processes over Zenoh on loopback, judged from the MCAP log.
 
-Every run uses free loopback ports, lockstep timing (deterministic on this noisy VM), a wall-clock
-bound, and the launcher stops every process it started.
+Every run uses free loopback ports, lockstep timing (deterministic on this noisy VM) except the
+hung-wbc test (the staleness watchdog only exists on the wall clock), a wall-clock bound, and the
+launcher stops every process it started.
 """
 
 import json
 import os
 import signal
+import threading
+import time
 
 import numpy as np
 import pytest
@@ -190,3 +193,65 @@ def test_disabled_barrier_violation_is_caught_by_the_monitor(tmp_path):
     # the e-stop came from measurements: the measured h was below tolerance when it was sent
     statuses = [m for _, m in _parse(tmp_path, "safety/status") if not m.ok]
     assert statuses and any("left_fist_height" in v for m in statuses for v in m.violations)
+
+
+def test_hung_wbc_trips_the_realtime_watchdog(tmp_path):
+    """A hung wbc (SIGSTOP: its process and liveliness token stay) is revealed only by command
+    freshness: the gateway damps once the newest command is older than the stale threshold, stays
+    damping after the wbc resumes, and returns to torque control on `gateway/rearm`. Realtime, so
+    the services also report the scheduling class they asked for (SCHED_FIFO for sim and wbc),
+    granted or refused."""
+    at, threads = {}, []
+
+    def fault_sequence(launch):
+        """hang the wbc, resume it, wait until it answers again, re-arm (wall-clock timing)"""
+        ports = json.loads((launch.out / "zenoh" / "launcher.json5").read_text())["connect"]["endpoints"]
+        operator = Node("operator", "g1", zenoh_config(connect=ports))
+        try:
+            time.sleep(0.2)
+            at["hung"] = time.time_ns()
+            os.kill(launch.procs["wbc"].pid, signal.SIGSTOP)
+            time.sleep(0.1)
+            os.kill(launch.procs["wbc"].pid, signal.SIGCONT)
+            time.sleep(0.15)
+            at["rearm"] = time.time_ns()
+            operator.publisher("gateway/rearm").put(0.0, reason="test operator")
+            time.sleep(0.1)
+        finally:
+            operator.close()
+
+    def start(launch):
+        t = threading.Thread(target=fault_sequence, args=(launch,))
+        t.start()
+        threads.append(t)
+
+    stack = _stack("squat", 1.5, "realtime")
+    stale_ms = stack.stale_command_periods * 1e3 / stack.run_config().control_hz
+    rc, launch = _launch(stack, tmp_path, hooks=[(0.1, start)])
+    for t in threads:
+        t.join()
+    assert rc == 0
+    status = [m for _, m in _parse(tmp_path, "gateway/status")]
+    damping = [m for m in status if m.mode == "damping"]
+    assert damping, "the gateway never switched to damping"
+    first = damping[0]
+    assert first.reason.startswith("stale command"), first.reason
+    assert first.header.stamp_ns > at["hung"], "damping before the wbc hung (a false trip)"
+    before = [m.header.stamp_ns for _, m in _parse(tmp_path, "command") if m.header.stamp_ns < first.header.stamp_ns]
+    dt_ms = (first.header.stamp_ns - max(before)) / 1e6
+    print(f"last command -> damping: {dt_ms:.1f} ms (threshold {stale_ms:.0f} ms)")
+    assert stale_ms <= dt_ms <= stale_ms + 30.0, dt_ms
+    assert {m.mode for m in status if first.header.stamp_ns <= m.header.stamp_ns < at["rearm"]} == {"damping"}
+    rearmed = [m for m in status if m.header.stamp_ns >= at["rearm"] and m.mode == "torque"]
+    assert rearmed and rearmed[0].reason == "re-armed", [(m.mode, m.reason) for m in status[-5:]]
+    assert rearmed[-1].commands_applied > rearmed[0].commands_applied, "no command applied after the re-arm"
+
+    summary = build_report(tmp_path / "run.mcap", None, plots=False)
+    sched = summary["loop"]["scheduling"]
+    for service, prio in stack.realtime_priority.items():
+        assert sched[service] == f"SCHED_FIFO {prio}" or "refused" in sched[service], sched
+    assert sched["planner"] == "default scheduler"
+    stops = [m for _, m in _parse(tmp_path, "events") if m.event == "stop" and m.detail.startswith("{")]
+    for m in stops:
+        if sched.get(m.service, "").startswith("SCHED_FIFO"):   # every thread inherited the class
+            assert set(json.loads(m.detail)["thread_policies"]) == {"SCHED_FIFO"}, m.detail

@@ -12,7 +12,8 @@ Gateway contract (docs/gateway-contract.md has the full text):
   the planner's or the safety monitor's liveliness disappearing (frozen references; no one could
   stop the robot any more) switch the
   gateway to DAMPING: tau = -D q̇, reached through a `damping_ramp_s` torque ramp (no
-  spikes); `gateway/status` announces it; it stays there until a `gateway/rearm` message;
+  spikes); `gateway/status` announces it; it stays there until a `gateway/rearm` message
+  (accepted only with the wbc alive, no e-stop latched and, in realtime, a fresh command);
 - publishes `gateway/status` at 10 Hz and on every mode change, and lifecycle `events`
   (`done` with the loop-timing statistics when the run ends).
 """
@@ -66,6 +67,7 @@ class Gateway:
         self.sim.reset(self.q0)
         self.limit = self.robot.torque_limit
         self.period = 1.0 / self.cfg.control_hz
+        self.stale_s = stack.stale_command_periods * self.period   # realtime watchdog
         self.mode = "torque"
         self.reason = "start"
         self.ramp = DampingRamp(self.desc.damping_gain, stack.damping_ramp_s, self.limit)
@@ -151,12 +153,27 @@ class Gateway:
         self._publish_status()
 
     def _check_rearm(self) -> None:
-        if self.rearm_requested:
-            self.rearm_requested = False
-            if self.mode == "damping" and self.alive.get("wbc") and self.estop_reason is None:
-                self.mode, self.reason = "torque", "re-armed"
-                log.info("re-armed at t=%.3f s", self.sim.time)
-                self._publish_status()
+        """Under the lock: leave damping on a re-arm request only if the wbc is alive, no e-stop
+        is latched and (realtime) its newest command is fresh; a refusal is announced."""
+        if not self.rearm_requested:
+            return
+        self.rearm_requested = False
+        if self.mode != "damping":
+            return
+        refused = None
+        if not self.alive.get("wbc"):
+            refused = "wbc not alive"
+        elif self.estop_reason is not None:
+            refused = f"e-stop latched ({self.estop_reason})"
+        elif self.stack.mode == "realtime" and (self.latest_cmd is None or time.perf_counter() - self.latest_cmd[2] > self.stale_s):
+            refused = "no fresh command from the wbc"
+        if refused:
+            self.reason = f"re-arm refused: {refused}"
+            log.warning("re-arm refused at t=%.3f s: %s", self.sim.time, refused)
+        else:
+            self.mode, self.reason = "torque", "re-armed"
+            log.info("re-armed at t=%.3f s", self.sim.time)
+        self._publish_status()
 
     def _publish_status(self) -> None:
         self.p_status.put(self.sim.time, mode=self.mode, reason=self.reason, late_commands=self.late,
@@ -209,7 +226,6 @@ class Gateway:
         n_ticks = int(round(cfg.duration * cfg.control_hz))
         base0 = float(self.q0[2])
         realtime = self.stack.mode == "realtime"
-        stale_s = self.stack.stale_command_periods * self.period
         wall0 = time.perf_counter()
         status_every = max(1, int(round(cfg.control_hz / 10)))
         end_reason = "duration reached"
@@ -241,7 +257,7 @@ class Gateway:
                         # one sleep per physics step (never spin: a spinning loop holds the GIL
                         # and delays the Zenoh thread that delivers the commands)
                         time.sleep(d)
-                    self._realtime_command(tick, sub, stale_s)
+                    self._realtime_command(tick, sub)
                 if self.mode == "damping":
                     _, v = self.sim.state()
                     self.torque = self.ramp.torque(self.sim.time, v[self.robot.actuated_v_index])
@@ -260,16 +276,23 @@ class Gateway:
         log.info("done: %s", stats)
         return 0
 
-    def _realtime_command(self, tick: int, sub: int, stale_s: float) -> None:
-        """Realtime: apply the newest command; count it late if the one answering this tick's
-        state had not arrived when the next state was due; watchdog on command age."""
+    def _realtime_command(self, tick: int, sub: int) -> None:
+        """Realtime: watchdog on the newest command's age (a stale command is never applied),
+        then apply it; count the tick late if the command answering its state had not arrived
+        when the next state was due."""
         with self.cond:
-            self._damp_on_estop_or_lost_peer(check_peers=False)
             if self.mode != "torque" or self._damp_on_estop_or_lost_peer():
                 return
-            latest = self.latest_cmd
-            now = time.perf_counter()
-            if latest is not None:
+            latest, now = self.latest_cmd, time.perf_counter()
+            if latest is None:
+                sent0 = self.state_sent_at.get(0)
+                if sent0 is not None and now - sent0 > max(self.stale_s, 0.5):
+                    self._enter_damping("no command received")
+                    return
+            elif now - latest[2] > self.stale_s and tick > 0:
+                self._enter_damping(f"stale command ({(now - latest[2]) * 1e3:.1f} ms old)")
+                return
+            else:
                 self.torque = latest[1]
             if sub == self.cfg.decimation - 1:
                 self.realtime_ticks += 1
@@ -277,13 +300,6 @@ class Gateway:
                     self.late += 1
                 self.commands.clear()
                 self.applied += latest is not None
-            sent0 = self.state_sent_at.get(0)
-            ref_time = latest[2] if latest is not None else None
-            if ref_time is None:
-                if sent0 is not None and now - sent0 > max(stale_s, 0.5):
-                    self._enter_damping("no command received")
-            elif now - ref_time > stale_s and tick > 0:
-                self._enter_damping(f"stale command ({(now - ref_time) * 1e3:.1f} ms old)")
 
     def timing_stats(self, n_ticks: int) -> dict:
         lat = np.array(self.latency_s) * 1e6
