@@ -110,7 +110,10 @@ def build_report(mcap_path: str | Path, out_dir: str | Path | None = None, plots
 
     done = [e for e in events if e.service == "sim" and e.event == "done"]
     loop = json.loads(done[-1].detail) if done else {}
+    monitor = {}
     for e in events:
+        if e.service == "safety_monitor" and e.event == "stop" and e.detail.startswith("{"):
+            monitor = json.loads(e.detail)
         if e.event == "start" and e.detail.startswith("{"):
             sched = json.loads(e.detail).get("scheduling")
             if sched:
@@ -128,6 +131,9 @@ def build_report(mcap_path: str | Path, out_dir: str | Path | None = None, plots
             "estops": [e.reason for e in estops],
             "gateway_modes": sorted({g.mode for g in gateway}),
             "damping_reasons": sorted({g.reason for g in gateway if g.mode == "damping"}),
+            # the monitor's own account (None if it was killed before it could write it)
+            "monitor_states_checked": monitor.get("states_checked"),
+            "missing_from_log": monitor.get("missing_from_log"),
         },
         "service_events": [f"{e.service}:{e.event}" + (f" ({e.detail[:120]})" if e.detail and e.event != "done" else "") for e in events],
         "config": cfg.model_dump(mode="json"),

@@ -95,6 +95,11 @@ def test_log_has_every_topic_with_schemas_foxglove_reads(lockstep_squat):
     for svc in ("sim", "planner", "wbc"):
         assert any(e.service == svc and e.event == "stop" for e in events), svc
     assert any(e.service == "sim" and e.event == "done" for e in events)
+    # the monitor's own account, logged before it closed the file: it checked every state it
+    # logged (in batches from its ring buffer) and lost none
+    s = build_report(out / "run.mcap", None, plots=False)
+    assert s["safety"]["monitor_states_checked"] == n["state"]
+    assert s["safety"]["missing_from_log"] == 0
 
 
 def test_killing_the_wbc_makes_the_gateway_damp(tmp_path):

@@ -240,6 +240,12 @@ class MonitorService:
                     next_status = max(next_status + status_period, t0)
                 self.stop.wait(max(0.0, drain_period - (time.monotonic() - t0)))
             self._drain()   # what arrived before the stop
+            # the monitor's own account, into the log it is about to close (the stop event that
+            # service_main publishes after this can no longer be logged)
+            self.p_events.put(self.t, service="safety_monitor", event="stop", detail=json.dumps(
+                {"states_checked": self.checker.checks, "missing_from_log": self.missing, "rejected": dict(self.node.rejected)}))
+            time.sleep(0.05)
+            self._drain()
         finally:
             self.logger.close()
         log.info("log closed: %s (%d channels written)", self.stack.mcap_path, len(self.logger.counts))
