@@ -119,7 +119,7 @@ def _print_loop(loop: dict) -> None:
     if loop.get("late_share") is not None:
         line += f"; late commands {loop.get('late_commands')} of {loop.get('realtime_ticks')} ({100 * loop['late_share']:.2f} %)"
     print(line)
-    if loop.get("scheduling"):
+    if loop.get("scheduling") and loop.get("mode") == "realtime":
         print("  scheduling: " + ", ".join(f"{k} {v}" for k, v in sorted(loop["scheduling"].items())))
 
 
