@@ -270,11 +270,12 @@ def cmd_launch(args) -> int:
 
 
 def _stack_from_args(args):
-    from .stack import StackConfig
+    from .stack import StackConfig, apply_overrides
 
     fields = {} if args.duration is None else {"duration": args.duration}
     cfg = make_config(args.scenario, args.set, **fields)
-    return StackConfig.for_run(cfg, args.mode, wbc_disabled_barriers=getattr(args, "wbc_disable_barrier", []))
+    stack = StackConfig.for_run(cfg, args.mode, wbc_disabled_barriers=getattr(args, "wbc_disable_barrier", []))
+    return apply_overrides(stack, args.stack_set)
 
 
 def cmd_stack(args) -> int:
@@ -360,6 +361,7 @@ def main(argv: list[str] | None = None) -> int:
     la.add_argument("--duration", type=float, default=None)
     la.add_argument("--out", default=None, help="output directory (default out/launch-<scenario>)")
     la.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    la.add_argument("--stack-set", action="append", default=[], metavar="KEY=VALUE", help="override a stack field: stale_command_periods, realtime_priority, monitor.drain_hz, ...")
     la.add_argument("--router", default=None, help="connect all services as clients of this Zenoh router endpoint")
     la.add_argument("--wbc-disable-barrier", action="append", default=[], metavar="NAME",
                     help="fault injection: the wbc leaves this barrier out (the monitor still checks it)")
@@ -370,6 +372,7 @@ def main(argv: list[str] | None = None) -> int:
     st.add_argument("--mode", choices=["lockstep", "realtime"], default="realtime")
     st.add_argument("--duration", type=float, default=None)
     st.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    st.add_argument("--stack-set", action="append", default=[], metavar="KEY=VALUE", help="override a stack field: stale_command_periods, realtime_priority, monitor.drain_hz, ...")
     st.add_argument("--mcap", default=None, help="where the monitor writes the log (default run.mcap)")
     st.add_argument("--out", default="run.json")
     st.set_defaults(func=cmd_stack)

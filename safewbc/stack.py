@@ -12,7 +12,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
-from .scenarios.config import ConfigError, RunConfig, make_config
+from .scenarios.config import ConfigError, RunConfig, parse_value, make_config
 
 
 class MonitorConfig(BaseModel):
@@ -64,6 +64,35 @@ class StackConfig(BaseModel):
 
     def run_config(self) -> RunConfig:
         return make_config(self.scenario, [], **self.run)
+
+
+# set by the launcher itself, not by --stack-set
+_NOT_SETTABLE = {"scenario", "run", "mode", "robot", "mcap_path", "wbc_disabled_barriers"}
+
+
+def apply_overrides(stack: StackConfig, overrides: list[str]) -> StackConfig:
+    """`key=value` overrides of stack fields (`stale_command_periods=5`, `monitor.drain_hz=100`,
+    `realtime_priority={}`; values parsed as YAML scalars or flow collections). Unknown keys and
+    invalid values raise ConfigError naming the known keys."""
+    data = stack.model_dump(mode="json")
+    settable = sorted([k for k in StackConfig.model_fields if k not in _NOT_SETTABLE and k != "monitor"]
+                      + [f"monitor.{k}" for k in MonitorConfig.model_fields])
+    for item in overrides:
+        if "=" not in item:
+            raise ConfigError(f"--stack-set expects key=value, got {item!r}")
+        key, text = (x.strip() for x in item.split("=", 1))
+        if key not in settable:
+            raise ConfigError(f"unknown stack key {key!r}; known: {settable}")
+        value = parse_value(text)
+        if key.startswith("monitor."):
+            data["monitor"][key.split(".", 1)[1]] = value
+        else:
+            data[key] = value
+    try:
+        return StackConfig.model_validate(data)
+    except ValidationError as e:
+        msgs = [f"{'.'.join(map(str, err['loc']))}: {err['msg']}" for err in e.errors()]
+        raise ConfigError("invalid stack configuration: " + "; ".join(msgs)) from e
 
 
 def load_stack(path: str | Path) -> StackConfig:

@@ -70,3 +70,39 @@ def test_cli_reports_errors_with_exit_code_2(capsys):
     assert main(["run", "squat", "--set", "amplitude=9"]) == 2
     assert "amplitude" in capsys.readouterr().err
     assert main(["run", "nope"]) == 2
+
+
+def test_stack_overrides_set_watchdog_priorities_and_monitor():
+    from safewbc.stack import StackConfig, apply_overrides
+    stack = StackConfig.for_run(make_config("squat"), "realtime")
+    out = apply_overrides(stack, ["stale_command_periods=5", "monitor.drain_hz=100", "realtime_priority={}",
+                                  "damping_ramp_s=0.05"])
+    assert out.stale_command_periods == 5 and out.monitor.drain_hz == 100 and out.realtime_priority == {}
+    assert out.damping_ramp_s == 0.05 and out.mode == "realtime"
+    assert stack.stale_command_periods == 10   # the original is left as it was
+
+
+@pytest.mark.parametrize("item, words", [
+    ("stale_command_period=5", ["unknown stack key", "stale_command_periods", "monitor.drain_hz"]),
+    ("mode=lockstep", ["unknown stack key"]),                    # set by the launcher, not here
+    ("stale_command_periods=-1", ["stale_command_periods", "greater than 0"]),
+    ("realtime_priority={gpu: 10}", ["unknown service 'gpu'"]),
+    ("realtime_priority={sim: 120}", ["outside 1-99"]),
+    ("monitor.drain_hz=fast", ["monitor.drain_hz"]),
+    ("no_equals_sign", ["expects key=value"]),
+])
+def test_bad_stack_overrides_are_named(item, words):
+    from safewbc.stack import StackConfig, apply_overrides
+    with pytest.raises(ConfigError) as e:
+        apply_overrides(StackConfig.for_run(make_config("squat")), [item])
+    for w in words:
+        assert w in str(e.value), (w, str(e.value))
+
+
+def test_cli_stack_set_reaches_run_json(tmp_path, capsys):
+    import json
+    out = tmp_path / "run.json"
+    assert main(["stack", "squat", "--stack-set", "stale_command_periods=4", "--out", str(out)]) == 0
+    assert json.loads(out.read_text())["stale_command_periods"] == 4
+    assert main(["stack", "squat", "--stack-set", "watchdog=4", "--out", str(out)]) == 2
+    assert "unknown stack key 'watchdog'" in capsys.readouterr().err

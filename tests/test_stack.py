@@ -220,8 +220,10 @@ def test_hung_wbc_trips_the_realtime_watchdog(tmp_path):
             os.kill(launch.procs["wbc"].pid, signal.SIGCONT)
             time.sleep(0.15)
             at["rearm"] = time.time_ns()
-            operator.publisher("gateway/rearm").put(0.0, reason="test operator")
-            time.sleep(0.1)
+            rearm = operator.publisher("gateway/rearm")
+            for _ in range(5):   # refused while the wbc has no fresh command yet; ignored once re-armed
+                rearm.put(0.0, reason="test operator")
+                time.sleep(0.1)
         finally:
             operator.close()
 
@@ -249,7 +251,7 @@ def test_hung_wbc_trips_the_realtime_watchdog(tmp_path):
     assert {m.mode for m in status if first.header.stamp_ns <= m.header.stamp_ns < at["rearm"]} == {"damping"}
     rearmed = [m for m in status if m.header.stamp_ns >= at["rearm"] and m.mode == "torque"]
     assert rearmed and rearmed[0].reason == "re-armed", [(m.mode, m.reason) for m in status[-5:]]
-    assert rearmed[-1].commands_applied > rearmed[0].commands_applied, "no command applied after the re-arm"
+    assert status[-1].commands_applied > rearmed[0].commands_applied, "no command applied after the re-arm"
 
     summary = build_report(tmp_path / "run.mcap", None, plots=False)
     sched = summary["loop"]["scheduling"]

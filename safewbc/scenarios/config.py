@@ -218,7 +218,7 @@ SCENARIOS: dict[str, type[RunConfig]] = {"walk": WalkConfig, "push": PushConfig,
                                          "arms": ArmsConfig}
 
 
-def _parse_value(text: str):
+def parse_value(text: str):
     try:
         return yaml.safe_load(text)
     except yaml.YAMLError:
@@ -238,7 +238,7 @@ def make_config(scenario: str, overrides: list[str] | None = None, **fields) -> 
         key = key.strip()
         if key not in cls.model_fields or key == "scenario":
             raise ConfigError(f"unknown key {key!r} for scenario {scenario!r}; known: {sorted(k for k in cls.model_fields if k != 'scenario')}")
-        values[key] = _parse_value(text)
+        values[key] = parse_value(text)
     try:
         return cls(**values)
     except ValidationError as e:
