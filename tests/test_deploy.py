@@ -335,3 +335,29 @@ def test_readme_documents_the_commands():
     assert "safewbc stack squat --mode realtime --mcap /logs/run.mcap --out deploy/config/run.json" in text
     assert "docker compose -f deploy/compose.yaml up" in text
     assert "safewbc report" in text and "client-remote.json5" in text and "7447/tcp" in text
+
+
+def test_the_wbc_does_not_load_the_simulator():
+    """The controller runs on the robot computer next to a hardware gateway: building it must not
+    import MuJoCo (a smaller process also dies faster: the kernel closes its Zenoh sockets only
+    after unmapping its memory, which is what the gateway's liveliness watch waits for)."""
+    import subprocess
+    import sys
+    code = """
+import sys, threading
+import services.wbc.service as w
+from safewbc.scenarios.config import make_config
+from safewbc.stack import StackConfig
+class FakeNode:
+    rejected = {}
+    def publisher(self, topic): return None
+    def subscribe(self, *a, **k): pass
+    def stop_when_run_ends(self, stop): pass
+    def announce(self): pass
+for scenario in ("squat", "arms", "walk"):
+    w.WbcService(FakeNode(), StackConfig.for_run(make_config(scenario)), threading.Event())
+print("mujoco" in sys.modules)
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "False"

@@ -20,9 +20,13 @@ needs care, see tests/test_closed_chain.py (`make_qp`).
 
 from __future__ import annotations
 
-import mujoco
+from typing import TYPE_CHECKING
+
 import numpy as np
 import pinocchio as pin
+
+if TYPE_CHECKING:   # only loop_closures_from_mujoco needs MuJoCo (the controller does not load it)
+    import mujoco
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _MJ_WORLD = "world"
@@ -91,6 +95,7 @@ def _world_point_and_body(mj_model: mujoco.MjModel, mj_data: mujoco.MjData, eq: 
                           side: int) -> tuple[int, np.ndarray | None]:
     """Body id of one side (0, 1) of a connect equality and, for a site-defined connect, the
     site's world position (None for a body-defined one)."""
+    import mujoco
     obj = int(mj_model.eq_obj1id[eq] if side == 0 else mj_model.eq_obj2id[eq])
     if mj_model.eq_objtype[eq] == mujoco.mjtObj.mjOBJ_SITE:
         return int(mj_model.site_bodyid[obj]), mj_data.site_xpos[obj].copy()
@@ -98,6 +103,7 @@ def _world_point_and_body(mj_model: mujoco.MjModel, mj_data: mujoco.MjData, eq: 
 
 
 def _body_name(mj_model: mujoco.MjModel, body: int, eq: int) -> str:
+    import mujoco
     name = _MJ_WORLD if body == 0 else mujoco.mj_id2name(mj_model, mujoco.mjtObj.mjOBJ_BODY, body)
     if not name:
         raise ValueError(f"connect equality {eq}: body {body} has no name to match in the Pinocchio model")
@@ -115,6 +121,7 @@ def loop_closures_from_mujoco(mj_model: mujoco.MjModel, pin_model: pin.Model) ->
     frames after MuJoCo bodies. Equalities inactive at start (eq_active0 = 0) are skipped. Call
     before `pin_model.createData()`; raises ValueError if a body is missing from `pin_model`.
     """
+    import mujoco
     d = mujoco.MjData(mj_model)
     d.qpos[:] = mj_model.qpos0
     mujoco.mj_kinematics(mj_model, d)  # the body and site poses of mj_forward, nothing more needed

@@ -13,11 +13,15 @@ import sysconfig
 from dataclasses import dataclass
 from pathlib import Path
 
-import mujoco
+from typing import TYPE_CHECKING
+
 import numpy as np
 import pinocchio as pin
 
 from .description import DescriptionError, RobotDescription
+
+if TYPE_CHECKING:   # the controller (wbc) never loads the simulator; only the MuJoCo builders import it
+    import mujoco
 
 FLOOR_GEOM = "floor"
 
@@ -77,6 +81,7 @@ def build_mujoco_spec(desc: RobotDescription, timestep: float = 1e-3, floor_fric
     contype 1 / conaffinity 0 on the floor); geoms of the description's two `collision_groups`
     (the legs) also collide with the other group (contype 2 | 4).
     """
+    import mujoco
     text = _urdf_text_absolute(urdf_path(desc))
     ext = '<mujoco><compiler fusestatic="false" strippath="false" discardvisual="true" balanceinertia="false"/></mujoco>'
     text = text.replace("</robot>", ext + "</robot>", 1)
@@ -120,6 +125,7 @@ def build_mujoco_spec(desc: RobotDescription, timestep: float = 1e-3, floor_fric
 
 
 def build_mujoco(desc: RobotDescription, timestep: float = 1e-3, floor_friction: float = 1.0) -> mujoco.MjModel:
+    import mujoco
     spec = build_mujoco_spec(desc, timestep, floor_friction)
     model = spec.compile()
     # Torque limits from the URDF efforts (jnt_actfrcrange) become the motors' control ranges.
