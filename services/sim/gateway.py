@@ -27,11 +27,11 @@ import time
 
 import numpy as np
 
+from safewbc.realtime import settle_heap
 from safewbc.robot.description import load_description
 from safewbc.robot.model import RobotModel
 from safewbc.runner import PushInjector
 from safewbc.sim.mujoco_sim import MujocoSimulator
-from safewbc.realtime import settle_heap
 from safewbc.stack import StackConfig
 from safewbc.transport import Node
 
@@ -278,8 +278,8 @@ class Gateway:
 
     def _realtime_command(self, tick: int, sub: int) -> None:
         """Realtime: watchdog on the newest command's age (a stale command is never applied),
-        then apply it; count the tick late if the command answering its state had not arrived
-        when the next state was due."""
+        then apply it; count the tick late if the command answering its state had not arrived by
+        the last physics step of its control period (the step before the next state)."""
         with self.cond:
             if self.mode != "torque" or self._damp_on_estop_or_lost_peer():
                 return
