@@ -262,3 +262,34 @@ def test_hung_wbc_trips_the_realtime_watchdog(tmp_path):
     for m in stops:
         if sched.get(m.service, "").startswith("SCHED_FIFO"):   # every thread inherited the class
             assert set(json.loads(m.detail)["thread_policies"]) == {"SCHED_FIFO"}, m.detail
+
+
+def test_hung_monitor_neither_stalls_the_loop_nor_loses_the_log(tmp_path):
+    """The monitor is not in the control loop: frozen for 1 s (SIGSTOP), its samples wait in the
+    transport and its ring buffer, the loop runs on at full speed, and after it resumes every
+    state is checked and logged (none missing)."""
+    frozen = {}
+    threads = []
+
+    def freeze(launch):
+        def run():
+            pid = launch.procs["safety_monitor"].pid
+            os.kill(pid, signal.SIGSTOP)
+            frozen["from_t"] = launch.sim_t
+            time.sleep(1.0)
+            frozen["to_t"] = launch.sim_t
+            os.kill(pid, signal.SIGCONT)
+        t = threading.Thread(target=run)
+        t.start()
+        threads.append(t)
+
+    rc, launch = _launch(_stack("squat", 3.0), tmp_path, hooks=[(0.5, freeze)])
+    for t in threads:
+        t.join()
+    assert rc == 0
+    assert frozen["to_t"] - frozen["from_t"] >= 0.1, frozen   # the simulation went on meanwhile
+    s = build_report(tmp_path / "run.mcap", None, plots=False)
+    n = len(_parse(tmp_path, "state"))
+    assert n == 1500 and s["safety"]["monitor_states_checked"] == n
+    assert s["safety"]["missing_from_log"] == 0
+    assert not s["fell"] and s["safety"]["gateway_modes"] == ["torque"]
