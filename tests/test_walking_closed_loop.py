@@ -2,6 +2,8 @@
 the README's suite (which walks 20 s and runs the push search), same checks.
 """
 
+import time
+
 import numpy as np
 import pytest
 
@@ -88,6 +90,10 @@ def test_velocity_commands_over_zenoh_are_validated_and_the_last_valid_one_kept(
         node = Node("joystick", "g1", zenoh_config(connect=ports))
         try:
             pub = node.publisher("cmd_vel")
+            deadline = time.monotonic() + 10.0   # publish only once the planner's subscription is known
+            while not pub.pub.matching_status and time.monotonic() < deadline:
+                time.sleep(0.01)
+            assert pub.pub.matching_status, "the planner's cmd_vel subscription never matched"
             pub.put(0.0, vx=0.1, vy=0.0, yaw_rate=0.1)                     # valid
             pub.put(0.0, vx=0.9, vy=0.0, yaw_rate=0.0)                     # beyond max_vx = 0.5
             head = '{"header": {"schema_version": 1, "seq": 99, "stamp_ns": 0, "t": 0, "source": "joystick"}'
