@@ -137,6 +137,10 @@ def test_garbage_on_every_topic_is_counted_and_survived(tmp_path):
         ports = json.loads((launch.out / "zenoh" / "launcher.json5").read_text())["connect"]["endpoints"]
         node = Node("fuzzer", "g1", zenoh_config(connect=ports))
         try:
+            probe = node.publisher("state")   # inject only once the new session's routes are known
+            deadline = time.monotonic() + 10.0
+            while not probe.pub.matching_status and time.monotonic() < deadline:
+                time.sleep(0.01)
             for _ in range(3):
                 for topic in TOPICS:
                     for p in payloads:
