@@ -23,10 +23,8 @@ import threading
 import time
 from pathlib import Path
 
-from .stack import StackConfig, write_stack
+from .stack import SERVICES, StackConfig, write_stack
 from .transport import Node, zenoh_config
-
-SERVICES = ("safety_monitor", "sim", "planner", "wbc")
 
 
 def free_ports(n: int) -> list[int]:

@@ -87,10 +87,10 @@ def run_scenario(cfg: RunConfig, out_dir: Path | None = None, plots: bool = True
     for k in range(n_ticks):
         t = sim.time
         q, v = sim.state()
-        refs = planner.references(t, q, v, sim.foot_contacts()[0])
+        wrenches, others = sim.foot_contacts()   # one measurement per tick: planner and recorder
+        refs = planner.references(t, q, v, wrenches)
         out = ctrl.compute(q, v, refs)
         sim.set_torque(out.torque)
-        wrenches, others = sim.foot_contacts()
         s = rec.record(t, sim.model, sim.data, wrenches, others, refs.contacts, refs.com.pos, refs.torso.pos,
                        refs.arms.pos if refs.arms is not None else None, out.torque, robot.torque_limit, out.ok,
                        out.fallback, out.timings_us, out.barriers, swing_refs={f: r.pos for f, (r, _) in refs.swing_foot.items()})

@@ -2,6 +2,8 @@
 
     python -m services.<name> --stack run.json [--zenoh-config cfg.json5 | --listen EP --connect EP ...]
 
+`build(node, stack, stop, args)` constructs the service (models, subscriptions); its `run()` is
+the loop and returns the exit code. Between the two the heap is settled (`realtime.settle_heap`).
 SIGTERM / SIGINT set a stop event; the service leaves its loop, publishes a `stop` event and
 closes its Zenoh session on every exit path (a session left open can hang the process).
 """
@@ -14,14 +16,18 @@ import logging
 import signal
 import sys
 import threading
-from typing import Callable
+from typing import Callable, Protocol
 
-from .realtime import request_fifo, thread_policies
+from .realtime import request_fifo, settle_heap, thread_policies
 from .stack import StackConfig, load_stack
 from .transport import Node, zenoh_config
 
 
-def service_main(name: str, run: Callable[[Node, StackConfig, threading.Event, argparse.Namespace], int],
+class Service(Protocol):
+    def run(self) -> int: ...
+
+
+def service_main(name: str, build: Callable[[Node, StackConfig, threading.Event, argparse.Namespace], "Service"],
                  extra_args: Callable[[argparse.ArgumentParser], None] | None = None, argv=None) -> int:
     p = argparse.ArgumentParser(prog=f"services.{name}", description=f"safewbc {name} service")
     p.add_argument("--stack", required=True, help="run configuration JSON written by `safewbc launch` (run.json)")
@@ -65,7 +71,9 @@ def service_main(name: str, run: Callable[[Node, StackConfig, threading.Event, a
     rc = 1
     try:
         events.put(0.0, service=name, event="start", detail=json.dumps({"scheduling": scheduling}))
-        rc = run(node, stack, stop, args)
+        service = build(node, stack, stop, args)
+        settle_heap()   # after building the models, before the loop
+        rc = service.run()
     except Exception as e:  # report, then exit non-zero
         log.exception("failed")
         try:
@@ -83,5 +91,5 @@ def service_main(name: str, run: Callable[[Node, StackConfig, threading.Event, a
     return rc
 
 
-def run_as_main(name: str, run, extra_args=None) -> None:
-    sys.exit(service_main(name, run, extra_args))
+def run_as_main(name: str, build, extra_args=None) -> None:
+    sys.exit(service_main(name, build, extra_args))

@@ -15,6 +15,9 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from .scenarios.config import ConfigError, RunConfig, parse_value, make_config
 
 
+SERVICES = ("safety_monitor", "sim", "planner", "wbc")   # the launcher starts them in this order
+
+
 class MonitorConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
     status_hz: float = Field(50.0, gt=0, le=1000)
@@ -48,10 +51,9 @@ class StackConfig(BaseModel):
     @field_validator("realtime_priority")
     @classmethod
     def _priorities(cls, v: dict[str, int]) -> dict[str, int]:
-        services = ("sim", "wbc", "planner", "safety_monitor")
         for name, prio in v.items():
-            if name not in services:
-                raise ValueError(f"realtime_priority: unknown service {name!r} (services: {', '.join(services)})")
+            if name not in SERVICES:
+                raise ValueError(f"realtime_priority: unknown service {name!r} (services: {', '.join(SERVICES)})")
             if not 1 <= prio <= 99:
                 raise ValueError(f"realtime_priority: {name} priority {prio} outside 1-99")
         return v

@@ -145,7 +145,8 @@ def test_service_entry_point_parses_the_compose_arguments(compose, name, monkeyp
     monkeypatch.setattr(service, "Node", FakeNode)
     monkeypatch.setattr(service.signal, "signal", lambda *a: None)
     cmd = _command(compose["services"][name])
-    rc = service.service_main(name, lambda node, stack, stop, args: 0, argv=cmd[3:])
+    monkeypatch.setattr(service, "settle_heap", lambda: None)   # not this test process's heap
+    rc = service.service_main(name, lambda node, stack, stop, args: types.SimpleNamespace(run=lambda: 0), argv=cmd[3:])
     assert rc == 0
     assert seen["stack"] == STACK_IN_CONTAINER
     assert seen["zenoh"][3] == CLIENT_IN_CONTAINER and seen["zenoh"][1:3] == ([], [])

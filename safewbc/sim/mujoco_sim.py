@@ -103,7 +103,7 @@ class MujocoSimulator:
         if n == 0:
             return 0
         group = self._group_of_geom
-        a, b = group[self.data.contact.geom1[:n]], group[self.data.contact.geom2[:n]]
+        a, b = group[self.data.contact.geom1], group[self.data.contact.geom2]
         return int(np.count_nonzero((a >= 0) & (b >= 0) & (a != b)))
 
     def foot_contacts(self) -> tuple[dict[str, np.ndarray], int]:
@@ -116,7 +116,7 @@ class MujocoSimulator:
         if n == 0:
             return wrenches, 0
         con = d.contact
-        g1, g2 = con.geom1[:n], con.geom2[:n]
+        g1, g2 = con.geom1, con.geom2   # MuJoCo's contact list has ncon rows
         on_floor = (g1 == self.floor_id) | (g2 == self.floor_id)
         if not on_floor.any():
             return wrenches, 0
@@ -126,10 +126,10 @@ class MujocoSimulator:
             mujoco.mj_contactForce(m, d, int(i), f6[row])
         sign = np.where(g1[idx] == self.floor_id, 1.0, -1.0)      # force on the robot
         robot_geom = np.where(g1[idx] == self.floor_id, g2[idx], g1[idx])
-        frames = con.frame[:n][idx].reshape(-1, 3, 3)
+        frames = con.frame[idx].reshape(-1, 3, 3)
         f_world = sign[:, None] * np.einsum("kij,ki->kj", frames, f6[:, :3])   # frame rows are the contact axes
         body = m.geom_bodyid[robot_geom]
-        pos = con.pos[:n][idx]
+        pos = con.pos[idx]
         others = idx.size
         for name, bid in self.foot_body.items():
             mine = body == bid

@@ -2,7 +2,7 @@
 
 from safewbc.service import run_as_main
 
-from .service import run
+from .service import build
 
 if __name__ == "__main__":
-    run_as_main("planner", run)
+    run_as_main("planner", build)

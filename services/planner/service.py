@@ -15,7 +15,6 @@ import numpy as np
 from safewbc.robot.description import load_description
 from safewbc.robot.model import RobotModel
 from safewbc.scenarios.references import make_planner
-from safewbc.realtime import settle_heap
 from safewbc.stack import StackConfig
 from safewbc.transport import Node
 
@@ -77,7 +76,5 @@ class PlannerService:
         return 0
 
 
-def run(node: Node, stack: StackConfig, stop: threading.Event, _args) -> int:
-    service = PlannerService(node, stack, stop)
-    settle_heap()
-    return service.run()
+def build(node: Node, stack: StackConfig, stop: threading.Event, _args) -> PlannerService:
+    return PlannerService(node, stack, stop)

@@ -34,7 +34,6 @@ from safewbc.robot.loader import build_mujoco
 from safewbc.robot.model import RobotModel
 from safewbc.safety.measured_barriers import MeasuredBarriers
 from safewbc.sim.mujoco_sim import load_state
-from safewbc.realtime import settle_heap
 from safewbc.stack import StackConfig
 from safewbc.transport import Node
 from schemas.topics import key, topic_of_key
@@ -207,7 +206,6 @@ class MonitorService:
             if self.missing == 0:
                 log.warning("samples missing from the log: %s from %s seq %d after %d", key_expr, h.source, h.seq, last)
             self.missing += h.seq - last - 1
-            self.node.stats["missing_from_log"] = self.missing
         self.last_logged_seq[k] = h.seq
         self.logger.write(key_expr, raw, h.stamp_ns, h.seq)
 
@@ -244,15 +242,12 @@ class MonitorService:
             # service_main publishes after this can no longer be logged)
             self.p_events.put(self.t, service="safety_monitor", event="stop", detail=json.dumps(
                 {"states_checked": self.checker.checks, "missing_from_log": self.missing, "rejected": dict(self.node.rejected)}))
-            time.sleep(0.05)
-            self._drain()
+            self._drain()   # Zenoh delivers a session's own samples to its subscribers synchronously
         finally:
             self.logger.close()
         log.info("log closed: %s (%d channels written)", self.stack.mcap_path, len(self.logger.counts))
         return 0
 
 
-def run(node: Node, stack: StackConfig, stop: threading.Event, _args) -> int:
-    service = MonitorService(node, stack, stop)
-    settle_heap()
-    return service.run()
+def build(node: Node, stack: StackConfig, stop: threading.Event, _args) -> MonitorService:
+    return MonitorService(node, stack, stop)

@@ -2,7 +2,7 @@
 
 from safewbc.service import run_as_main
 
-from .gateway import run
+from .gateway import build
 
 if __name__ == "__main__":
-    run_as_main("sim", run)
+    run_as_main("sim", build)

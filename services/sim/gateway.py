@@ -27,7 +27,6 @@ import time
 
 import numpy as np
 
-from safewbc.realtime import settle_heap
 from safewbc.robot.description import load_description
 from safewbc.robot.model import RobotModel
 from safewbc.runner import PushInjector
@@ -312,7 +311,5 @@ class Gateway:
         return out
 
 
-def run(node: Node, stack: StackConfig, stop: threading.Event, _args) -> int:
-    service = Gateway(node, stack, stop)
-    settle_heap()
-    return service.run()
+def build(node: Node, stack: StackConfig, stop: threading.Event, _args) -> Gateway:
+    return Gateway(node, stack, stop)

@@ -19,7 +19,6 @@ import numpy as np
 from safewbc.control.controller import References, TaskReference, WholeBodyController
 from safewbc.robot.description import load_description
 from safewbc.robot.model import RobotModel
-from safewbc.realtime import settle_heap
 from safewbc.stack import StackConfig
 from safewbc.transport import Node
 
@@ -148,7 +147,5 @@ class WbcService:
         return 0
 
 
-def run(node: Node, stack: StackConfig, stop: threading.Event, _args) -> int:
-    service = WbcService(node, stack, stop)
-    settle_heap()
-    return service.run()
+def build(node: Node, stack: StackConfig, stop: threading.Event, _args) -> WbcService:
+    return WbcService(node, stack, stop)
