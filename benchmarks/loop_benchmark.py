@@ -5,7 +5,8 @@ noise varies from minute to minute), with the default SCHED_FIFO priorities for 
 for comparison at 500 Hz, with every service on the default scheduler. Records the
 state-to-command latency at the sim (median, p99, max over the wall-clock ticks), the share of
 late commands (the command answering state k not there when state k+1 is due), whether the
-watchdog tripped and when, the controller tick, the tracking numbers, and the VM's CPU steal
+watchdog tripped and when, the controller tick, the wbc side of the latency (state stamp -> command
+stamp, with and without the QP compute), the tracking numbers, and the VM's CPU steal
 share during the run (time the hypervisor ran someone else while this VM wanted the CPU), into
 benchmarks/results/loop_benchmark.json.
 
@@ -21,16 +22,38 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 from safewbc.launch import Launch
+from safewbc.mcap_log import messages_by_topic
 from safewbc.report import build_report
 from safewbc.scenarios.config import make_config
 from safewbc.stack import StackConfig
+from schemas.topics import key
 
 
 def cpu_times() -> list[int]:
     """Aggregate CPU jiffies from /proc/stat: user nice system idle iowait irq softirq steal."""
     with open("/proc/stat") as f:
         return [int(x) for x in f.readline().split()[1:9]]
+
+
+def wbc_side_us(mcap: Path, stack: StackConfig) -> dict:
+    """From the log, per wall-clock tick: state stamp (sim) -> command stamp (wbc), and that minus
+    the wbc's own QP compute (= state transit + hand-off to the loop + reference wait + command
+    serialization). The rest of the gateway's state->command latency is the command's transit."""
+    m = messages_by_topic(mcap)
+    rows = lambda name: [json.loads(raw) for _, raw in m.get(key(stack.robot, name), [])]  # noqa: E731
+    state = {o["tick"]: o["header"]["stamp_ns"] for o in rows("state")}
+    compute = {o["tick"]: o["timings_us"]["total"] for o in rows("diagnostics")}
+    stamp, rest = [], []
+    for c in rows("command"):
+        k = c["tick"]
+        if k >= stack.realtime_warmup_ticks and k in state and k in compute:
+            stamp.append((c["header"]["stamp_ns"] - state[k]) / 1e3)
+            rest.append(stamp[-1] - compute[k])
+    pct = lambda a: {"median": float(np.median(a)), "p99": float(np.percentile(a, 99))} if a else None  # noqa: E731
+    return {"state_stamp_to_command_stamp": pct(stamp), "of_which_not_compute": pct(rest)}
 
 
 def run(control_hz: float, duration: float, priorities: dict | None = None) -> dict:
@@ -42,6 +65,7 @@ def run(control_hz: float, duration: float, priorities: dict | None = None) -> d
         rc = Launch(stack, Path(d), progress=False, wall_timeout_s=duration * 4 + 60).run()
         used = [b - a for a, b in zip(before, cpu_times())]
         s = build_report(Path(d) / "run.mcap", None, plots=False)
+        wbc_side = wbc_side_us(Path(d) / "run.mcap", stack)
         damping = [ln for ln in (Path(d) / "logs" / "sim.log").read_text().splitlines() if "DAMPING" in ln]
         monitor_stop = [e for e in s["service_events"] if e.startswith("safety_monitor:stop")]
     loop = s.get("loop", {})
@@ -52,6 +76,7 @@ def run(control_hz: float, duration: float, priorities: dict | None = None) -> d
             "realtime_ticks": loop.get("realtime_ticks"), "late_commands": loop.get("late_commands"),
             "late_share": loop.get("late_share"), "damping": damping[:1], "monitor_stop": monitor_stop[:1],
             # CPU time the hypervisor gave to others while this VM wanted it (host noise)
+            "wbc_side_us": wbc_side,
             "steal_share": used[7] / max(1, sum(used)), "busy_share": 1 - (used[3] + used[4]) / max(1, sum(used))}
 
 
@@ -72,7 +97,7 @@ def main() -> None:
               f"late {r['late_commands']} of {r['realtime_ticks']} ({100 * share if share is not None else float('nan'):.1f} %), "
               f"state->command median {lat.get('median', float('nan')):.0f} us p99 {lat.get('p99', float('nan')):.0f} us "
               f"max {lat.get('max', float('nan')):.0f} us; tick median {r['tick_us']['median']:.0f} us; end {r['end']}; "
-              f"CoM RMSE {r['com_rmse_m']}; steal {100 * r['steal_share']:.1f} %, busy {100 * r['busy_share']:.0f} %; {r['damping'][0].split('WARNING ')[-1] if r['damping'] else 'no damping'}", flush=True)
+              f"CoM RMSE {r['com_rmse_m']}; wbc side {r['wbc_side_us']}; steal {100 * r['steal_share']:.1f} %, busy {100 * r['busy_share']:.0f} %; {r['damping'][0].split('WARNING ')[-1] if r['damping'] else 'no damping'}", flush=True)
     path = Path(__file__).parent / "results" / "loop_benchmark.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(out, indent=2))

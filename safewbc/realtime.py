@@ -1,11 +1,11 @@
 """Process-level realtime settings of a service: scheduling class and a settled heap.
 
-On this kind of machine (a 2-vCPU VM, five Python processes) the control loop's latency is set by
-how fast the sim's and the wbc's threads get a CPU back when a message arrives, not by the
-computation: with the default scheduler a state or command waited ~550 us per Zenoh hop behind
-the monitor and the planner; with SCHED_FIFO on the sim and the wbc, ~250 us
-(benchmarks/loop_benchmark.py). A hardware deployment does the same (PREEMPT_RT + SCHED_FIFO
-for the gateway and the controller).
+On this kind of machine (a 2-vCPU VM, five Python processes) the loop's latency depends on how
+fast the sim's and the wbc's threads get a CPU back when a message arrives: in
+benchmarks/loop_benchmark.py (500 Hz, 20 s) the part of state stamp -> command stamp that is not
+the QP was 0.33 ms median with SCHED_FIFO on the sim and the wbc, 0.68 ms without; the late share
+4-6 % against 70 % (results/loop_benchmark.json). A hardware deployment does the same
+(PREEMPT_RT + SCHED_FIFO for the gateway and the controller).
 
 `request_fifo` is called before the Zenoh session opens, so Zenoh's threads and the Python
 threads that deliver samples inherit the class. It never fails silently: the outcome, refused or
@@ -52,6 +52,7 @@ def thread_policies() -> dict[str, int]:
 def settle_heap() -> None:
     """Collect once and move every object that exists now (models, robot data, modules) to the
     permanent generation, so that the collections the loop triggers scan only young objects
-    (a full collection over the start-up heap is a multi-millisecond pause)."""
+    (a full collection right after building the wbc's controller took 11-17 ms,
+    benchmarks/loop_probes.py)."""
     gc.collect()
     gc.freeze()

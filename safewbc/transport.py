@@ -111,9 +111,9 @@ class Node:
     def check(self, topic: str, model, raw: bytes, check_order: bool = True, max_age_s: float | None = None):
         """(message, None, None) for a good sample, else (None, reason, detail); counts nothing.
 
-        Fast path: one `model_validate_json` (pydantic's own JSON parser, ~6x cheaper than
-        json.loads + model_validate). Only a sample that fails it is parsed again, to name the
-        reason (malformed / wrong_version / wrong_schema)."""
+        Fast path: one `model_validate_json` (pydantic's own JSON parser: 8 µs for a RobotState
+        against 32 µs for json.loads + model_validate, benchmarks/loop_probes.py). Only a sample
+        that fails it is parsed again, to name the reason (malformed / wrong_version / wrong_schema)."""
         try:
             msg = model.model_validate_json(raw)
         except ValidationError:
