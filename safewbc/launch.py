@@ -87,6 +87,12 @@ class Launch:
         self.env = dict(os.environ, PYTHONUNBUFFERED="1", OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", **(extra_env or {}))
         self.affinity = dict(affinity or {})
 
+    def join(self, name: str) -> Node:
+        """A Zenoh node of this run's network (an operator's rearm, a joystick, fault injection);
+        the caller closes it."""
+        endpoints = json.loads((self.out / "zenoh" / "launcher.json5").read_text())["connect"]["endpoints"]
+        return Node(name, self.stack.robot, zenoh_config("client" if self.router else "peer", connect=endpoints))
+
     def start(self, name: str, cfg_path: Path) -> None:
         log = open(self.out / "logs" / f"{name}.log", "wb")
         cmd = [sys.executable, "-m", f"services.{name}", "--stack", str(self.out / "run.json"), "--zenoh-config", str(cfg_path)]

@@ -237,6 +237,16 @@ class Pub:
         self.node, self.topic, self.pub = node, topic, pub
         self.model = TOPICS[topic].model
 
+    def wait_matched(self, timeout_s: float) -> bool:
+        """True once a subscriber matches this key (a new session learns the others' routes
+        after it opens; what it publishes before that reaches no one)."""
+        deadline = time.monotonic() + timeout_s
+        while not self.pub.matching_status:
+            if time.monotonic() > deadline:
+                return False
+            time.sleep(0.01)
+        return True
+
     def put(self, t: float, **fields) -> bytes:
         msg = self.model(header=self.node.header(self.topic, t), **fields)
         raw = msg.model_dump_json().encode()

@@ -21,7 +21,6 @@ from safewbc.report import build_report
 from safewbc.runner import run_scenario
 from safewbc.scenarios.config import make_config
 from safewbc.stack import StackConfig
-from safewbc.transport import Node, zenoh_config
 from schemas import TOPICS
 
 
@@ -134,13 +133,9 @@ def test_garbage_on_every_topic_is_counted_and_survived(tmp_path):
     sent = {"n": 0}
 
     def inject(launch):
-        ports = json.loads((launch.out / "zenoh" / "launcher.json5").read_text())["connect"]["endpoints"]
-        node = Node("fuzzer", "g1", zenoh_config(connect=ports))
+        node = launch.join("fuzzer")
         try:
-            probe = node.publisher("state")   # inject only once the new session's routes are known
-            deadline = time.monotonic() + 10.0
-            while not probe.pub.matching_status and time.monotonic() < deadline:
-                time.sleep(0.01)
+            node.publisher("state").wait_matched(10.0)   # inject only once the new session's routes are known
             for _ in range(3):
                 for topic in TOPICS:
                     for p in payloads:
@@ -214,8 +209,7 @@ def test_hung_wbc_trips_the_realtime_watchdog(tmp_path):
 
     def fault_sequence(launch):
         """hang the wbc, resume it, wait until it answers again, re-arm (wall-clock timing)"""
-        ports = json.loads((launch.out / "zenoh" / "launcher.json5").read_text())["connect"]["endpoints"]
-        operator = Node("operator", "g1", zenoh_config(connect=ports))
+        operator = launch.join("operator")
         try:
             time.sleep(0.2)
             at["hung"] = time.time_ns()

@@ -2,8 +2,6 @@
 the README's suite (which walks 20 s and runs the push search), same checks.
 """
 
-import time
-
 import numpy as np
 import pytest
 
@@ -83,17 +81,11 @@ def test_velocity_commands_over_zenoh_are_validated_and_the_last_valid_one_kept(
     commands are dropped with a reason, and the valid command stays in force."""
     import json
 
-    from safewbc.transport import Node, zenoh_config
-
     def joystick(launch):
-        ports = json.loads((launch.out / "zenoh" / "launcher.json5").read_text())["connect"]["endpoints"]
-        node = Node("joystick", "g1", zenoh_config(connect=ports))
+        node = launch.join("joystick")
         try:
             pub = node.publisher("cmd_vel")
-            deadline = time.monotonic() + 10.0   # publish only once the planner's subscription is known
-            while not pub.pub.matching_status and time.monotonic() < deadline:
-                time.sleep(0.01)
-            assert pub.pub.matching_status, "the planner's cmd_vel subscription never matched"
+            assert pub.wait_matched(10.0), "the planner's cmd_vel subscription never matched"
             pub.put(0.0, vx=0.1, vy=0.0, yaw_rate=0.1)                     # valid
             pub.put(0.0, vx=0.9, vy=0.0, yaw_rate=0.0)                     # beyond max_vx = 0.5
             head = '{"header": {"schema_version": 1, "seq": 99, "stamp_ns": 0, "t": 0, "source": "joystick"}'
