@@ -38,34 +38,42 @@ def cpu_times() -> list[int]:
         return [int(x) for x in f.readline().split()[1:9]]
 
 
-def wbc_side_us(mcap: Path, stack: StackConfig) -> dict:
-    """From the log, per wall-clock tick: state stamp (sim) -> command stamp (wbc), and that minus
-    the wbc's own QP compute (= state transit + hand-off to the loop + reference wait + command
-    serialization). The rest of the gateway's state->command latency is the command's transit."""
+def wbc_side_us(mcap: Path, stack: StackConfig, late_ticks: list[int]) -> dict:
+    """From the log, per wall-clock tick, where the time from the state's stamp (sim) to the
+    command's stamp (wbc) went: state transit (stamp -> the wbc's Zenoh callback), hand-off
+    (callback -> control loop), waiting for references, the QP compute. Median and p99 over the
+    ticks that were on time and, separately, over the late ones (which segment the misses come
+    from). What follows the command's stamp (its transit to the sim) is in the sim's
+    `command_transit_us`."""
     m = messages_by_topic(mcap)
     rows = lambda name: [json.loads(raw) for _, raw in m.get(key(stack.robot, name), [])]  # noqa: E731
     state = {o["tick"]: o["header"]["stamp_ns"] for o in rows("state")}
-    compute = {o["tick"]: o["timings_us"]["total"] for o in rows("diagnostics")}
-    stamp, rest = [], []
+    diag = {o["tick"]: o for o in rows("diagnostics")}
+    late = set(late_ticks)
+    seg: dict[str, dict[str, list[float]]] = {"on_time": {}, "late": {}}
     for c in rows("command"):
         k = c["tick"]
-        if k >= stack.realtime_warmup_ticks and k in state and k in compute:
-            stamp.append((c["header"]["stamp_ns"] - state[k]) / 1e3)
-            rest.append(stamp[-1] - compute[k])
-    pct = lambda a: {"median": float(np.median(a)), "p99": float(np.percentile(a, 99))} if a else None  # noqa: E731
-    return {"state_stamp_to_command_stamp": pct(stamp), "of_which_not_compute": pct(rest)}
+        if k < stack.realtime_warmup_ticks or k not in state or k not in diag:
+            continue
+        d = seg["late" if k in late else "on_time"]
+        parts = {**diag[k].get("pipeline_us", {}), "compute": diag[k]["timings_us"]["total"],
+                 "state_stamp_to_command_stamp": (c["header"]["stamp_ns"] - state[k]) / 1e3}
+        for name, v in parts.items():
+            d.setdefault(name, []).append(v)
+    pct = lambda a: {"median": round(float(np.median(a)), 1), "p99": round(float(np.percentile(a, 99)), 1)}  # noqa: E731
+    return {group: {name: pct(v) for name, v in d.items()} for group, d in seg.items() if d}
 
 
-def run(control_hz: float, duration: float, priorities: dict | None = None) -> dict:
+def run(control_hz: float, duration: float, priorities: dict | None = None, **stack_fields) -> dict:
     cfg = make_config("squat", duration=duration, control_hz=control_hz)
-    extra = {} if priorities is None else {"realtime_priority": priorities}
+    extra = dict(stack_fields) if priorities is None else {"realtime_priority": priorities, **stack_fields}
     stack = StackConfig.for_run(cfg, "realtime", **extra)
     with tempfile.TemporaryDirectory() as d:
         before = cpu_times()
         rc = Launch(stack, Path(d), progress=False, wall_timeout_s=duration * 4 + 60).run()
         used = [b - a for a, b in zip(before, cpu_times())]
         s = build_report(Path(d) / "run.mcap", None, plots=False)
-        wbc_side = wbc_side_us(Path(d) / "run.mcap", stack)
+        wbc_side = wbc_side_us(Path(d) / "run.mcap", stack, s.get("loop", {}).get("late_ticks", []))
         damping = [ln for ln in (Path(d) / "logs" / "sim.log").read_text().splitlines() if "DAMPING" in ln]
         monitor_stop = [e for e in s["service_events"] if e.startswith("safety_monitor:stop")]
     loop = s.get("loop", {})
@@ -73,6 +81,7 @@ def run(control_hz: float, duration: float, priorities: dict | None = None) -> d
             "fell": s["fell"], "qp_failures": s["qp_failures"],
             "com_rmse_m": s["tasks"]["com"]["rmse"], "torso_rmse_rad": s["tasks"]["torso"]["rmse"],
             "tick_us": s["tick_us"], "state_to_command_us": loop.get("state_to_command_us"),
+            "command_transit_us": loop.get("command_transit_us"),
             "realtime_ticks": loop.get("realtime_ticks"), "late_commands": loop.get("late_commands"),
             "late_share": loop.get("late_share"), "damping": damping[:1], "monitor_stop": monitor_stop[:1],
             # CPU time the hypervisor gave to others while this VM wanted it (host noise)
@@ -84,10 +93,13 @@ def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--duration", type=float, default=20.0)
     p.add_argument("--repeat", type=int, default=3)
+    p.add_argument("--fifo-500-only", action="store_true", help="only the 500 Hz SCHED_FIFO runs (quick A/B)")
     args = p.parse_args()
     out = {"date": time.strftime("%Y-%m-%d %H:%M"), "machine": platform.processor() or platform.machine(),
            "duration_s": args.duration, "runs": []}
-    plan = [(500.0, None)] * args.repeat + [(500.0, {})] * max(1, args.repeat - 1) + [(1000.0, None)] * max(1, args.repeat - 1)
+    plan = [(500.0, None)] * args.repeat
+    if not args.fifo_500_only:
+        plan += [(500.0, {})] * max(1, args.repeat - 1) + [(1000.0, None)] * max(1, args.repeat - 1)
     for hz, prio in plan:
         r = run(hz, args.duration, prio)
         out["runs"].append(r)

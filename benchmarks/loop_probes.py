@@ -8,6 +8,7 @@
   unmapping its memory, so a bigger process is seen dead later by Zenoh (and by the gateway's
   liveliness watch); bare interpreter against the wbc's imports;
 - a full garbage collection over a freshly built controller's heap (why services freeze it);
+- the QP tick after the CPU idled (sleep) against after a busy spin (why the realtime wbc spins);
 - a Zenoh session's own publications reach its ring-buffer subscriber synchronously (why the
   monitor can drain right after publishing its own account).
 
@@ -152,6 +153,37 @@ def local_delivery() -> dict:
     return {"published": 200, "received_before_the_next_put": got}
 
 
+def qp_tick_after_idle(ticks: int = 400) -> dict:
+    """Median QP tick (µs) of a standing G1 when each tick follows a wait: back to back, a 1.5 ms
+    busy spin, or a sleep of 0.1 / 0.3 / 1.5 ms. On this VM a CPU that idles for 0.3 ms or more
+    comes back slow (the host runs other work on it; caches go cold): why the realtime wbc spins
+    (`StackConfig.wbc_wait`)."""
+    from safewbc.control.controller import References, TaskReference, WholeBodyController
+    from safewbc.robot.description import load_description
+
+    ctrl = WholeBodyController(load_description("g1"))
+    r = ctrl.robot
+    q, v = r.standing_configuration(), np.zeros(r.nv)
+    r.update(q, v)
+    refs = References(contacts=("left_sole", "right_sole"), com=TaskReference(r.com().copy()), torso=TaskReference(np.zeros(3)))
+
+    def spin(s: float) -> None:
+        end = time.perf_counter() + s
+        while time.perf_counter() < end:
+            pass
+
+    waits = {"back_to_back": lambda: None, "spin_1.5ms": lambda: spin(1.5e-3), "sleep_0.1ms": lambda: time.sleep(1e-4),
+             "sleep_0.3ms": lambda: time.sleep(3e-4), "sleep_1.5ms": lambda: time.sleep(1.5e-3)}
+    out = {}
+    for name, wait in waits.items():
+        ticks_us = []
+        for _ in range(ticks):
+            wait()
+            ticks_us.append(ctrl.compute(q, v, refs).timings_us["total"])
+        out[name] = round(float(np.median(ticks_us[20:])), 1)
+    return out
+
+
 def main() -> None:
     result = {"date": time.strftime("%Y-%m-%d %H:%M"),
               "foot_contacts": foot_contacts(),
@@ -159,7 +191,8 @@ def main() -> None:
               "kill_to_socket_eof_ms": {"bare_interpreter": kill_to_socket_eof("pass"),
                                         "wbc_imports": kill_to_socket_eof("import services.wbc.service")},
               "full_gc_after_building_the_wbc_ms": full_collection_ms(),
-              "zenoh_local_delivery": local_delivery()}
+              "zenoh_local_delivery": local_delivery(),
+              "qp_tick_after_idle_us": qp_tick_after_idle()}
     print(json.dumps(result, indent=2))
     path = Path(__file__).parent / "results" / "loop_probes.json"
     path.write_text(json.dumps(result, indent=2))

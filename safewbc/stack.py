@@ -44,6 +44,11 @@ class StackConfig(BaseModel):
     realtime_priority: dict[str, int] = Field(
         default_factory=lambda: {"sim": 80, "wbc": 70},
         description="realtime: SCHED_FIFO priority (1-99) per service; services not listed keep the default scheduler")
+    wbc_wait: Literal["spin", "block"] = Field("spin", description=(
+        "realtime: how the wbc waits for the next state. spin polls without sleeping and keeps its CPU "
+        "out of idle (here a CPU left idle for 0.3 ms or more comes back slow: the next QP tick takes "
+        "about 1.7x as long, benchmarks/loop_probes.py), at the cost of one busy CPU; block sleeps until "
+        "the state arrives. Lockstep always blocks."))
     mcap_path: str = "run.mcap"
     monitor: MonitorConfig = MonitorConfig()
     wbc_disabled_barriers: list[str] = Field(default_factory=list, description="fault injection: barriers the wbc leaves out")

@@ -101,6 +101,14 @@ class Node:
         self._undeclare.append(sub)
         return Inbox(sub)
 
+    def poller(self, topic: str, capacity: int = 8) -> "Poller":
+        """Validated subscription read by polling: samples wait in Zenoh's ring buffer (filled by
+        Zenoh's receiving thread; no Python thread wakes, no GIL is taken per sample) until
+        `Poller.newest()` validates them. For a loop that spins instead of sleeping."""
+        sub = self.session.declare_subscriber(key(self.robot, topic), zenoh.handlers.RingChannel(capacity))
+        self._undeclare.append(sub)
+        return Poller(self, topic, sub)
+
     def validate(self, topic: str, model, raw: bytes, check_order: bool = True, max_age_s: float | None = None):
         """The message, or None after counting and logging why it was dropped."""
         msg, reason, detail = self.check(topic, model, raw, check_order, max_age_s)
@@ -232,6 +240,24 @@ class Inbox:
             yield str(sample.key_expr), sample.payload.to_bytes()
 
 
+class Poller:
+    """A polled, validated subscription (see `Node.poller`)."""
+
+    def __init__(self, node: Node, topic: str, sub):
+        self.node, self.topic, self.sub = node, topic, sub
+        self.model = TOPICS[topic].model
+
+    def newest(self):
+        """The newest good message waiting, or None; every waiting sample is validated (a bad one
+        is counted and logged like a callback subscription's) and the older good ones skipped."""
+        newest = None
+        while (sample := self.sub.try_recv()) is not None:
+            msg = self.node.validate(self.topic, self.model, sample.payload.to_bytes())
+            if msg is not None:
+                newest = msg
+        return newest
+
+
 class Pub:
     def __init__(self, node: Node, topic: str, pub):
         self.node, self.topic, self.pub = node, topic, pub
@@ -241,7 +267,7 @@ class Pub:
         """True once a subscriber matches this key (a new session learns the others' routes
         after it opens; what it publishes before that reaches no one)."""
         deadline = time.monotonic() + timeout_s
-        while not self.pub.matching_status:
+        while not self.pub.matching_status.matching:   # (the status object itself is always truthy)
             if time.monotonic() > deadline:
                 return False
             time.sleep(0.01)

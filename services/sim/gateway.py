@@ -36,6 +36,7 @@ from safewbc.transport import Node
 
 log = logging.getLogger("safewbc.sim")
 PEERS = ("wbc", "planner", "safety_monitor")
+MAX_LATE_TICKS_LISTED = 2000   # the `done` event names the late ticks, up to this many
 
 
 class DampingRamp:
@@ -83,6 +84,8 @@ class Gateway:
         self.pushes = PushInjector(self.cfg.pushes)
         self.leg_contacts = 0
         self.latency_s: list[float] = []
+        self.command_transit_s: list[float] = []   # command stamp (wbc) -> here; one host's clock
+        self.late_ticks: list[int] = []
         self.state_sent_at: dict[int, float] = {}
         self.p_state = node.publisher("state")
         self.p_status = node.publisher("gateway/status")
@@ -100,11 +103,12 @@ class Gateway:
             self.node.drop("command", "wrong_schema", f"torque has {torque.size} entries, expected {self.robot.nu}")
             return
         torque = np.clip(torque, -self.limit, self.limit)   # applied as is from here on
-        now = time.perf_counter()
+        now, now_ns = time.perf_counter(), time.time_ns()
         with self.cond:
             sent = self.state_sent_at.pop(msg.tick, None)
             if sent is not None and (self.stack.mode == "lockstep" or msg.tick >= self.stack.realtime_warmup_ticks):
                 self.latency_s.append(now - sent)   # realtime: the wall-clock ticks only (not the warm-up)
+                self.command_transit_s.append((now_ns - msg.header.stamp_ns) * 1e-9)
             for old in [k for k in self.state_sent_at if k < msg.tick]:
                 del self.state_sent_at[old]   # states whose command never came (realtime skips)
             self.commands[msg.tick] = (torque, now)
@@ -297,6 +301,8 @@ class Gateway:
                 self.realtime_ticks += 1
                 if tick not in self.commands:
                     self.late += 1
+                    if len(self.late_ticks) < MAX_LATE_TICKS_LISTED:
+                        self.late_ticks.append(tick)
                 self.commands.clear()
                 self.applied += latest is not None
 
@@ -308,6 +314,9 @@ class Gateway:
                "rejected": dict(self.node.rejected)}
         if lat.size:
             out["state_to_command_us"] = {"median": float(np.median(lat)), "p99": float(np.percentile(lat, 99)), "max": float(lat.max())}
+            transit = np.array(self.command_transit_s) * 1e6
+            out["command_transit_us"] = {"median": float(np.median(transit)), "p99": float(np.percentile(transit, 99))}
+        out["late_ticks"] = self.late_ticks
         return out
 
 

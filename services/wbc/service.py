@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 import queue
 import threading
 import time
@@ -50,16 +51,47 @@ class WbcService:
         self.cond = threading.Condition()
         self.p_cmd = node.publisher("command")
         self.p_diag = node.publisher("diagnostics")
-        node.subscribe("state", self._on_state)
-        node.subscribe("references", self._on_refs)
+        self.spin = stack.mode == "realtime" and stack.wbc_wait == "spin"
+        if self.spin:   # no Zenoh callback takes the GIL from the QP: the loop polls both
+            self.state_poller, self.refs_poller = node.poller("state"), node.poller("references")
+        else:
+            node.subscribe("state", self._on_state)
+            node.subscribe("references", self._on_refs)
         node.stop_when_run_ends(stop)
         node.announce()
 
-    def _on_state(self, msg, _raw) -> None:
+    def _sized(self, msg) -> bool:
         if len(msg.q) != self.robot.nq or len(msg.v) != self.robot.nv:
             self.node.drop("state", "wrong_schema", f"q/v sizes {len(msg.q)}/{len(msg.v)} != {self.robot.nq}/{self.robot.nv}")
-            return
-        self.states.put(msg)
+            return False
+        return True
+
+    def _on_state(self, msg, _raw) -> None:
+        if self._sized(msg):
+            self.states.put((msg, time.time_ns()))
+
+    def _next_state(self, lockstep: bool):
+        """(state, time it was received in ns) or None when stopping. Block: from the callback's
+        queue (realtime: the newest one). Spin (realtime): poll Zenoh's ring buffer without ever
+        sleeping; `os.sched_yield` lets this process's Zenoh threads of the same priority run."""
+        if self.spin:
+            while not self.stop.is_set():
+                msg = self.state_poller.newest()
+                if msg is not None and self._sized(msg):
+                    return msg, time.time_ns()
+                self._poll_refs()
+                os.sched_yield()
+            return None
+        while not self.stop.is_set():
+            try:
+                msg, received_ns = self.states.get(timeout=0.1)
+            except queue.Empty:
+                continue
+            if not lockstep:  # realtime: only the newest state matters
+                while not self.states.empty():
+                    msg, received_ns = self.states.get_nowait()
+            return msg, received_ns
+        return None
 
     def _on_refs(self, msg, _raw) -> None:
         refs = self._convert(msg)
@@ -71,6 +103,10 @@ class WbcService:
             self.latest_refs = refs
             self.latest_refs_at = time.monotonic()
             self.cond.notify_all()
+
+    def _poll_refs(self) -> None:
+        if (msg := self.refs_poller.newest()) is not None:
+            self._on_refs(msg, None)
 
     def _convert(self, msg) -> References | None:
         bad = [c for c in msg.contacts if c not in self.contacts]
@@ -96,20 +132,31 @@ class WbcService:
                           com_axes=tuple(msg.com_axes), contact_force_max=dict(msg.contact_force_max),
                           torque_fraction=dict(msg.torque_fraction))
 
-    def _refs_for(self, tick: int) -> References | None:
-        """Lockstep: the references of this tick (waiting up to command_timeout_s).
-        Realtime: the newest references if fresh, else None (the planner is stuck or gone; no
-        command is sent and the gateway's watchdog takes over)."""
-        with self.cond:
-            if self.stack.mode == "realtime":
-                # the newest references; wait up to one reference age for fresh ones (the state
-                # and its references leave the sim and the planner at about the same time)
-                deadline = time.monotonic() + self.max_ref_age_s
-                while time.monotonic() - self.latest_refs_at > self.max_ref_age_s:
-                    if self.stop.is_set() or time.monotonic() > deadline:
-                        return None
+    def _fresh_refs(self, tick: int) -> References | None:
+        """Realtime: the newest references if fresh, else None (the planner is stuck or gone; no
+        command is sent and the gateway's watchdog takes over). Waits up to one reference age for
+        fresh ones (the state and its references leave the sim and the planner at about the same
+        time); during the sim's lockstep warm-up, up to command_timeout_s (the planner's first
+        answers can be slow, and the sim waits for each of these ticks)."""
+        wait_s = self.stack.command_timeout_s if tick < self.stack.realtime_warmup_ticks else self.max_ref_age_s
+        deadline = time.monotonic() + wait_s
+        while True:
+            if self.spin:
+                self._poll_refs()
+            with self.cond:
+                if time.monotonic() - self.latest_refs_at <= self.max_ref_age_s:
+                    return self.latest_refs
+                if self.stop.is_set() or time.monotonic() > deadline:
+                    return None
+                if not self.spin:
                     self.cond.wait(0.001)
-                return self.latest_refs
+
+    def _refs_for(self, tick: int) -> References | None:
+        """Lockstep: the references of this tick (waiting up to command_timeout_s). Realtime:
+        `_fresh_refs`."""
+        if self.stack.mode == "realtime":
+            return self._fresh_refs(tick)
+        with self.cond:
             deadline = time.monotonic() + self.stack.command_timeout_s
             while True:
                 r = self.refs.pop(tick, None)
@@ -121,25 +168,24 @@ class WbcService:
 
     def run(self) -> int:
         lockstep = self.stack.mode == "lockstep"
-        while not self.stop.is_set():
-            try:
-                msg = self.states.get(timeout=0.1)
-            except queue.Empty:
-                continue
-            if not lockstep:  # realtime: only the newest state matters
-                while not self.states.empty():
-                    msg = self.states.get_nowait()
+        while (got := self._next_state(lockstep)) is not None:
+            msg, received_ns = got
+            picked_ns = time.time_ns()
             refs = self._refs_for(msg.tick)
             if refs is None:
                 if not self.stop.is_set():
                     log.warning("no references for tick %d; skipping", msg.tick)
                 continue
+            start_ns = time.time_ns()
             out = self.ctrl.compute(np.asarray(msg.q), np.asarray(msg.v), refs)
             t = msg.header.t
             self.p_cmd.put(t, tick=msg.tick, torque=out.torque.tolist(), ok=out.ok, fallback=out.fallback)
             self.p_diag.put(t, tick=msg.tick, status=out.status, ok=out.ok, fallback=out.fallback, iterations=out.iterations,
                             dynamics_residual=out.dynamics_residual if math.isfinite(out.dynamics_residual) else None,
                             timings_us=out.timings_us,
+                            pipeline_us={"state_transit": (received_ns - msg.header.stamp_ns) / 1e3,
+                                         "hand_off": (picked_ns - received_ns) / 1e3,
+                                         "references": (start_ns - picked_ns) / 1e3},
                             barriers={k: {kk: (vv if math.isfinite(vv) else None) for kk, vv in d.items()} for k, d in out.barriers.items()},
                             binding=out.binding, wrenches=out.wrenches.tolist(),
                             zmp=out.zmp.tolist() if np.all(np.isfinite(out.zmp)) else [],
