@@ -40,14 +40,15 @@ def cpu_times() -> list[int]:
 
 def wbc_side_us(mcap: Path, stack: StackConfig, late_ticks: list[int]) -> dict:
     """From the log, per wall-clock tick, where the time from the state's stamp (sim) to the
-    command's stamp (wbc) went: state transit (stamp -> the wbc's Zenoh callback), hand-off
+    command's stamp (wbc) went: state transit (stamp -> the wbc has it: its Zenoh callback, or its polling loop when it spins), hand-off
     (callback -> control loop), waiting for references, the QP compute. Median and p99 over the
     ticks that were on time and, separately, over the late ones (which segment the misses come
     from). What follows the command's stamp (its transit to the sim) is in the sim's
     `command_transit_us`."""
     m = messages_by_topic(mcap)
     rows = lambda name: [json.loads(raw) for _, raw in m.get(key(stack.robot, name), [])]  # noqa: E731
-    state = {o["tick"]: o["header"]["stamp_ns"] for o in rows("state")}
+    # the ticks the gateway timed: wall-clock ticks in torque control (a damping gateway times none)
+    state = {o["tick"]: o["header"]["stamp_ns"] for o in rows("state") if o["mode"] == "torque"}
     diag = {o["tick"]: o for o in rows("diagnostics")}
     late = set(late_ticks)
     seg: dict[str, dict[str, list[float]]] = {"on_time": {}, "late": {}}
@@ -76,6 +77,13 @@ def run(control_hz: float, duration: float, priorities: dict | None = None, **st
         wbc_side = wbc_side_us(Path(d) / "run.mcap", stack, s.get("loop", {}).get("late_ticks", []))
         damping = [ln for ln in (Path(d) / "logs" / "sim.log").read_text().splitlines() if "DAMPING" in ln]
         monitor_stop = [e for e in s["service_events"] if e.startswith("safety_monitor:stop")]
+        cpu_s = {}
+        by_topic = messages_by_topic(Path(d) / "run.mcap")
+        n = {t: len(by_topic.get(key(stack.robot, t), [])) for t in ("state", "references", "command")}
+        for _, raw in by_topic.get(key(stack.robot, "events"), []):
+            e = json.loads(raw)
+            if e["event"] == "stop" and e["detail"].startswith("{") and "cpu_s" in json.loads(e["detail"]):
+                cpu_s[e["service"]] = json.loads(e["detail"])["cpu_s"]
     loop = s.get("loop", {})
     return {"control_hz": control_hz, "scheduling": loop.get("scheduling"), "launch_rc": rc, "end": loop.get("end"),
             "fell": s["fell"], "qp_failures": s["qp_failures"],
@@ -86,6 +94,9 @@ def run(control_hz: float, duration: float, priorities: dict | None = None, **st
             "late_share": loop.get("late_share"), "damping": damping[:1], "monitor_stop": monitor_stop[:1],
             # CPU time the hypervisor gave to others while this VM wanted it (host noise)
             "wbc_side_us": wbc_side,
+            "service_cpu_s": cpu_s,
+            # share of states the planner and the wbc answered (realtime: both skip to the newest state)
+            "answered": {"references": n["references"] / max(1, n["state"]), "command": n["command"] / max(1, n["state"])},   # CPU time of each service's process over the whole run (start-up included)
             "steal_share": used[7] / max(1, sum(used)), "busy_share": 1 - (used[3] + used[4]) / max(1, sum(used))}
 
 

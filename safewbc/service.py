@@ -16,6 +16,7 @@ import logging
 import signal
 import sys
 import threading
+import time
 from typing import Callable, Protocol
 
 from .realtime import request_fifo, settle_heap, thread_policies
@@ -84,7 +85,8 @@ def service_main(name: str, build: Callable[[Node, StackConfig, threading.Event,
     finally:
         try:
             events.put(0.0, service=name, event="stop", detail=json.dumps({"exit_code": rc, "rejected": dict(node.rejected),
-                                                                        "thread_policies": thread_policies(), **node.stats}))
+                                                                        "thread_policies": thread_policies(),
+                                                                        "cpu_s": round(time.process_time(), 3), **node.stats}))
         except Exception:
             pass
         node.close()

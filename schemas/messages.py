@@ -118,9 +118,10 @@ class WbcDiagnostics(_Msg):
     dynamics_residual: float | None
     timings_us: dict[str, float]
     pipeline_us: dict[str, float] = Field(default_factory=dict, description=(
-        "where this tick's state waited before the QP, µs: state_transit (state stamp -> the wbc's "
-        "callback; both wall clocks, so meaningful on one host), hand_off (callback -> the control "
-        "loop picked it up), references (waiting for fresh references)"))
+        "where this tick's state waited before the QP, µs: state_transit (state stamp -> the wbc has it: "
+        "its Zenoh callback, or its polling loop when it spins; two wall clocks, so meaningful on one host), "
+        "hand_off (callback -> the control loop picked it up; ~0 when spinning), references (waiting for "
+        "fresh references)"))
     barriers: dict[str, BarrierDiag] = Field(default_factory=dict)
     binding: list[str] = Field(default_factory=list)
     wrenches: FloatList = Field(default_factory=list, description="QP contact wrenches λ (contact frames)")

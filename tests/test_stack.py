@@ -236,13 +236,16 @@ def test_hung_wbc_trips_the_realtime_watchdog(tmp_path):
     for t in threads:
         t.join()
     assert rc == 0
-    status = [m for _, m in _parse(tmp_path, "gateway/status")]
-    damping = [m for m in status if m.mode == "damping"]
+    logged_status = _parse(tmp_path, "gateway/status")
+    status = [m for _, m in logged_status]
+    damping = [(t, m) for t, m in logged_status if m.mode == "damping"]
     assert damping, "the gateway never switched to damping"
-    first = damping[0]
+    first_logged, first = damping[0]
     assert first.reason.startswith("stale command"), first.reason
     assert first.header.stamp_ns > at["hung"], "damping before the wbc hung (a false trip)"
-    before = [m.header.stamp_ns for _, m in _parse(tmp_path, "command") if m.header.stamp_ns < first.header.stamp_ns]
+    # the last command that crossed the wire before the damping: the monitor logs in arrival order
+    # (a command stamped just before the SIGSTOP but sent after the SIGCONT does not count)
+    before = [m.header.stamp_ns for t, m in _parse(tmp_path, "command") if t < first_logged]
     dt_ms = (first.header.stamp_ns - max(before)) / 1e6
     print(f"last command -> damping: {dt_ms:.1f} ms (threshold {stale_ms:.0f} ms)")
     assert stale_ms <= dt_ms <= stale_ms + 30.0, dt_ms

@@ -241,7 +241,8 @@ class MonitorService:
             # the monitor's own account, into the log it is about to close (the stop event that
             # service_main publishes after this can no longer be logged)
             self.p_events.put(self.t, service="safety_monitor", event="stop", detail=json.dumps(
-                {"states_checked": self.checker.checks, "missing_from_log": self.missing, "rejected": dict(self.node.rejected)}))
+                {"states_checked": self.checker.checks, "missing_from_log": self.missing, "rejected": dict(self.node.rejected),
+                 "cpu_s": round(time.process_time(), 3)}))
             self._drain()   # Zenoh delivers a session's own samples to its subscribers synchronously
         finally:
             self.logger.close()
