@@ -48,7 +48,8 @@ class StackConfig(BaseModel):
         "realtime: how the wbc waits for the next state. spin polls without sleeping and keeps its CPU "
         "out of idle (here a CPU left idle for 0.3 ms or more comes back slow: the next QP tick takes "
         "about 1.7x as long, benchmarks/loop_probes.py), at the cost of one busy CPU; block sleeps until "
-        "the state arrives. Lockstep always blocks."))
+        "the state arrives. Lockstep always blocks, and so does a wbc allowed only one CPU (logged; the "
+        "wbc's stop event says which wait it used)."))
     mcap_path: str = "run.mcap"
     monitor: MonitorConfig = MonitorConfig()
     wbc_disabled_barriers: list[str] = Field(default_factory=list, description="fault injection: barriers the wbc leaves out")

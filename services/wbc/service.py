@@ -52,6 +52,11 @@ class WbcService:
         self.p_cmd = node.publisher("command")
         self.p_diag = node.publisher("diagnostics")
         self.spin = stack.mode == "realtime" and stack.wbc_wait == "spin"
+        if self.spin and len(os.sched_getaffinity(0)) < 2:
+            # a spinning wbc would take the only CPU from the planner and the monitor
+            log.warning("wbc_wait=spin needs 2 CPUs, this process may use 1: waiting by blocking instead")
+            self.spin = False
+        node.stats["wait"] = ("spin" if self.spin else "block") if stack.mode == "realtime" else "lockstep"
         if self.spin:   # no Zenoh callback takes the GIL from the QP: the loop polls both
             self.state_poller, self.refs_poller = node.poller("state"), node.poller("references")
         else:
