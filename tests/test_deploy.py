@@ -351,6 +351,7 @@ from safewbc.scenarios.config import make_config
 from safewbc.stack import StackConfig
 class FakeNode:
     rejected = {}
+    def __init__(self): self.stats = {}
     def publisher(self, topic): return None
     def subscribe(self, *a, **k): pass
     def stop_when_run_ends(self, stop): pass
