@@ -62,7 +62,13 @@ def wbc_side_us(mcap: Path, stack: StackConfig, late_ticks: list[int]) -> dict:
         for name, v in parts.items():
             d.setdefault(name, []).append(v)
     pct = lambda a: {"median": round(float(np.median(a)), 1), "p99": round(float(np.percentile(a, 99)), 1)}  # noqa: E731
-    return {group: {name: pct(v) for name, v in d.items()} for group, d in seg.items() if d}
+    out = {group: {name: pct(v) for name, v in d.items()} for group, d in seg.items() if d}
+    # which side stalled: the largest gap between consecutive wall-clock states (the sim's clock)
+    # and between consecutive commands (the wbc's answers), ms
+    for name, stamps in (("state", [state[k] for k in sorted(state) if k >= stack.realtime_warmup_ticks]),
+                         ("command", [c["header"]["stamp_ns"] for c in rows("command") if c["tick"] >= stack.realtime_warmup_ticks])):
+        out.setdefault("largest_gap_ms", {})[name] = round(float(np.max(np.diff(stamps))) / 1e6, 1) if len(stamps) > 1 else None
+    return out
 
 
 def run(control_hz: float, duration: float, priorities: dict | None = None, **stack_fields) -> dict:
