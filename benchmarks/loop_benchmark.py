@@ -1,8 +1,9 @@
 """Realtime loop timing of the distributed stack (not a test): sim 1 kHz, control 500 Hz and 1 kHz.
 
 Runs `safewbc launch squat --mode realtime` for 20 s per run, repeated (this VM's scheduling
-noise varies from minute to minute), with the default SCHED_FIFO priorities for sim and wbc and,
-for comparison at 500 Hz, with every service on the default scheduler. Records the
+noise varies from minute to minute): at 500 Hz with the default SCHED_FIFO priorities for sim and
+wbc, the wbc spinning and blocking in turn (`wbc_wait`); for comparison at 500 Hz with every
+service on the default scheduler; and at 1 kHz control (spinning). Records the
 state-to-command latency at the sim (median, p99, max over the wall-clock ticks), the share of
 late commands (the command answering state k not there when state k+1 is due), whether the
 watchdog tripped and when, the controller tick, the wbc side of the latency (state stamp -> command
@@ -110,23 +111,28 @@ def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--duration", type=float, default=20.0)
     p.add_argument("--repeat", type=int, default=3)
-    p.add_argument("--fifo-500-only", action="store_true", help="only the 500 Hz SCHED_FIFO runs (quick A/B)")
+    p.add_argument("--fifo-500-only", action="store_true",
+                   help="only the 500 Hz SCHED_FIFO runs, spin and block interleaved (quick A/B)")
     args = p.parse_args()
     out = {"date": time.strftime("%Y-%m-%d %H:%M"), "machine": platform.processor() or platform.machine(),
            "duration_s": args.duration, "runs": []}
-    plan = [(500.0, None)] * args.repeat
+    # (control Hz, priorities (None: the default SCHED_FIFO ones, {}: default scheduler), wbc_wait);
+    # spin and block interleaved so that a change in the host's noise hits both
+    plan = [(500.0, None, w) for _ in range(args.repeat) for w in ("spin", "block")]
     if not args.fifo_500_only:
-        plan += [(500.0, {})] * max(1, args.repeat - 1) + [(1000.0, None)] * max(1, args.repeat - 1)
-    for hz, prio in plan:
-        r = run(hz, args.duration, prio)
+        plan += [(500.0, {}, "block")] * max(1, args.repeat - 1) + [(1000.0, None, "spin")] * max(1, args.repeat - 1)
+    for hz, prio, wait in plan:
+        r = run(hz, args.duration, prio, wbc_wait=wait)
+        r["wbc_wait"] = wait
         out["runs"].append(r)
         lat = r["state_to_command_us"] or {}
         share = r["late_share"]
-        print(f"control {hz:.0f} Hz, {'FIFO sim/wbc' if prio is None else 'default scheduler'}: "
+        print(f"control {hz:.0f} Hz, {'FIFO sim/wbc' if prio is None else 'default scheduler'}, wbc {wait}: "
               f"late {r['late_commands']} of {r['realtime_ticks']} ({100 * share if share is not None else float('nan'):.1f} %), "
               f"state->command median {lat.get('median', float('nan')):.0f} us p99 {lat.get('p99', float('nan')):.0f} us "
               f"max {lat.get('max', float('nan')):.0f} us; tick median {r['tick_us']['median']:.0f} us; end {r['end']}; "
-              f"CoM RMSE {r['com_rmse_m']}; wbc side {r['wbc_side_us']}; steal {100 * r['steal_share']:.1f} %, busy {100 * r['busy_share']:.0f} %; {r['damping'][0].split('WARNING ')[-1] if r['damping'] else 'no damping'}", flush=True)
+              f"CoM RMSE {r['com_rmse_m']}; largest gaps {r['wbc_side_us'].get('largest_gap_ms')} ms; "
+              f"{r['damping'][0].split('WARNING ')[-1] if r['damping'] else 'no damping'}", flush=True)
     path = Path(__file__).parent / "results" / "loop_benchmark.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(out, indent=2))

@@ -44,12 +44,14 @@ class StackConfig(BaseModel):
     realtime_priority: dict[str, int] = Field(
         default_factory=lambda: {"sim": 80, "wbc": 70},
         description="realtime: SCHED_FIFO priority (1-99) per service; services not listed keep the default scheduler")
-    wbc_wait: Literal["spin", "block"] = Field("spin", description=(
-        "realtime: how the wbc waits for the next state. spin polls without sleeping and keeps its CPU "
-        "out of idle (here a CPU left idle for 0.3 ms or more comes back slow: the next QP tick takes "
-        "about 1.7x as long, benchmarks/loop_probes.py), at the cost of one busy CPU; block sleeps until "
-        "the state arrives. Lockstep always blocks, and so does a wbc allowed only one CPU (logged; the "
-        "wbc's stop event says which wait it used)."))
+    wbc_wait: Literal["block", "spin"] = Field("block", description=(
+        "realtime: how the wbc waits for the next state. block sleeps until the state arrives. spin "
+        "polls without sleeping and keeps its CPU out of idle (on the development VM a CPU left idle "
+        "for 0.3 ms or more comes back slow: the next QP tick takes about 1.7x as long, "
+        "benchmarks/loop_probes.py): the lower late share on a dedicated core, but a shared VM's host "
+        "preempts a CPU that never idles for tens of ms now and then, which trips the watchdog (README, "
+        "Realtime). Lockstep always blocks, and so does a wbc allowed only one CPU (logged; the wbc's "
+        "stop event says which wait it used)."))
     mcap_path: str = "run.mcap"
     monitor: MonitorConfig = MonitorConfig()
     wbc_disabled_barriers: list[str] = Field(default_factory=list, description="fault injection: barriers the wbc leaves out")

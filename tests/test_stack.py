@@ -260,9 +260,32 @@ def test_hung_wbc_trips_the_realtime_watchdog(tmp_path):
         assert sched[service] == f"SCHED_FIFO {prio}" or "refused" in sched[service], sched
     assert sched["planner"] == "default scheduler"
     stops = [m for _, m in _parse(tmp_path, "events") if m.event == "stop" and m.detail.startswith("{")]
+    assert next(json.loads(m.detail) for m in stops if m.service == "wbc")["wait"] == "block"   # the default
     for m in stops:
         if sched.get(m.service, "").startswith("SCHED_FIFO"):   # every thread inherited the class
             assert set(json.loads(m.detail)["thread_policies"]) == {"SCHED_FIFO"}, m.detail
+
+
+def test_spinning_wbc_answers_every_warm_up_state_and_says_how_it_waited(tmp_path):
+    """`wbc_wait=spin`: the wbc polls state and references from ring buffers instead of sleeping.
+    The realtime warm-up is lockstep (the sim waits for each answer), so the first ticks must all
+    be answered, in order, whatever the machine's timing; the wbc's stop event names the wait it
+    used (block on a machine that gives it one CPU). No timing is asserted: on a shared VM a
+    spinning CPU can be preempted long enough to trip the watchdog (README, Realtime)."""
+    stack = _stack("squat", 1.0, "realtime", wbc_wait="spin")
+    rc, _ = _launch(stack, tmp_path)
+    assert rc == 0
+    ticks = [m.tick for _, m in _parse(tmp_path, "command")]
+    warmup = stack.realtime_warmup_ticks
+    assert ticks[:warmup] == list(range(warmup)), ticks[:warmup + 5]
+    assert all(b > a for a, b in zip(ticks, ticks[1:])), "commands out of order"
+    diags = [m for _, m in _parse(tmp_path, "diagnostics")]
+    assert all(set(d.pipeline_us) == {"state_transit", "hand_off", "references"} for d in diags)
+    summary = build_report(tmp_path / "run.mcap", None, plots=False)
+    assert summary["loop"]["realtime_ticks"] > 0, "the wall clock never started"
+    stops = {m.service: json.loads(m.detail) for _, m in _parse(tmp_path, "events") if m.event == "stop" and m.detail.startswith("{")}
+    assert stops["wbc"]["wait"] == ("spin" if len(os.sched_getaffinity(0)) >= 2 else "block"), stops["wbc"]
+    assert sum(stops["wbc"]["rejected"].values()) == 0
 
 
 def test_hung_monitor_neither_stalls_the_loop_nor_loses_the_log(tmp_path):
