@@ -120,7 +120,8 @@ def _print_loop(loop: dict) -> None:
         line += f"; late commands {loop.get('late_commands')} of {loop.get('realtime_ticks')} ({100 * loop['late_share']:.2f} %)"
     print(line)
     if loop.get("scheduling") and loop.get("mode") == "realtime":
-        print("  scheduling: " + ", ".join(f"{k} {v}" for k, v in sorted(loop["scheduling"].items())))
+        print("  scheduling: " + ", ".join(f"{k} {v}" for k, v in sorted(loop["scheduling"].items()))
+              + (f"; wbc waits by {loop['wbc_wait']}" if loop.get("wbc_wait") else ""))
 
 
 def _print_summary(s: dict) -> bool:
@@ -361,7 +362,7 @@ def main(argv: list[str] | None = None) -> int:
     la.add_argument("--duration", type=float, default=None)
     la.add_argument("--out", default=None, help="output directory (default out/launch-<scenario>)")
     la.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
-    la.add_argument("--stack-set", action="append", default=[], metavar="KEY=VALUE", help="override a stack field: stale_command_periods, realtime_priority, monitor.drain_hz, ...")
+    la.add_argument("--stack-set", action="append", default=[], metavar="KEY=VALUE", help="override a stack field: stale_command_periods, realtime_priority, wbc_wait, monitor.drain_hz, ...")
     la.add_argument("--router", default=None, help="connect all services as clients of this Zenoh router endpoint")
     la.add_argument("--wbc-disable-barrier", action="append", default=[], metavar="NAME",
                     help="fault injection: the wbc leaves this barrier out (the monitor still checks it)")
@@ -372,7 +373,7 @@ def main(argv: list[str] | None = None) -> int:
     st.add_argument("--mode", choices=["lockstep", "realtime"], default="realtime")
     st.add_argument("--duration", type=float, default=None)
     st.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
-    st.add_argument("--stack-set", action="append", default=[], metavar="KEY=VALUE", help="override a stack field: stale_command_periods, realtime_priority, monitor.drain_hz, ...")
+    st.add_argument("--stack-set", action="append", default=[], metavar="KEY=VALUE", help="override a stack field: stale_command_periods, realtime_priority, wbc_wait, monitor.drain_hz, ...")
     st.add_argument("--mcap", default=None, help="where the monitor writes the log (default run.mcap)")
     st.add_argument("--out", default="run.json")
     st.set_defaults(func=cmd_stack)

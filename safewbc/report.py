@@ -118,6 +118,8 @@ def build_report(mcap_path: str | Path, out_dir: str | Path | None = None, plots
             sched = json.loads(e.detail).get("scheduling")
             if sched:
                 loop.setdefault("scheduling", {})[e.service] = sched
+        if e.service == "wbc" and e.event == "stop" and e.detail.startswith("{") and "wait" in json.loads(e.detail):
+            loop["wbc_wait"] = json.loads(e.detail)["wait"]   # block / spin (realtime) or lockstep
     fell = loop.get("end") == "fell"
     duration = done[-1].header.t if done else states[-1].header.t
     summary = summarize(rec, cfg.scenario, desc.name, duration, fell, failures, extra={

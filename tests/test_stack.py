@@ -261,6 +261,7 @@ def test_hung_wbc_trips_the_realtime_watchdog(tmp_path):
     assert sched["planner"] == "default scheduler"
     stops = [m for _, m in _parse(tmp_path, "events") if m.event == "stop" and m.detail.startswith("{")]
     assert next(json.loads(m.detail) for m in stops if m.service == "wbc")["wait"] == "block"   # the default
+    assert summary["loop"]["wbc_wait"] == "block"
     for m in stops:
         if sched.get(m.service, "").startswith("SCHED_FIFO"):   # every thread inherited the class
             assert set(json.loads(m.detail)["thread_policies"]) == {"SCHED_FIFO"}, m.detail
