@@ -1,7 +1,9 @@
 """The wbc service: state + task references in, torque command and diagnostics out.
 
 Lockstep: for the state of tick k it waits for the references of tick k, so a run is
-deterministic. Realtime: it answers each new state with the newest references. Inputs are
+deterministic. Realtime: it answers each new state with the newest references, waiting for the
+state either in the kernel (`wbc_wait = "block"`, Zenoh callbacks) or by polling Zenoh's ring
+buffers without ever sleeping (`"spin"`: a CPU that never idles, for a dedicated core). Inputs are
 validated twice: by the transport (schema) and here (dimensions, contact names); a bad input is
 dropped and counted, never passed to the QP.
 """
