@@ -39,21 +39,20 @@ def cpu_times() -> list[int]:
         return [int(x) for x in f.readline().split()[1:9]]
 
 
-def wbc_side_us(mcap: Path, stack: StackConfig, late_ticks: list[int]) -> dict:
-    """From the log, per wall-clock tick, where the time from the state's stamp (sim) to the
-    command's stamp (wbc) went: state transit (stamp -> the wbc has it: its Zenoh callback, or its polling loop when it spins), hand-off
-    (callback -> control loop), waiting for references, the QP compute. Median and p99 over the
-    ticks that were on time and, separately, over the late ones (which segment the misses come
-    from). What follows the command's stamp (its transit to the sim) is in the sim's
-    `command_transit_us`."""
-    m = messages_by_topic(mcap)
-    rows = lambda name: [json.loads(raw) for _, raw in m.get(key(stack.robot, name), [])]  # noqa: E731
+def wbc_side_us(rows, stack: StackConfig, late_ticks: list[int]) -> dict:
+    """From the log (`rows(topic)`: its decoded messages), per wall-clock tick, where the time
+    from the state's stamp (sim) to the command's stamp (wbc) went: state transit (stamp -> the
+    wbc has it: its Zenoh callback, or its polling loop when it spins), hand-off (callback ->
+    control loop), waiting for references, the QP compute. Median and p99 over the ticks that
+    were on time and, separately, over the late ones (which segment the misses come from). What
+    follows the command's stamp (its transit to the sim) is in the sim's `command_transit_us`."""
     # the ticks the gateway timed: wall-clock ticks in torque control (a damping gateway times none)
     state = {o["tick"]: o["header"]["stamp_ns"] for o in rows("state") if o["mode"] == "torque"}
     diag = {o["tick"]: o for o in rows("diagnostics")}
     late = set(late_ticks)
     seg: dict[str, dict[str, list[float]]] = {"on_time": {}, "late": {}}
-    for c in rows("command"):
+    commands = rows("command")
+    for c in commands:
         k = c["tick"]
         if k < stack.realtime_warmup_ticks or k not in state or k not in diag:
             continue
@@ -67,7 +66,7 @@ def wbc_side_us(mcap: Path, stack: StackConfig, late_ticks: list[int]) -> dict:
     # which side stalled: the largest gap between consecutive wall-clock states (the sim's clock)
     # and between consecutive commands (the wbc's answers), ms
     for name, stamps in (("state", [state[k] for k in sorted(state) if k >= stack.realtime_warmup_ticks]),
-                         ("command", [c["header"]["stamp_ns"] for c in rows("command") if c["tick"] >= stack.realtime_warmup_ticks])):
+                         ("command", [c["header"]["stamp_ns"] for c in commands if c["tick"] >= stack.realtime_warmup_ticks])):
         out.setdefault("largest_gap_ms", {})[name] = round(float(np.max(np.diff(stamps))) / 1e6, 1) if len(stamps) > 1 else None
     return out
 
@@ -81,16 +80,14 @@ def run(control_hz: float, duration: float, priorities: dict | None = None, **st
         rc = Launch(stack, Path(d), progress=False, wall_timeout_s=duration * 4 + 60).run()
         used = [b - a for a, b in zip(before, cpu_times())]
         s = build_report(Path(d) / "run.mcap", None, plots=False)
-        wbc_side = wbc_side_us(Path(d) / "run.mcap", stack, s.get("loop", {}).get("late_ticks", []))
+        by_topic = messages_by_topic(Path(d) / "run.mcap")
+        rows = lambda name: [json.loads(raw) for _, raw in by_topic.get(key(stack.robot, name), [])]  # noqa: E731
+        wbc_side = wbc_side_us(rows, stack, s.get("loop", {}).get("late_ticks", []))
         damping = [ln for ln in (Path(d) / "logs" / "sim.log").read_text().splitlines() if "DAMPING" in ln]
         monitor_stop = [e for e in s["service_events"] if e.startswith("safety_monitor:stop")]
-        cpu_s = {}
-        by_topic = messages_by_topic(Path(d) / "run.mcap")
         n = {t: len(by_topic.get(key(stack.robot, t), [])) for t in ("state", "references", "command")}
-        for _, raw in by_topic.get(key(stack.robot, "events"), []):
-            e = json.loads(raw)
-            if e["event"] == "stop" and e["detail"].startswith("{") and "cpu_s" in json.loads(e["detail"]):
-                cpu_s[e["service"]] = json.loads(e["detail"])["cpu_s"]
+        stops = [(e["service"], json.loads(e["detail"])) for e in rows("events") if e["event"] == "stop" and e["detail"].startswith("{")]
+        cpu_s = {service: detail["cpu_s"] for service, detail in stops if "cpu_s" in detail}
     loop = s.get("loop", {})
     return {"control_hz": control_hz, "scheduling": loop.get("scheduling"), "launch_rc": rc, "end": loop.get("end"),
             "fell": s["fell"], "qp_failures": s["qp_failures"],
@@ -99,11 +96,12 @@ def run(control_hz: float, duration: float, priorities: dict | None = None, **st
             "command_transit_us": loop.get("command_transit_us"),
             "realtime_ticks": loop.get("realtime_ticks"), "late_commands": loop.get("late_commands"),
             "late_share": loop.get("late_share"), "damping": damping[:1], "monitor_stop": monitor_stop[:1],
-            # CPU time the hypervisor gave to others while this VM wanted it (host noise)
             "wbc_side_us": wbc_side,
+            # CPU time of each service's process over the whole run (start-up included)
             "service_cpu_s": cpu_s,
             # share of states the planner and the wbc answered (realtime: both skip to the newest state)
-            "answered": {"references": n["references"] / max(1, n["state"]), "command": n["command"] / max(1, n["state"])},   # CPU time of each service's process over the whole run (start-up included)
+            "answered": {"references": n["references"] / max(1, n["state"]), "command": n["command"] / max(1, n["state"])},
+            # CPU time the hypervisor gave to others while this VM wanted it (host noise)
             "steal_share": used[7] / max(1, sum(used)), "busy_share": 1 - (used[3] + used[4]) / max(1, sum(used))}
 
 

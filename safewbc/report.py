@@ -112,14 +112,13 @@ def build_report(mcap_path: str | Path, out_dir: str | Path | None = None, plots
     loop = json.loads(done[-1].detail) if done else {}
     monitor = {}
     for e in events:
-        if e.service == "safety_monitor" and e.event == "stop" and e.detail.startswith("{"):
-            monitor = json.loads(e.detail)
-        if e.event == "start" and e.detail.startswith("{"):
-            sched = json.loads(e.detail).get("scheduling")
-            if sched:
-                loop.setdefault("scheduling", {})[e.service] = sched
-        if e.service == "wbc" and e.event == "stop" and e.detail.startswith("{") and "wait" in json.loads(e.detail):
-            loop["wbc_wait"] = json.loads(e.detail)["wait"]   # block / spin (realtime) or lockstep
+        detail = json.loads(e.detail) if e.detail.startswith("{") else {}
+        if e.event == "start" and detail.get("scheduling"):
+            loop.setdefault("scheduling", {})[e.service] = detail["scheduling"]
+        elif e.event == "stop" and e.service == "safety_monitor" and detail:
+            monitor = detail
+        elif e.event == "stop" and e.service == "wbc" and "wait" in detail:
+            loop["wbc_wait"] = detail["wait"]   # block / spin (realtime) or lockstep
     fell = loop.get("end") == "fell"
     duration = done[-1].header.t if done else states[-1].header.t
     summary = summarize(rec, cfg.scenario, desc.name, duration, fell, failures, extra={

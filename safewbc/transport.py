@@ -105,9 +105,7 @@ class Node:
         """Validated subscription read by polling: samples wait in Zenoh's ring buffer (filled by
         Zenoh's receiving thread; no Python thread wakes, no GIL is taken per sample) until
         `Poller.newest()` validates them. For a loop that spins instead of sleeping."""
-        sub = self.session.declare_subscriber(key(self.robot, topic), zenoh.handlers.RingChannel(capacity))
-        self._undeclare.append(sub)
-        return Poller(self, topic, sub)
+        return Poller(self, topic, self.inbox(key(self.robot, topic), capacity))
 
     def validate(self, topic: str, model, raw: bytes, check_order: bool = True, max_age_s: float | None = None):
         """The message, or None after counting and logging why it was dropped."""
@@ -243,16 +241,16 @@ class Inbox:
 class Poller:
     """A polled, validated subscription (see `Node.poller`)."""
 
-    def __init__(self, node: Node, topic: str, sub):
-        self.node, self.topic, self.sub = node, topic, sub
+    def __init__(self, node: Node, topic: str, inbox: Inbox):
+        self.node, self.topic, self.inbox = node, topic, inbox
         self.model = TOPICS[topic].model
 
     def newest(self):
         """The newest good message waiting, or None; every waiting sample is validated (a bad one
         is counted and logged like a callback subscription's) and the older good ones skipped."""
         newest = None
-        while (sample := self.sub.try_recv()) is not None:
-            msg = self.node.validate(self.topic, self.model, sample.payload.to_bytes())
+        for _key, raw in self.inbox.drain():
+            msg = self.node.validate(self.topic, self.model, raw)
             if msg is not None:
                 newest = msg
         return newest

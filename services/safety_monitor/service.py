@@ -210,10 +210,9 @@ class MonitorService:
         self.logger.write(key_expr, raw, h.stamp_ns, h.seq)
 
     def _publish_status(self) -> None:
-        st = dict(self.checker.status)
+        st = self.checker.status   # the loop is single-threaded: nothing changes it meanwhile
         age = None if self.checker.last_state_wall is None else (time.monotonic() - self.checker.last_state_wall) * 1e3
-        t = self.t
-        self.p_status.put(t, ok=st["ok"], violations=st["violations"],
+        self.p_status.put(self.t, ok=st["ok"], violations=st["violations"],
                           barriers={k: v for k, v in st["barriers"].items() if math.isfinite(v)},
                           zmp_margin=_finite_or_none(st["zmp_margin"]), zmp_enforced=not self.checker.passive_ankle,
                           cop_margins={k: v for k, v in st["cop_margins"].items() if math.isfinite(v)},
