@@ -15,8 +15,15 @@ import pinocchio as pin
 
 from safewbc.control.contacts import world_wrench_map
 from safewbc.control.qp import _LeastSquaresCost, add_task_costs
-from safewbc.control.rotations import (euler_rate_matrix_dot, euler_rate_matrix_inv, euler_zyx, euler_zyx_kinematics,
-                                       matrix_from_euler_zyx, wrap_angle, wrap_angle_float)
+from safewbc.control.rotations import (
+    euler_rate_matrix_dot,
+    euler_rate_matrix_inv,
+    euler_zyx,
+    euler_zyx_kinematics,
+    matrix_from_euler_zyx,
+    wrap_angle,
+    wrap_angle_float,
+)
 from safewbc.control.tasks import TaskTerm
 
 
@@ -30,10 +37,26 @@ def check_cost(rng: np.random.Generator, nv: int = 35, n: int = 47) -> None:
             for _ in range(int(rng.integers(0, 7))):
                 if rng.random() < 0.4:
                     idx = rng.choice(nv, size=int(rng.integers(1, 8)), replace=False)
-                    terms.append(TaskTerm(None, idx, rng.normal(size=len(idx)), rng.normal(size=len(idx)), float(rng.uniform(0.1, 3))))
+                    terms.append(
+                        TaskTerm(
+                            None,
+                            idx,
+                            rng.normal(size=len(idx)),
+                            rng.normal(size=len(idx)),
+                            float(rng.uniform(0.1, 3)),
+                        )
+                    )
                 else:
                     k = int(rng.integers(1, 7))
-                    terms.append(TaskTerm(rng.normal(size=(k, nv)), None, rng.normal(size=k), rng.normal(size=k), float(rng.uniform(0.1, 3))))
+                    terms.append(
+                        TaskTerm(
+                            rng.normal(size=(k, nv)),
+                            None,
+                            rng.normal(size=k),
+                            rng.normal(size=k),
+                            float(rng.uniform(0.1, 3)),
+                        )
+                    )
             F, f = rng.normal(size=(n_fixed, n)), rng.normal(size=n_fixed)
             cost.fixed_rows[...] = F
             cost.fixed_offsets[...] = f
@@ -67,9 +90,9 @@ def check_wrench_map(rng: np.random.Generator) -> None:
         for k, (R, p) in enumerate(poses):
             r = p - origin
             r_cross = np.array([[0, -r[2], r[1]], [r[2], 0, -r[0]], [-r[1], r[0], 0]])
-            ref[0:3, 6 * k:6 * k + 3] = R
-            ref[3:6, 6 * k:6 * k + 3] = r_cross @ R
-            ref[3:6, 6 * k + 3:6 * k + 6] = R
+            ref[0:3, 6 * k : 6 * k + 3] = R
+            ref[3:6, 6 * k : 6 * k + 3] = r_cross @ R
+            ref[3:6, 6 * k + 3 : 6 * k + 6] = R
         assert np.allclose(world_wrench_map(poses, origin), ref, rtol=0, atol=1e-14)
 
 

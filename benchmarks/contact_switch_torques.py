@@ -32,8 +32,12 @@ def main() -> None:
     desc = load_description(cfg.robot)
     robot = RobotModel(desc)
     planner = make_planner(cfg, robot)
-    ctrl = WholeBodyController(desc, robot=robot, formulation=cfg.formulation,
-                               barriers=cfg.effective_barriers(float(robot.standing_com()[2])))
+    ctrl = WholeBodyController(
+        desc,
+        robot=robot,
+        formulation=cfg.formulation,
+        barriers=cfg.effective_barriers(float(robot.standing_com()[2])),
+    )
     sim = MujocoSimulator(desc, robot.model, cfg.sim_dt, cfg.floor_friction)
     sim.reset(planner.q0)
     steps = {"ss": [], "ds": [], "other": []}
@@ -43,7 +47,7 @@ def main() -> None:
         q, v = sim.state()
         refs = planner.references(t, q, v, sim.foot_contacts()[0])
         out = ctrl.compute(q, v, refs)
-        if prev is not None and t > cfg.start_shift_s:   # walking only
+        if prev is not None and t > cfg.start_shift_s:  # walking only
             du = float(np.max(np.abs(out.torque - prev)))
             steps[planner.phase if planner.phase != last_phase else "other"].append(du)
         prev, last_phase = out.torque.copy(), planner.phase
@@ -53,9 +57,14 @@ def main() -> None:
     other = np.array(steps["other"])
     result = {
         "config": {"duration_s": args.duration, "set": args.set},
-        "lift_off_max_nm": max(steps["ss"]), "touchdown_max_nm": max(steps["ds"]),
+        "lift_off_max_nm": max(steps["ss"]),
+        "touchdown_max_nm": max(steps["ds"]),
         "switches": {"lift_off": len(steps["ss"]), "touchdown": len(steps["ds"])},
-        "other_ticks_nm": {"median": float(np.median(other)), "p99": float(np.percentile(other, 99)), "max": float(other.max())},
+        "other_ticks_nm": {
+            "median": float(np.median(other)),
+            "p99": float(np.percentile(other, 99)),
+            "max": float(other.max()),
+        },
     }
     out_path = Path(__file__).parent / "results" / "contact_switch_torques.json"
     out_path.write_text(json.dumps(result, indent=2))

@@ -57,17 +57,24 @@ def wbc_side_us(rows, stack: StackConfig, late_ticks: list[int]) -> dict:
         if k < stack.realtime_warmup_ticks or k not in state or k not in diag:
             continue
         d = seg["late" if k in late else "on_time"]
-        parts = {**diag[k].get("pipeline_us", {}), "compute": diag[k]["timings_us"]["total"],
-                 "state_stamp_to_command_stamp": (c["header"]["stamp_ns"] - state[k]) / 1e3}
+        parts = {
+            **diag[k].get("pipeline_us", {}),
+            "compute": diag[k]["timings_us"]["total"],
+            "state_stamp_to_command_stamp": (c["header"]["stamp_ns"] - state[k]) / 1e3,
+        }
         for name, v in parts.items():
             d.setdefault(name, []).append(v)
     pct = lambda a: {"median": round(float(np.median(a)), 1), "p99": round(float(np.percentile(a, 99)), 1)}  # noqa: E731
     out = {group: {name: pct(v) for name, v in d.items()} for group, d in seg.items() if d}
     # which side stalled: the largest gap between consecutive wall-clock states (the sim's clock)
     # and between consecutive commands (the wbc's answers), ms
-    for name, stamps in (("state", [state[k] for k in sorted(state) if k >= stack.realtime_warmup_ticks]),
-                         ("command", [c["header"]["stamp_ns"] for c in commands if c["tick"] >= stack.realtime_warmup_ticks])):
-        out.setdefault("largest_gap_ms", {})[name] = round(float(np.max(np.diff(stamps))) / 1e6, 1) if len(stamps) > 1 else None
+    for name, stamps in (
+        ("state", [state[k] for k in sorted(state) if k >= stack.realtime_warmup_ticks]),
+        ("command", [c["header"]["stamp_ns"] for c in commands if c["tick"] >= stack.realtime_warmup_ticks]),
+    ):
+        out.setdefault("largest_gap_ms", {})[name] = (
+            round(float(np.max(np.diff(stamps))) / 1e6, 1) if len(stamps) > 1 else None
+        )
     return out
 
 
@@ -86,51 +93,82 @@ def run(control_hz: float, duration: float, priorities: dict | None = None, **st
         damping = [ln for ln in (Path(d) / "logs" / "sim.log").read_text().splitlines() if "DAMPING" in ln]
         monitor_stop = [e for e in s["service_events"] if e.startswith("safety_monitor:stop")]
         n = {t: len(by_topic.get(key(stack.robot, t), [])) for t in ("state", "references", "command")}
-        stops = [(e["service"], json.loads(e["detail"])) for e in rows("events") if e["event"] == "stop" and e["detail"].startswith("{")]
+        stops = [
+            (e["service"], json.loads(e["detail"]))
+            for e in rows("events")
+            if e["event"] == "stop" and e["detail"].startswith("{")
+        ]
         cpu_s = {service: detail["cpu_s"] for service, detail in stops if "cpu_s" in detail}
     loop = s.get("loop", {})
-    return {"control_hz": control_hz, "scheduling": loop.get("scheduling"), "launch_rc": rc, "end": loop.get("end"),
-            "fell": s["fell"], "qp_failures": s["qp_failures"],
-            "com_rmse_m": s["tasks"]["com"]["rmse"], "torso_rmse_rad": s["tasks"]["torso"]["rmse"],
-            "tick_us": s["tick_us"], "state_to_command_us": loop.get("state_to_command_us"),
-            "command_transit_us": loop.get("command_transit_us"),
-            "realtime_ticks": loop.get("realtime_ticks"), "late_commands": loop.get("late_commands"),
-            "late_share": loop.get("late_share"), "damping": damping[:1], "monitor_stop": monitor_stop[:1],
-            "wbc_side_us": wbc_side,
-            # CPU time of each service's process over the whole run (start-up included)
-            "service_cpu_s": cpu_s,
-            # share of states the planner and the wbc answered (realtime: both skip to the newest state)
-            "answered": {"references": n["references"] / max(1, n["state"]), "command": n["command"] / max(1, n["state"])},
-            # CPU time the hypervisor gave to others while this VM wanted it (host noise)
-            "steal_share": used[7] / max(1, sum(used)), "busy_share": 1 - (used[3] + used[4]) / max(1, sum(used))}
+    return {
+        "control_hz": control_hz,
+        "scheduling": loop.get("scheduling"),
+        "launch_rc": rc,
+        "end": loop.get("end"),
+        "fell": s["fell"],
+        "qp_failures": s["qp_failures"],
+        "com_rmse_m": s["tasks"]["com"]["rmse"],
+        "torso_rmse_rad": s["tasks"]["torso"]["rmse"],
+        "tick_us": s["tick_us"],
+        "state_to_command_us": loop.get("state_to_command_us"),
+        "command_transit_us": loop.get("command_transit_us"),
+        "realtime_ticks": loop.get("realtime_ticks"),
+        "late_commands": loop.get("late_commands"),
+        "late_share": loop.get("late_share"),
+        "damping": damping[:1],
+        "monitor_stop": monitor_stop[:1],
+        "wbc_side_us": wbc_side,
+        # CPU time of each service's process over the whole run (start-up included)
+        "service_cpu_s": cpu_s,
+        # share of states the planner and the wbc answered (realtime: both skip to the newest state)
+        "answered": {
+            "references": n["references"] / max(1, n["state"]),
+            "command": n["command"] / max(1, n["state"]),
+        },
+        # CPU time the hypervisor gave to others while this VM wanted it (host noise)
+        "steal_share": used[7] / max(1, sum(used)),
+        "busy_share": 1 - (used[3] + used[4]) / max(1, sum(used)),
+    }
 
 
 def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--duration", type=float, default=20.0)
     p.add_argument("--repeat", type=int, default=3)
-    p.add_argument("--fifo-500-only", action="store_true",
-                   help="only the 500 Hz SCHED_FIFO runs, spin and block interleaved (quick A/B)")
+    p.add_argument(
+        "--fifo-500-only",
+        action="store_true",
+        help="only the 500 Hz SCHED_FIFO runs, spin and block interleaved (quick A/B)",
+    )
     args = p.parse_args()
-    out = {"date": time.strftime("%Y-%m-%d %H:%M"), "machine": platform.processor() or platform.machine(),
-           "duration_s": args.duration, "runs": []}
+    out = {
+        "date": time.strftime("%Y-%m-%d %H:%M"),
+        "machine": platform.processor() or platform.machine(),
+        "duration_s": args.duration,
+        "runs": [],
+    }
     # (control Hz, priorities (None: the default SCHED_FIFO ones, {}: default scheduler), wbc_wait);
     # spin and block interleaved so that a change in the host's noise hits both
     plan = [(500.0, None, w) for _ in range(args.repeat) for w in ("spin", "block")]
     if not args.fifo_500_only:
-        plan += [(500.0, {}, "block")] * max(1, args.repeat - 1) + [(1000.0, None, "spin")] * max(1, args.repeat - 1)
+        plan += [(500.0, {}, "block")] * max(1, args.repeat - 1) + [(1000.0, None, "spin")] * max(
+            1, args.repeat - 1
+        )
     for hz, prio, wait in plan:
         r = run(hz, args.duration, prio, wbc_wait=wait)
         r["wbc_wait"] = wait
         out["runs"].append(r)
         lat = r["state_to_command_us"] or {}
         share = r["late_share"]
-        print(f"control {hz:.0f} Hz, {'FIFO sim/wbc' if prio is None else 'default scheduler'}, wbc {wait}: "
-              f"late {r['late_commands']} of {r['realtime_ticks']} ({100 * share if share is not None else float('nan'):.1f} %), "
-              f"state->command median {lat.get('median', float('nan')):.0f} us p99 {lat.get('p99', float('nan')):.0f} us "
-              f"max {lat.get('max', float('nan')):.0f} us; tick median {r['tick_us']['median']:.0f} us; end {r['end']}; "
-              f"CoM RMSE {r['com_rmse_m']}; largest gaps {r['wbc_side_us'].get('largest_gap_ms')} ms; "
-              f"{r['damping'][0].split('WARNING ')[-1] if r['damping'] else 'no damping'}", flush=True)
+        print(
+            f"control {hz:.0f} Hz, {'FIFO sim/wbc' if prio is None else 'default scheduler'}, wbc {wait}: "
+            f"late {r['late_commands']} of {r['realtime_ticks']} ({100 * share if share is not None else float('nan'):.1f} %), "
+            f"state->command median {lat.get('median', float('nan')):.0f} us p99 {lat.get('p99', float('nan')):.0f} us "
+            f"max {lat.get('max', float('nan')):.0f} us; tick median {r['tick_us']['median']:.0f} us; end {r['end']}; "
+            f"CoM RMSE {r['com_rmse_m']}; largest gaps {r['wbc_side_us'].get('largest_gap_ms')} ms; "
+            f"{r['damping'][0].split('WARNING ')[-1] if r['damping'] else 'no damping'}",
+            flush=True,
+        )
     path = Path(__file__).parent / "results" / "loop_benchmark.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(out, indent=2))

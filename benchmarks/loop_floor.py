@@ -42,7 +42,7 @@ import zenoh
 
 SIM_DT, DECIMATION, WARMUP = 0.001, 2, 200
 STATE_BYTES = 2000
-STOP = b"stop"   # the gateway's last sample: the controller exits
+STOP = b"stop"  # the gateway's last sample: the controller exits
 
 
 def fifo(priority: int) -> str:
@@ -90,12 +90,14 @@ def controller(connect: str, path: str, compute_us: float) -> None:
     """The answering side: a state in, `compute_us` of GIL-holding work, an answer out."""
     fifo(70)
     session = zenoh.open(config(None, connect))
-    pub = session.declare_publisher("floor/answer", express=True, congestion_control=zenoh.CongestionControl.BLOCK)
+    pub = session.declare_publisher(
+        "floor/answer", express=True, congestion_control=zenoh.CongestionControl.BLOCK
+    )
     if path == "channel":
         # Zenoh's receiving thread hands the sample straight to this thread's blocking recv()
         sub = session.declare_subscriber("floor/state", zenoh.handlers.RingChannel(16))
         while (raw := sub.recv().payload.to_bytes()) != STOP:
-            while (more := sub.try_recv()) is not None:   # only the newest state matters
+            while (more := sub.try_recv()) is not None:  # only the newest state matters
                 raw = more.payload.to_bytes()
             if raw == STOP:
                 break
@@ -106,9 +108,11 @@ def controller(connect: str, path: str, compute_us: float) -> None:
         on_state = lambda s: states.put(s.payload.to_bytes())  # noqa: E731
         # "queue": Zenoh runs the callback on a Python thread of its own (indirect, the default);
         # "direct": on its receiving thread (one thread wake-up fewer)
-        sub = session.declare_subscriber("floor/state", zenoh.handlers.Callback(on_state, indirect=(path == "queue")))
+        sub = session.declare_subscriber(
+            "floor/state", zenoh.handlers.Callback(on_state, indirect=(path == "queue"))
+        )
         while (raw := states.get()) != STOP:
-            while not states.empty():   # only the newest state matters (realtime)
+            while not states.empty():  # only the newest state matters (realtime)
                 raw = states.get_nowait()
             if raw == STOP:
                 break
@@ -138,13 +142,29 @@ def gateway_run(path: str, compute_us: float, seconds: float) -> dict:
             arrived[tick] = now
             lock.notify_all()
 
-    sub = session.declare_subscriber("floor/answer", zenoh.handlers.Callback(on_answer, indirect=(path == "queue")))
-    pub = session.declare_publisher("floor/state", express=True, congestion_control=zenoh.CongestionControl.BLOCK)
-    proc = subprocess.Popen([sys.executable, __file__, "--role", "controller", "--connect", endpoint, "--path", path,
-                             "--compute-us", str(compute_us)])
+    sub = session.declare_subscriber(
+        "floor/answer", zenoh.handlers.Callback(on_answer, indirect=(path == "queue"))
+    )
+    pub = session.declare_publisher(
+        "floor/state", express=True, congestion_control=zenoh.CongestionControl.BLOCK
+    )
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            __file__,
+            "--role",
+            "controller",
+            "--connect",
+            endpoint,
+            "--path",
+            path,
+            "--compute-us",
+            str(compute_us),
+        ]
+    )
     pad = b"x" * (STATE_BYTES - 8)
     try:
-        for tick in range(WARMUP):   # lockstep warm-up until routes are known
+        for tick in range(WARMUP):  # lockstep warm-up until routes are known
             deadline = time.monotonic() + 5
             with lock:
                 sent[tick] = time.perf_counter()
@@ -169,8 +189,14 @@ def gateway_run(path: str, compute_us: float, seconds: float) -> dict:
         time.sleep(0.05)
         with lock:
             lat = [arrived[k] - sent[k] for k in range(WARMUP, WARMUP + n) if k in arrived]
-        return {"path": path, "compute_us": compute_us, "ticks": n, "late_share": late / n, "answered": len(lat),
-                "latency": pct(lat) if lat else None}
+        return {
+            "path": path,
+            "compute_us": compute_us,
+            "ticks": n,
+            "late_share": late / n,
+            "answered": len(lat),
+            "latency": pct(lat) if lat else None,
+        }
     finally:
         pub.put(STOP)
         try:
@@ -215,8 +241,14 @@ def main() -> None:
         used = [y - x for x, y in zip(before, cpu_steal())]
         rows.append({"round": r, "probe": "host", "steal_share": used[7] / max(1, sum(used))})
         print(json.dumps(rows[-1]), flush=True)
-    out = {"when_utc": time.strftime("%Y-%m-%d %H:%M", time.gmtime()), "machine": platform.platform(),
-           "cpus": os.cpu_count(), "scheduling": scheduling, "seconds_per_run": a.seconds, "rows": rows}
+    out = {
+        "when_utc": time.strftime("%Y-%m-%d %H:%M", time.gmtime()),
+        "machine": platform.platform(),
+        "cpus": os.cpu_count(),
+        "scheduling": scheduling,
+        "seconds_per_run": a.seconds,
+        "rows": rows,
+    }
     a.out.write_text(json.dumps(out, indent=1) + "\n")
     with open(a.out.with_name("loop_floor_history.jsonl"), "a") as f:
         f.write(json.dumps(out) + "\n")

@@ -67,6 +67,7 @@ def foot_contacts() -> dict:
     from safewbc.robot.description import load_description
     from safewbc.robot.model import RobotModel
     from safewbc.sim.mujoco_sim import MujocoSimulator
+
     desc = load_description("g1")
     robot = RobotModel(desc)
     sim = MujocoSimulator(desc, robot.model, 1e-3, 1.0)
@@ -80,22 +81,35 @@ def foot_contacts() -> dict:
         b, ob = sim.foot_contacts()
         assert oa == ob
         diff = max(diff, max(float(np.abs(a[k] - b[k]).max()) for k in a))
-    return {"contacts": int(sim.data.ncon), "max_abs_diff": diff,
-            "loop_us": _per_call_us(lambda: _loop_foot_contacts(sim), 2000),
-            "vectorized_us": _per_call_us(sim.foot_contacts, 2000)}
+    return {
+        "contacts": int(sim.data.ncon),
+        "max_abs_diff": diff,
+        "loop_us": _per_call_us(lambda: _loop_foot_contacts(sim), 2000),
+        "vectorized_us": _per_call_us(sim.foot_contacts, 2000),
+    }
 
 
 def parsing() -> dict:
     from schemas import TOPICS, Header
+
     model = TOPICS["state"].model
-    rng = np.random.default_rng(0)   # full-precision floats, as the gateway sends them
-    msg = model(header=Header(seq=1, stamp_ns=time.time_ns(), t=0.1, source="sim"), tick=1, q=rng.normal(size=36).tolist(),
-                v=rng.normal(size=35).tolist(), wrenches={"left_sole": rng.normal(size=6).tolist(), "right_sole": rng.normal(size=6).tolist()},
-                other_contacts=0, leg_contacts=0, mode="torque")
+    rng = np.random.default_rng(0)  # full-precision floats, as the gateway sends them
+    msg = model(
+        header=Header(seq=1, stamp_ns=time.time_ns(), t=0.1, source="sim"),
+        tick=1,
+        q=rng.normal(size=36).tolist(),
+        v=rng.normal(size=35).tolist(),
+        wrenches={"left_sole": rng.normal(size=6).tolist(), "right_sole": rng.normal(size=6).tolist()},
+        other_contacts=0,
+        leg_contacts=0,
+        mode="torque",
+    )
     raw = msg.model_dump_json().encode()
-    return {"bytes": len(raw),
-            "json_loads_then_validate_us": _per_call_us(lambda: model.model_validate(json.loads(raw)), 5000),
-            "model_validate_json_us": _per_call_us(lambda: model.model_validate_json(raw), 5000)}
+    return {
+        "bytes": len(raw),
+        "json_loads_then_validate_us": _per_call_us(lambda: model.model_validate(json.loads(raw)), 5000),
+        "model_validate_json_us": _per_call_us(lambda: model.model_validate_json(raw), 5000),
+    }
 
 
 def kill_to_socket_eof(code: str, n: int = 5) -> list[float]:
@@ -105,14 +119,17 @@ def kill_to_socket_eof(code: str, n: int = 5) -> list[float]:
         srv.bind(("127.0.0.1", 0))
         srv.listen(1)
         port = srv.getsockname()[1]
-        child = f"{code}\nimport socket, time\ns = socket.create_connection(('127.0.0.1', {port}))\ns.send(b'x')\ntime.sleep(60)"
+        child = (
+            f"{code}\nimport socket, time\n"
+            f"s = socket.create_connection(('127.0.0.1', {port}))\ns.send(b'x')\ntime.sleep(60)"
+        )
         p = subprocess.Popen([sys.executable, "-c", child])
         conn, _ = srv.accept()
         conn.recv(1)
         time.sleep(0.3)
         t0 = time.perf_counter()
         os.kill(p.pid, signal.SIGKILL)
-        conn.recv(1)   # EOF once the kernel has closed the killed process's socket
+        conn.recv(1)  # EOF once the kernel has closed the killed process's socket
         out.append(round((time.perf_counter() - t0) * 1e3, 2))
         p.wait()
         conn.close()
@@ -124,9 +141,11 @@ def full_collection_ms() -> list[float]:
     """gc.collect() right after building a wbc controller (what settle_heap does once at start,
     and what an automatic full collection would cost inside the loop without gc.freeze)."""
     import gc
+
     from safewbc.control.controller import WholeBodyController
     from safewbc.robot.description import load_description
-    ctrl = WholeBodyController(load_description("g1"))   # noqa: F841 (kept alive: its objects are the heap)
+
+    ctrl = WholeBodyController(load_description("g1"))  # noqa: F841 (kept alive: its objects are the heap)
     out = []
     for _ in range(3):
         t0 = time.perf_counter()
@@ -137,6 +156,7 @@ def full_collection_ms() -> list[float]:
 
 def local_delivery() -> dict:
     import zenoh
+
     cfg = zenoh.Config()
     cfg.insert_json5("scouting/multicast/enabled", "false")
     cfg.insert_json5("listen/endpoints", "[]")
@@ -165,15 +185,24 @@ def qp_tick_after_idle(ticks: int = 400) -> dict:
     r = ctrl.robot
     q, v = r.standing_configuration(), np.zeros(r.nv)
     r.update(q, v)
-    refs = References(contacts=("left_sole", "right_sole"), com=TaskReference(r.com().copy()), torso=TaskReference(np.zeros(3)))
+    refs = References(
+        contacts=("left_sole", "right_sole"),
+        com=TaskReference(r.com().copy()),
+        torso=TaskReference(np.zeros(3)),
+    )
 
     def spin(s: float) -> None:
         end = time.perf_counter() + s
         while time.perf_counter() < end:
             pass
 
-    waits = {"back_to_back": lambda: None, "spin_1.5ms": lambda: spin(1.5e-3), "sleep_0.1ms": lambda: time.sleep(1e-4),
-             "sleep_0.3ms": lambda: time.sleep(3e-4), "sleep_1.5ms": lambda: time.sleep(1.5e-3)}
+    waits = {
+        "back_to_back": lambda: None,
+        "spin_1.5ms": lambda: spin(1.5e-3),
+        "sleep_0.1ms": lambda: time.sleep(1e-4),
+        "sleep_0.3ms": lambda: time.sleep(3e-4),
+        "sleep_1.5ms": lambda: time.sleep(1.5e-3),
+    }
     out = {}
     for name, wait in waits.items():
         ticks_us = []
@@ -185,14 +214,18 @@ def qp_tick_after_idle(ticks: int = 400) -> dict:
 
 
 def main() -> None:
-    result = {"date": time.strftime("%Y-%m-%d %H:%M"),
-              "foot_contacts": foot_contacts(),
-              "parse_robot_state": parsing(),
-              "kill_to_socket_eof_ms": {"bare_interpreter": kill_to_socket_eof("pass"),
-                                        "wbc_imports": kill_to_socket_eof("import services.wbc.service")},
-              "full_gc_after_building_the_wbc_ms": full_collection_ms(),
-              "zenoh_local_delivery": local_delivery(),
-              "qp_tick_after_idle_us": qp_tick_after_idle()}
+    result = {
+        "date": time.strftime("%Y-%m-%d %H:%M"),
+        "foot_contacts": foot_contacts(),
+        "parse_robot_state": parsing(),
+        "kill_to_socket_eof_ms": {
+            "bare_interpreter": kill_to_socket_eof("pass"),
+            "wbc_imports": kill_to_socket_eof("import services.wbc.service"),
+        },
+        "full_gc_after_building_the_wbc_ms": full_collection_ms(),
+        "zenoh_local_delivery": local_delivery(),
+        "qp_tick_after_idle_us": qp_tick_after_idle(),
+    }
     print(json.dumps(result, indent=2))
     path = Path(__file__).parent / "results" / "loop_probes.json"
     path.write_text(json.dumps(result, indent=2))

@@ -46,8 +46,11 @@ def run(formulation: str, n_ticks: int, dt: float) -> dict:
         t = k * dt
         refs = References(
             contacts=("left_sole", "right_sole"),
-            com=TaskReference(c0 + [0, A * math.sin(w * t), 0], np.array([0, A * w * math.cos(w * t), 0]),
-                              np.array([0, -A * w * w * math.sin(w * t), 0])),
+            com=TaskReference(
+                c0 + [0, A * math.sin(w * t), 0],
+                np.array([0, A * w * math.cos(w * t), 0]),
+                np.array([0, -A * w * w * math.sin(w * t), 0]),
+            ),
             torso=TaskReference(np.zeros(3)),
         )
         out = ctrl.compute(q, v, refs)
@@ -65,14 +68,22 @@ def run(formulation: str, n_ticks: int, dt: float) -> dict:
         a = np.array([x[key] for x in rows[10:]])
         stats[key] = {"median": float(np.median(a)), "p99": float(np.percentile(a, 99))}
     stats["iterations"] = {"median": float(np.median(iterations)), "max": int(np.max(iterations))}
-    stats["sanity"] = {"com_y_final": float(r.com()[1] - c0[1]), "com_y_ref_final": A * math.sin(w * (n_ticks - 1) * dt)}
+    stats["sanity"] = {
+        "com_y_final": float(r.com()[1] - c0[1]),
+        "com_y_ref_final": A * math.sin(w * (n_ticks - 1) * dt),
+    }
     return stats
 
 
 def combine(runs: list[dict]) -> dict:
     """Median over runs of the per-run medians and p99s."""
-    out = {key: {"median": round(float(np.median([s[key]["median"] for s in runs])), 1),
-                 "p99": round(float(np.median([s[key]["p99"] for s in runs])), 1)} for key in KEYS}
+    out = {
+        key: {
+            "median": round(float(np.median([s[key]["median"] for s in runs])), 1),
+            "p99": round(float(np.median([s[key]["p99"] for s in runs])), 1),
+        }
+        for key in KEYS
+    }
     out["runs_median_total"] = [round(s["total"]["median"], 1) for s in runs]
     out["iterations"] = runs[-1]["iterations"]
     out["sanity"] = runs[-1]["sanity"]
@@ -89,15 +100,27 @@ def main() -> None:
     forms = ["reduced", "full"] if args.formulation == "both" else [args.formulation]
     backend = getattr(getattr(safewbc.control, "solver_backend", None), "BACKEND", None)
     import proxsuite
-    result = {"machine": platform.processor() or platform.machine(), "python": platform.python_version(),
-              "numpy": np.__version__, "pinocchio": pin.__version__, "proxsuite": getattr(proxsuite, "__version__", "?"),
-              "proxsuite_build": backend or "default (widest SIMD the CPU supports)",
-              "date": time.strftime("%Y-%m-%d %H:%M"), "ticks": args.ticks, "repeat": args.repeat, "results": {}}
+
+    result = {
+        "machine": platform.processor() or platform.machine(),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "pinocchio": pin.__version__,
+        "proxsuite": getattr(proxsuite, "__version__", "?"),
+        "proxsuite_build": backend or "default (widest SIMD the CPU supports)",
+        "date": time.strftime("%Y-%m-%d %H:%M"),
+        "ticks": args.ticks,
+        "repeat": args.repeat,
+        "results": {},
+    }
     for f in forms:
         s = combine([run(f, args.ticks, 1e-3) for _ in range(args.repeat)])
         result["results"][f] = s
-        print(f"safewbc [{f:7s}]  " + "  ".join(f"{k} {s[k]['median']:6.1f} (p99 {s[k]['p99']:6.1f})" for k in KEYS)
-              + f"  us   per-run total medians {s['runs_median_total']}")
+        print(
+            f"safewbc [{f:7s}]  "
+            + "  ".join(f"{k} {s[k]['median']:6.1f} (p99 {s[k]['p99']:6.1f})" for k in KEYS)
+            + f"  us   per-run total medians {s['runs_median_total']}"
+        )
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2))
     print(f"proxsuite build: {result['proxsuite_build']}; saved {args.out}")

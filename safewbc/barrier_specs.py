@@ -29,9 +29,18 @@ class _BarrierBase(BaseModel):
 
     name: str = Field(min_length=1)
     poles: list[float] | None = Field(None, description="p_1..p_r (> 0); default 10 for each")
-    auto_poles: bool = Field(False, description="raise poles that violate Theorem 1 to their bound instead of failing")
+    auto_poles: bool = Field(
+        False, description="raise poles that violate Theorem 1 to their bound instead of failing"
+    )
     mode: Literal["hard", "soft"] = "hard"
-    slack_weight: float = Field(1e4, gt=0, description="soft mode: cost weight of the slack squared (slack in units of h^(r); larger values stall the solver)")
+    slack_weight: float = Field(
+        1e4,
+        gt=0,
+        description=(
+            "soft mode: cost weight of the slack squared (slack in units of h^(r); "
+            "larger values stall the solver)"
+        ),
+    )
     enforce: bool = Field(True, description="False: only observed (measured and reported), not in the QP")
     domains: list[Domain] = Field(default_factory=lambda: ["double", "single"])
 
@@ -43,7 +52,10 @@ class _BarrierBase(BaseModel):
     @model_validator(mode="after")
     def _poles_len(self):
         if self.poles is not None and len(self.poles) != self.relative_degree:
-            raise ValueError(f"barrier {self.name!r}: relative degree {self.relative_degree} needs {self.relative_degree} poles, got {len(self.poles)}")
+            raise ValueError(
+                f"barrier {self.name!r}: relative degree {self.relative_degree} needs "
+                f"{self.relative_degree} poles, got {len(self.poles)}"
+            )
         return self
 
 
@@ -61,7 +73,9 @@ class _OneSided(_BarrierBase):
 class FramePositionSpec(_OneSided):
     type: Literal["frame_position"] = "frame_position"
     frame: str
-    relative_to: str | None = Field(None, description="frame whose axes and origin the position is taken in; None = world")
+    relative_to: str | None = Field(
+        None, description="frame whose axes and origin the position is taken in; None = world"
+    )
     axis: Literal["x", "y", "z"] = "z"
 
 
@@ -115,7 +129,25 @@ class SelfCollisionSpec(_BarrierBase):
 
 
 BarrierSpec = Annotated[
-    Union[FramePositionSpec, FrameDistanceSpec, SwingClearanceSpec, ComHeightSpec, TorsoTiltSpec, JointLimitsSpec, AngularMomentumSpec, SelfCollisionSpec],
+    Union[
+        FramePositionSpec,
+        FrameDistanceSpec,
+        SwingClearanceSpec,
+        ComHeightSpec,
+        TorsoTiltSpec,
+        JointLimitsSpec,
+        AngularMomentumSpec,
+        SelfCollisionSpec,
+    ],
     Field(discriminator="type"),
 ]
-BARRIER_TYPES = ["frame_position", "frame_distance", "swing_clearance", "com_height", "torso_tilt", "joint_limits", "angular_momentum", "self_collision"]
+BARRIER_TYPES = [
+    "frame_position",
+    "frame_distance",
+    "swing_clearance",
+    "com_height",
+    "torso_tilt",
+    "joint_limits",
+    "angular_momentum",
+    "self_collision",
+]

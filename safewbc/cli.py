@@ -1,13 +1,13 @@
 """`safewbc` command line.
 
-    safewbc run <scenario> [--duration S] [--out DIR] [--set key=value ...]     one process
-    safewbc launch <scenario> [--mode lockstep|realtime] [--duration S] [--out DIR] [--set ...]
-                                       the four services over Zenoh, logged to DIR/run.mcap
-    safewbc report <file.mcap> [--out DIR]   summary.json and plots from a log alone
-    safewbc recover <in.mcap> <out.mcap>     rebuild a valid MCAP from a log cut by a crash
-    safewbc router [--listen ENDPOINT]       a Zenoh router (multi-machine deployments)
-    safewbc suite [--out DIR] [--local]      the main job: every experiment, with its acceptance checks
-    safewbc scenarios                        list scenarios and their parameters
+safewbc run <scenario> [--duration S] [--out DIR] [--set key=value ...]     one process
+safewbc launch <scenario> [--mode lockstep|realtime] [--duration S] [--out DIR] [--set ...]
+                                   the four services over Zenoh, logged to DIR/run.mcap
+safewbc report <file.mcap> [--out DIR]   summary.json and plots from a log alone
+safewbc recover <in.mcap> <out.mcap>     rebuild a valid MCAP from a log cut by a crash
+safewbc router [--listen ENDPOINT]       a Zenoh router (multi-machine deployments)
+safewbc suite [--out DIR] [--local]      the main job: every experiment, with its acceptance checks
+safewbc scenarios                        list scenarios and their parameters
 """
 
 from __future__ import annotations
@@ -42,6 +42,7 @@ def _progress(label: str):
         n = int(frac * 30)
         sys.stderr.write(f"\r{label:8s} [{'#' * n}{'.' * (30 - n)}] {frac * 100:5.1f}%")
         sys.stderr.flush()
+
     return show
 
 
@@ -61,52 +62,127 @@ def acceptance(summary: dict) -> list[tuple[str, bool, str]]:
         ("no fall", not summary["fell"], f"fell={summary['fell']}"),
         ("zero QP failures", summary["qp_failures"] == 0, str(summary["qp_failures"])),
         _zmp_check(summary),
-        ("friction satisfied", (summary["friction_margin_min"] or -1) > 0, f"min margin {summary['friction_margin_min']}"),
-        ("torques within limits", (summary["torque_ratio_max"] or 2) <= 1.0, f"max |u|/limit {summary['torque_ratio_max']}"),
+        (
+            "friction satisfied",
+            (summary["friction_margin_min"] or -1) > 0,
+            f"min margin {summary['friction_margin_min']}",
+        ),
+        (
+            "torques within limits",
+            (summary["torque_ratio_max"] or 2) <= 1.0,
+            f"max |u|/limit {summary['torque_ratio_max']}",
+        ),
     ]
     com = tasks["com"]["rmse"] or [1, 1, 1]
     torso = tasks["torso"]["rmse"] or [1, 1, 1]
     if sc == "squat":
-        checks.append(("CoM RMSE <= 5 mm per axis", max(com) <= 0.005, f"{[round(c * 1e3, 2) for c in com]} mm"))
+        checks.append(
+            ("CoM RMSE <= 5 mm per axis", max(com) <= 0.005, f"{[round(c * 1e3, 2) for c in com]} mm")
+        )
         checks.append(("torso RMSE <= 0.02 rad", max(torso) <= 0.02, f"{torso} rad"))
     if sc == "arms":
         b = summary["barriers"]
-        checks.append(("left fist h >= -1 mm (enforced)", (b["left_fist_height"]["h_min"] or -1) >= -0.001, f"h_min {b['left_fist_height']['h_min']} m"))
-        checks.append(("right fist crosses by >= 2 cm (observed)", (b["right_fist_height"]["h_min"] or 0) <= -0.02, f"h_min {b['right_fist_height']['h_min']} m"))
-        checks.append(("CoM RMSE <= 5 mm per axis", max(com) <= 0.005, f"{[round(c * 1e3, 2) for c in com]} mm"))
+        checks.append(
+            (
+                "left fist h >= -1 mm (enforced)",
+                (b["left_fist_height"]["h_min"] or -1) >= -0.001,
+                f"h_min {b['left_fist_height']['h_min']} m",
+            )
+        )
+        checks.append(
+            (
+                "right fist crosses by >= 2 cm (observed)",
+                (b["right_fist_height"]["h_min"] or 0) <= -0.02,
+                f"h_min {b['right_fist_height']['h_min']} m",
+            )
+        )
+        checks.append(
+            ("CoM RMSE <= 5 mm per axis", max(com) <= 0.005, f"{[round(c * 1e3, 2) for c in com]} mm")
+        )
         checks.append(("torso RMSE <= 0.02 rad", max(torso) <= 0.02, f"{torso} rad"))
     if sc == "squat_com_floor":
         b = summary["barriers"]["com_floor"]
         away = tasks.get("com_away_from_floor", {}).get("rmse") or [1, 1, 1]
         checks.append(("CoM floor h >= -1 mm", (b["h_min"] or -1) >= -0.001, f"h_min {b['h_min']} m"))
-        checks.append(("CoM RMSE <= 5 mm away from the floor", max(away) <= 0.005, f"{[round(c * 1e3, 2) for c in away]} mm"))
+        checks.append(
+            (
+                "CoM RMSE <= 5 mm away from the floor",
+                max(away) <= 0.005,
+                f"{[round(c * 1e3, 2) for c in away]} mm",
+            )
+        )
     if sc in ("walk", "push"):
         cfg = summary.get("config", {})
         b = summary["barriers"].get("swing_clearance", {})
-        checks.append(("no leg-leg contact", summary.get("leg_collisions", 1) == 0, f"{summary.get('leg_collisions')} MuJoCo contacts"))
+        checks.append(
+            (
+                "no leg-leg contact",
+                summary.get("leg_collisions", 1) == 0,
+                f"{summary.get('leg_collisions')} MuJoCo contacts",
+            )
+        )
         if not b.get("enforced"):
             checks.append(("swing clearance (observed)", None, f"h_min {b.get('h_min')} m"))
         else:
-            checks.append(("swing clearance h >= -1 mm", (b.get("h_min") if b.get("h_min") is not None else -1) >= -0.001, f"h_min {b.get('h_min')} m"))
+            checks.append(
+                (
+                    "swing clearance h >= -1 mm",
+                    (b.get("h_min") if b.get("h_min") is not None else -1) >= -0.001,
+                    f"h_min {b.get('h_min')} m",
+                )
+            )
             if sc == "push":
                 ref = summary.get("swing_reference_clearance_min_m")
-                checks.append(("planner reference crosses h = 0", ref is not None and ref < 0, f"reference h_min {ref} m"))
+                checks.append(
+                    (
+                        "planner reference crosses h = 0",
+                        ref is not None and ref < 0,
+                        f"reference h_min {ref} m",
+                    )
+                )
     if sc == "walk":
         changes = cfg.get("velocity_changes") or []
-        if changes:   # the command in force at the end, measured from 2 s after it was given
-            cmd, speed = sorted(changes, key=lambda c: c["t"])[-1]["vx"], summary.get("speed_after_last_change_mps")
+        if changes:  # the command in force at the end, measured from 2 s after it was given
+            cmd, speed = (
+                sorted(changes, key=lambda c: c["t"])[-1]["vx"],
+                summary.get("speed_after_last_change_mps"),
+            )
         else:
             cmd, speed = cfg.get("vx", 0.0), summary.get("speed_mean_mps")
-        checks.append((f"speed within 0.03 m/s of {cmd}", speed is not None and abs(speed - cmd) <= 0.03, f"{speed} m/s"))
+        checks.append(
+            (
+                f"speed within 0.03 m/s of {cmd}",
+                speed is not None and abs(speed - cmd) <= 0.03,
+                f"{speed} m/s",
+            )
+        )
         if cfg.get("yaw_rate", 0.0) == 0.0:
-            checks.append(("lateral drift <= 0.15 m", (summary.get("lateral_drift_m") if summary.get("lateral_drift_m") is not None else 1) <= 0.15,
-                           f"{summary.get('lateral_drift_m')} m"))
+            checks.append(
+                (
+                    "lateral drift <= 0.15 m",
+                    (summary.get("lateral_drift_m") if summary.get("lateral_drift_m") is not None else 1)
+                    <= 0.15,
+                    f"{summary.get('lateral_drift_m')} m",
+                )
+            )
         else:
             yr = summary.get("yaw_rate_mean_rps")
-            checks.append((f"yaw rate within 0.05 rad/s of {cfg['yaw_rate']}", yr is not None and abs(yr - cfg["yaw_rate"]) <= 0.05, f"{yr} rad/s"))
+            checks.append(
+                (
+                    f"yaw rate within 0.05 rad/s of {cfg['yaw_rate']}",
+                    yr is not None and abs(yr - cfg["yaw_rate"]) <= 0.05,
+                    f"{yr} rad/s",
+                )
+            )
     if sc == "bow":
         checks.append(("torso pitch RMSE <= 0.03 rad", torso[1] <= 0.03, f"{torso[1]} rad"))
-        checks.append(("CoM horizontal RMSE <= 1 cm", max(com[:2]) <= 0.01, f"{[round(c * 1e3, 2) for c in com[:2]]} mm"))
+        checks.append(
+            (
+                "CoM horizontal RMSE <= 1 cm",
+                max(com[:2]) <= 0.01,
+                f"{[round(c * 1e3, 2) for c in com[:2]]} mm",
+            )
+        )
     return checks
 
 
@@ -120,8 +196,11 @@ def _print_loop(loop: dict) -> None:
         line += f"; late commands {loop.get('late_commands')} of {loop.get('realtime_ticks')} ({100 * loop['late_share']:.2f} %)"
     print(line)
     if loop.get("scheduling") and loop.get("mode") == "realtime":
-        print("  scheduling: " + ", ".join(f"{k} {v}" for k, v in sorted(loop["scheduling"].items()))
-              + (f"; wbc waits by {loop['wbc_wait']}" if loop.get("wbc_wait") else ""))
+        print(
+            "  scheduling: "
+            + ", ".join(f"{k} {v}" for k, v in sorted(loop["scheduling"].items()))
+            + (f"; wbc waits by {loop['wbc_wait']}" if loop.get("wbc_wait") else "")
+        )
 
 
 def _print_summary(s: dict) -> bool:
@@ -189,7 +268,11 @@ def cmd_suite(args) -> int:
         ok = _print_summary(summary) and rc == 0
         _print_loop(summary.get("loop", {}))
         all_ok &= ok
-        results[name] = {"passed": ok, "mode": "local" if args.local else mode, "summary": str(root / name / "summary.json")}
+        results[name] = {
+            "passed": ok,
+            "mode": "local" if args.local else mode,
+            "summary": str(root / name / "summary.json"),
+        }
 
     for name, scenario, fields, mode in SUITE + (REALTIME if args.realtime else []):
         if args.only and name not in args.only:
@@ -215,19 +298,34 @@ def _push_experiment(root: Path, local: bool, record, results: dict) -> bool:
     runs: dict[str, dict] = {}
     for force in PUSH_SEARCH_N:
         name = f"push_unconstrained_{force:g}N"
-        summary, rc = _suite_run(name, make_config("push", [], push_force=force, clearance_barrier=False), "lockstep", root, local)
+        summary, rc = _suite_run(
+            name, make_config("push", [], push_force=force, clearance_barrier=False), "lockstep", root, local
+        )
         if summary is None:
             record(name, None, rc, "lockstep")
             return False
         runs[f"unconstrained_{force:g}N"] = summary
         crossed = _crossed(summary)
         h = summary["barriers"]["swing_clearance"]["h_min"]
-        tried.append({"force_n": force, "h_min_m": h, "leg_collisions": summary.get("leg_collisions"), "fell": summary["fell"],
-                      "crossed": crossed})
-        print(f"\n== {name}: swing clearance h_min {h} m, leg contacts {summary.get('leg_collisions')}, fell={summary['fell']} "
-              f"-> {'CROSSED' if crossed else 'held'} ==")
-        results[name] = {"passed": True, "mode": "local" if local else "lockstep", "summary": str(root / name / "summary.json"),
-                         "crossed": crossed}
+        tried.append(
+            {
+                "force_n": force,
+                "h_min_m": h,
+                "leg_collisions": summary.get("leg_collisions"),
+                "fell": summary["fell"],
+                "crossed": crossed,
+            }
+        )
+        print(
+            f"\n== {name}: swing clearance h_min {h} m, leg contacts {summary.get('leg_collisions')}, fell={summary['fell']} "
+            f"-> {'CROSSED' if crossed else 'held'} =="
+        )
+        results[name] = {
+            "passed": True,
+            "mode": "local" if local else "lockstep",
+            "summary": str(root / name / "summary.json"),
+            "crossed": crossed,
+        }
         if crossed:
             found = force
             break
@@ -242,13 +340,18 @@ def _push_experiment(root: Path, local: bool, record, results: dict) -> bool:
         record(name, summary, rc, "lockstep")
         if summary is not None:
             runs[f"barrier_{force:g}N"] = summary
-    side = {name: {k: s.get(k) for k in ("fell", "leg_collisions", "steps", "swing_reference_clearance_min_m")}
-                  | {"swing_clearance_h_min_m": s["barriers"]["swing_clearance"]["h_min"]} for name, s in sorted(runs.items())}
+    side = {
+        name: {k: s.get(k) for k in ("fell", "leg_collisions", "steps", "swing_reference_clearance_min_m")}
+        | {"swing_clearance_h_min_m": s["barriers"]["swing_clearance"]["h_min"]}
+        for name, s in sorted(runs.items())
+    }
     results["push_side_by_side"] = side
     print("\npush, side by side:")
     for k, v in side.items():
-        print(f"  {k:26s} h_min {v['swing_clearance_h_min_m']} m, reference h_min {v['swing_reference_clearance_min_m']} m, "
-              f"leg contacts {v['leg_collisions']}, fell={v['fell']}")
+        print(
+            f"  {k:26s} h_min {v['swing_clearance_h_min_m']} m, reference h_min {v['swing_reference_clearance_min_m']} m, "
+            f"leg contacts {v['leg_collisions']}, fell={v['fell']}"
+        )
     return True
 
 
@@ -263,6 +366,7 @@ def cmd_launch(args) -> int:
         print(f"safewbc: error: no log written ({mcap})", file=sys.stderr)
         return rc or 1
     from .report import build_report
+
     summary = build_report(mcap, out)
     ok = _print_summary(summary)
     _print_loop(summary.get("loop", {}))
@@ -275,7 +379,9 @@ def _stack_from_args(args):
 
     fields = {} if args.duration is None else {"duration": args.duration}
     cfg = make_config(args.scenario, args.set, **fields)
-    stack = StackConfig.for_run(cfg, args.mode, wbc_disabled_barriers=getattr(args, "wbc_disable_barrier", []))
+    stack = StackConfig.for_run(
+        cfg, args.mode, wbc_disabled_barriers=getattr(args, "wbc_disable_barrier", [])
+    )
     return apply_overrides(stack, args.stack_set)
 
 
@@ -321,9 +427,13 @@ def cmd_router(args) -> int:
 
     cfg = zenoh_config("router", listen=args.listen or ["tcp/0.0.0.0:7447"], connect=args.connect)
     session = zenoh.open(cfg)
-    print(f"zenoh router {session.zid()} listening on {args.listen or ['tcp/0.0.0.0:7447']} (Ctrl-C to stop)", flush=True)
+    print(
+        f"zenoh router {session.zid()} listening on {args.listen or ['tcp/0.0.0.0:7447']} (Ctrl-C to stop)",
+        flush=True,
+    )
     stop = threading.Event()
     import signal
+
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
     stop.wait()
@@ -341,19 +451,27 @@ def cmd_scenarios(_args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="safewbc", description="Safe whole-body task-space control (Paredes & Hereid) on MuJoCo")
+    p = argparse.ArgumentParser(
+        prog="safewbc", description="Safe whole-body task-space control (Paredes & Hereid) on MuJoCo"
+    )
     sub = p.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("run", help="run one scenario in one process")
     r.add_argument("scenario")
     r.add_argument("--duration", type=float, default=None, help="simulated seconds")
     r.add_argument("--out", default=None, help="output directory (default out/<scenario>)")
-    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario parameter")
+    r.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario parameter"
+    )
     r.set_defaults(func=cmd_run)
     s = sub.add_parser("suite", help="run every experiment and check its acceptance criteria")
     s.add_argument("--out", default="out")
-    s.add_argument("--local", action="store_true", help="single-process runs instead of the distributed stack")
+    s.add_argument(
+        "--local", action="store_true", help="single-process runs instead of the distributed stack"
+    )
     s.add_argument("--only", action="append", default=[], help="run only this experiment (repeatable)")
-    s.add_argument("--realtime", action="store_true", help="also run the 20 s realtime squat through the stack")
+    s.add_argument(
+        "--realtime", action="store_true", help="also run the 20 s realtime squat through the stack"
+    )
     s.set_defaults(func=cmd_suite)
     sub.add_parser("scenarios", help="list scenarios and parameters").set_defaults(func=cmd_scenarios)
     la = sub.add_parser("launch", help="run a scenario through the four Zenoh services")
@@ -362,10 +480,23 @@ def main(argv: list[str] | None = None) -> int:
     la.add_argument("--duration", type=float, default=None)
     la.add_argument("--out", default=None, help="output directory (default out/launch-<scenario>)")
     la.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
-    la.add_argument("--stack-set", action="append", default=[], metavar="KEY=VALUE", help="override a stack field: stale_command_periods, realtime_priority, wbc_wait, monitor.drain_hz, ...")
-    la.add_argument("--router", default=None, help="connect all services as clients of this Zenoh router endpoint")
-    la.add_argument("--wbc-disable-barrier", action="append", default=[], metavar="NAME",
-                    help="fault injection: the wbc leaves this barrier out (the monitor still checks it)")
+    la.add_argument(
+        "--stack-set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a stack field: stale_command_periods, realtime_priority, wbc_wait, monitor.drain_hz, ...",
+    )
+    la.add_argument(
+        "--router", default=None, help="connect all services as clients of this Zenoh router endpoint"
+    )
+    la.add_argument(
+        "--wbc-disable-barrier",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="fault injection: the wbc leaves this barrier out (the monitor still checks it)",
+    )
     la.add_argument("--quiet", action="store_true", help="no progress bar")
     la.set_defaults(func=cmd_launch)
     st = sub.add_parser("stack", help="write the run configuration (run.json) for services started by hand")
@@ -373,7 +504,13 @@ def main(argv: list[str] | None = None) -> int:
     st.add_argument("--mode", choices=["lockstep", "realtime"], default="realtime")
     st.add_argument("--duration", type=float, default=None)
     st.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
-    st.add_argument("--stack-set", action="append", default=[], metavar="KEY=VALUE", help="override a stack field: stale_command_periods, realtime_priority, wbc_wait, monitor.drain_hz, ...")
+    st.add_argument(
+        "--stack-set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a stack field: stale_command_periods, realtime_priority, wbc_wait, monitor.drain_hz, ...",
+    )
     st.add_argument("--mcap", default=None, help="where the monitor writes the log (default run.mcap)")
     st.add_argument("--out", default="run.json")
     st.set_defaults(func=cmd_stack)
@@ -386,8 +523,12 @@ def main(argv: list[str] | None = None) -> int:
     rc.add_argument("dst")
     rc.set_defaults(func=cmd_recover)
     ro = sub.add_parser("router", help="run a Zenoh router")
-    ro.add_argument("--listen", action="append", default=[], help="endpoint to listen on (default tcp/0.0.0.0:7447)")
-    ro.add_argument("--connect", action="append", default=[], help="another router to link with (one router per machine)")
+    ro.add_argument(
+        "--listen", action="append", default=[], help="endpoint to listen on (default tcp/0.0.0.0:7447)"
+    )
+    ro.add_argument(
+        "--connect", action="append", default=[], help="another router to link with (one router per machine)"
+    )
     ro.set_defaults(func=cmd_router)
     args = p.parse_args(argv)
     try:

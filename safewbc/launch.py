@@ -60,7 +60,11 @@ def peer_configs(out: Path, names: list[str]) -> dict[str, Path]:
 def client_configs(out: Path, names: list[str], router: str) -> dict[str, Path]:
     paths = {}
     for n in names:
-        cfg = {"mode": "client", "connect": {"endpoints": [router]}, "scouting": {"multicast": {"enabled": False}}}
+        cfg = {
+            "mode": "client",
+            "connect": {"endpoints": [router]},
+            "scouting": {"multicast": {"enabled": False}},
+        }
         p = out / "zenoh" / f"{n}.json5"
         p.parent.mkdir(parents=True, exist_ok=True)
         p.write_text(json.dumps(cfg, indent=2))
@@ -69,9 +73,17 @@ def client_configs(out: Path, names: list[str], router: str) -> dict[str, Path]:
 
 
 class Launch:
-    def __init__(self, stack: StackConfig, out: Path, router: str | None = None, progress: bool = True,
-                 extra_env: dict | None = None, wall_timeout_s: float | None = None, hooks=(),
-                 affinity: dict[str, set[int]] | None = None):
+    def __init__(
+        self,
+        stack: StackConfig,
+        out: Path,
+        router: str | None = None,
+        progress: bool = True,
+        extra_env: dict | None = None,
+        wall_timeout_s: float | None = None,
+        hooks=(),
+        affinity: dict[str, set[int]] | None = None,
+    ):
         """`hooks`: (sim_time, fn) pairs; fn(self) runs once when the simulation passes sim_time
         (fault injection in tests). `wall_timeout_s` bounds the whole run. `affinity` pins
         services to CPUs (service -> set of CPU ids), e.g. the wbc alone on a core in realtime."""
@@ -84,19 +96,37 @@ class Launch:
         self.done_detail: dict = {}
         self.sim_t = 0.0
         self.interrupted = False
-        self.env = dict(os.environ, PYTHONUNBUFFERED="1", OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", **(extra_env or {}))
+        self.env = dict(
+            os.environ,
+            PYTHONUNBUFFERED="1",
+            OMP_NUM_THREADS="1",
+            OPENBLAS_NUM_THREADS="1",
+            **(extra_env or {}),
+        )
         self.affinity = dict(affinity or {})
 
     def join(self, name: str) -> Node:
         """A Zenoh node of this run's network (an operator's rearm, a joystick, fault injection);
         the caller closes it."""
         endpoints = json.loads((self.out / "zenoh" / "launcher.json5").read_text())["connect"]["endpoints"]
-        return Node(name, self.stack.robot, zenoh_config("client" if self.router else "peer", connect=endpoints))
+        return Node(
+            name, self.stack.robot, zenoh_config("client" if self.router else "peer", connect=endpoints)
+        )
 
     def start(self, name: str, cfg_path: Path) -> None:
         log = open(self.out / "logs" / f"{name}.log", "wb")
-        cmd = [sys.executable, "-m", f"services.{name}", "--stack", str(self.out / "run.json"), "--zenoh-config", str(cfg_path)]
-        self.procs[name] = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=self.env, start_new_session=True)
+        cmd = [
+            sys.executable,
+            "-m",
+            f"services.{name}",
+            "--stack",
+            str(self.out / "run.json"),
+            "--zenoh-config",
+            str(cfg_path),
+        ]
+        self.procs[name] = subprocess.Popen(
+            cmd, stdout=log, stderr=subprocess.STDOUT, env=self.env, start_new_session=True
+        )
         cpus = self.affinity.get(name)
         if cpus:
             os.sched_setaffinity(self.procs[name].pid, cpus)
@@ -161,7 +191,9 @@ class Launch:
                 if self.show_progress:
                     frac = min(1.0, self.sim_t / duration) if duration else 0
                     n = int(frac * 30)
-                    sys.stderr.write(f"\r{self.stack.scenario:8s} [{'#' * n}{'.' * (30 - n)}] {self.sim_t:6.2f}/{duration:.1f} s")
+                    sys.stderr.write(
+                        f"\r{self.stack.scenario:8s} [{'#' * n}{'.' * (30 - n)}] {self.sim_t:6.2f}/{duration:.1f} s"
+                    )
                     sys.stderr.flush()
                 crashed = [n for n, p in self.procs.items() if p.poll() not in (None, 0)]
                 if crashed:
@@ -184,7 +216,9 @@ class Launch:
 
     def shutdown(self, timeout: float = 15.0) -> int:
         """SIGTERM every service (the monitor last, so it logs the others' stop events), then wait."""
-        order = [n for n in ("wbc", "planner", "sim") if n in self.procs] + (["safety_monitor"] if "safety_monitor" in self.procs else [])
+        order = [n for n in ("wbc", "planner", "sim") if n in self.procs] + (
+            ["safety_monitor"] if "safety_monitor" in self.procs else []
+        )
         rc = 0
         for n in order:
             p = self.procs[n]

@@ -8,8 +8,8 @@ base64 payload), so the file always decodes.
 Crash safety: the file is written in small chunks (`chunk_bytes`); every `flush_s` seconds the
 current chunk is closed and the file flushed to the OS, so a crash of any other service leaves
 the log intact up to that moment, and a SIGKILL of the logger itself loses at most the last
-chunk (and at most `flush_s` of data). Such a file has no summary/footer; `recover()` (`safewbc recover in.mcap out.mcap`)
-rebuilds a valid file from every complete chunk.
+chunk (and at most `flush_s` of data). Such a file has no summary/footer; `recover()`
+(`safewbc recover in.mcap out.mcap`) rebuilds a valid file from every complete chunk.
 """
 
 from __future__ import annotations
@@ -28,8 +28,13 @@ from mcap.writer import CompressionType, Writer
 from schemas import TOPICS, key
 
 REJECTED_SCHEMA = {
-    "title": "RejectedSample", "type": "object",
-    "properties": {"key": {"type": "string"}, "reason": {"type": "string"}, "payload_b64": {"type": "string"}},
+    "title": "RejectedSample",
+    "type": "object",
+    "properties": {
+        "key": {"type": "string"},
+        "reason": {"type": "string"},
+        "payload_b64": {"type": "string"},
+    },
 }
 
 
@@ -46,7 +51,9 @@ class McapLogger:
         self.channels: dict[str, int] = {}
         self.counts: dict[str, int] = {}
         for name, topic in TOPICS.items():
-            sid = self._w.register_schema(topic.model.__name__, "jsonschema", json.dumps(topic.model.model_json_schema()).encode())
+            sid = self._w.register_schema(
+                topic.model.__name__, "jsonschema", json.dumps(topic.model.model_json_schema()).encode()
+            )
             k = key(robot, name)
             self.channels[k] = self._w.register_channel(k, "json", sid, {"model": topic.model.__name__})
         sid = self._w.register_schema("RejectedSample", "jsonschema", json.dumps(REJECTED_SCHEMA).encode())
@@ -66,7 +73,9 @@ class McapLogger:
             self.counts[key_expr] = self.counts.get(key_expr, 0) + 1
 
     def write_rejected(self, key_expr: str, raw: bytes, reason: str) -> None:
-        data = json.dumps({"key": key_expr, "reason": reason, "payload_b64": base64.b64encode(raw).decode()}).encode()
+        data = json.dumps(
+            {"key": key_expr, "reason": reason, "payload_b64": base64.b64encode(raw).decode()}
+        ).encode()
         now = time.time_ns()
         with self._lock:
             if self._closed:
@@ -122,8 +131,12 @@ def recover(src: str | Path, dst: str | Path) -> dict:
         w = Writer(f, compression=CompressionType.ZSTD)
         w.start(profile="", library="safewbc-recover")
         sid_map = {sid: w.register_schema(s.name, s.encoding, s.data) for sid, s in schemas.items()}
-        cid_map = {cid: w.register_channel(c.topic, c.message_encoding, sid_map.get(c.schema_id, 0), dict(c.metadata))
-                   for cid, c in channels.items()}
+        cid_map = {
+            cid: w.register_channel(
+                c.topic, c.message_encoding, sid_map.get(c.schema_id, 0), dict(c.metadata)
+            )
+            for cid, c in channels.items()
+        }
         n = 0
         for m in messages:
             if m.channel_id in cid_map:

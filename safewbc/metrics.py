@@ -35,9 +35,11 @@ class Sample:
     qp_ok: bool
     fallback: bool
     tick_us: dict
-    barrier_h: dict            # measured in MuJoCo, per barrier spec name
-    barrier_ctrl: dict         # the controller's per-tick barrier diagnostics (h, hdot, margin, slack)
-    swing: dict | None = None  # walking: {"frame", "pos", "ref", "stance", "stance_pos", "stance_rot"} (Figs. 11, 12)
+    barrier_h: dict  # measured in MuJoCo, per barrier spec name
+    barrier_ctrl: dict  # the controller's per-tick barrier diagnostics (h, hdot, margin, slack)
+    swing: dict | None = (
+        None  # walking: {"frame", "pos", "ref", "stance", "stance_pos", "stance_rot"} (Figs. 11, 12)
+    )
 
 
 @dataclass
@@ -45,28 +47,53 @@ class Recorder:
     desc: RobotDescription
     settle_s: float
     specs: list = field(default_factory=list)
-    measured: object = None           # MeasuredBarriers
+    measured: object = None  # MeasuredBarriers
     samples: list[Sample] = field(default_factory=list)
 
     def __post_init__(self):
         self._arm_qpos: np.ndarray | None = None
         self._torso_body: int | None = None
 
-    def record(self, t: float, model, data, wrenches: dict[str, np.ndarray], other_contacts: int, contacts: tuple[str, ...],
-               com_ref, torso_ref, arms_ref, torque: np.ndarray, torque_limit: np.ndarray, ok: bool, fallback: bool,
-               tick_us: dict, barrier_ctrl: dict, swing_refs: dict | None = None) -> Sample:
+    def record(
+        self,
+        t: float,
+        model,
+        data,
+        wrenches: dict[str, np.ndarray],
+        other_contacts: int,
+        contacts: tuple[str, ...],
+        com_ref,
+        torso_ref,
+        arms_ref,
+        torque: np.ndarray,
+        torque_limit: np.ndarray,
+        ok: bool,
+        fallback: bool,
+        tick_us: dict,
+        barrier_ctrl: dict,
+        swing_refs: dict | None = None,
+    ) -> Sample:
         """One sample from a MuJoCo state (`model`, `data` with kinematics computed) and the
         measured per-foot wrenches (world frame, about each sole site) — the same inputs whether
         they come from the in-process simulator or from a logged `RobotState`."""
         import mujoco
 
         if self._arm_qpos is None:
-            self._arm_qpos = np.array([model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j)]
-                                       for j in self.desc.arm_joints], dtype=int)
+            self._arm_qpos = np.array(
+                [
+                    model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j)]
+                    for j in self.desc.arm_joints
+                ],
+                dtype=int,
+            )
             self._torso_body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, self.desc.torso_frame)
             self._root_body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, self.desc.base_link)
-            self._site = {c.name: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, c.name) for c in self.desc.contacts}
-        poses = [(data.site_xmat[self._site[c]].reshape(3, 3), data.site_xpos[self._site[c]]) for c in contacts]
+            self._site = {
+                c.name: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, c.name) for c in self.desc.contacts
+            }
+        poses = [
+            (data.site_xmat[self._site[c]].reshape(3, 3), data.site_xpos[self._site[c]]) for c in contacts
+        ]
         polygon = support_polygon(poses, [self.desc.contact(c).sole for c in contacts])
         cop = measured_cop(wrenches, {c: data.site_xpos[self._site[c]] for c in wrenches})
         if cop is not None:
@@ -82,11 +109,21 @@ class Recorder:
                 fric = min(fric, mu - float(np.hypot(w[0], w[1])) / w[2])
         arms = data.qpos[self._arm_qpos].copy()
         s = Sample(
-            t=t, com=data.subtree_com[self._root_body].copy(), com_ref=np.array(com_ref, float),
-            torso=euler_zyx(data.xmat[self._torso_body].reshape(3, 3)), torso_ref=np.array(torso_ref, float),
-            arms=arms, arms_ref=np.array(arms_ref, float) if arms_ref is not None else arms.copy(),
-            zmp=cop, zmp_margin=margin, friction_margin=fric, other_contacts=int(other_contacts), base_height=float(data.qpos[2]),
-            torque_ratio=float(np.max(np.abs(torque) / torque_limit)), qp_ok=bool(ok), fallback=bool(fallback),
+            t=t,
+            com=data.subtree_com[self._root_body].copy(),
+            com_ref=np.array(com_ref, float),
+            torso=euler_zyx(data.xmat[self._torso_body].reshape(3, 3)),
+            torso_ref=np.array(torso_ref, float),
+            arms=arms,
+            arms_ref=np.array(arms_ref, float) if arms_ref is not None else arms.copy(),
+            zmp=cop,
+            zmp_margin=margin,
+            friction_margin=fric,
+            other_contacts=int(other_contacts),
+            base_height=float(data.qpos[2]),
+            torque_ratio=float(np.max(np.abs(torque) / torque_limit)),
+            qp_ok=bool(ok),
+            fallback=bool(fallback),
             tick_us=dict(tick_us),
             barrier_h=self.measured.evaluate(data, contacts) if self.measured is not None else {},
             barrier_ctrl=barrier_ctrl,
@@ -94,10 +131,15 @@ class Recorder:
         if swing_refs and len(contacts) == 1:
             frame, ref = next(iter(swing_refs.items()))
             st = contacts[0]
-            s.swing = {"frame": frame, "pos": data.site_xpos[self._site[frame]].copy(), "ref": np.array(ref, float),
-                       "stance": st, "stance_pos": data.site_xpos[self._site[st]].copy(),
-                       "stance_rot": data.site_xmat[self._site[st]].reshape(3, 3).copy(),
-                       "side": 1.0 if frame == self.desc.contacts[0].name else -1.0}   # as MeasuredBarriers
+            s.swing = {
+                "frame": frame,
+                "pos": data.site_xpos[self._site[frame]].copy(),
+                "ref": np.array(ref, float),
+                "stance": st,
+                "stance_pos": data.site_xpos[self._site[st]].copy(),
+                "stance_rot": data.site_xmat[self._site[st]].reshape(3, 3).copy(),
+                "side": 1.0 if frame == self.desc.contacts[0].name else -1.0,
+            }  # as MeasuredBarriers
         self.samples.append(s)
         return s
 
@@ -116,7 +158,7 @@ def measured_cop(wrenches: dict[str, np.ndarray], sites: dict[str, np.ndarray], 
         rx, ry, rz = sites[n] - o
         fx, fy, f_z = w[0], w[1], w[2]
         fz += f_z
-        mx += w[3] + ry * f_z - rz * fy      # x and y of m + r × f (only these enter the CoP)
+        mx += w[3] + ry * f_z - rz * fy  # x and y of m + r × f (only these enter the CoP)
         my += w[4] + rz * fx - rx * f_z
     if fz <= min_fz:
         return None
@@ -133,19 +175,38 @@ def _err_stats(err: np.ndarray, per_axis: bool) -> dict:
     if len(err) == 0:
         return {"rmse": None, "max": None}
     if per_axis:
-        return {"rmse": np.sqrt(np.mean(err**2, axis=0)).round(6).tolist(), "max": np.max(np.abs(err), axis=0).round(6).tolist()}
+        return {
+            "rmse": np.sqrt(np.mean(err**2, axis=0)).round(6).tolist(),
+            "max": np.max(np.abs(err), axis=0).round(6).tolist(),
+        }
     return {"rmse": round(float(np.sqrt(np.mean(err**2))), 6), "max": round(float(np.max(np.abs(err))), 6)}
 
 
-def summarize(rec: Recorder, scenario: str, robot: str, duration: float, fell: bool, qp_failures: int, extra: dict | None = None) -> dict:
+def summarize(
+    rec: Recorder,
+    scenario: str,
+    robot: str,
+    duration: float,
+    fell: bool,
+    qp_failures: int,
+    extra: dict | None = None,
+) -> dict:
     S = [s for s in rec.samples if s.t >= rec.settle_s]
     com = np.array([s.com - s.com_ref for s in S]).reshape(-1, 3)
     torso = np.array([wrap_angle(s.torso - s.torso_ref) for s in S]).reshape(-1, 3)
     arms = np.array([s.arms - s.arms_ref for s in S])
     ticks = np.array([s.tick_us["total"] for s in rec.samples[5:]] or [np.nan])
-    split = {k: {"median": round(float(np.median([s.tick_us[k] for s in rec.samples[5:]])), 1),
-                 "p99": round(float(np.percentile([s.tick_us[k] for s in rec.samples[5:]], 99)), 1)}
-             for k in ("model", "assembly", "solve")} if len(rec.samples) > 5 else {}
+    split = (
+        {
+            k: {
+                "median": round(float(np.median([s.tick_us[k] for s in rec.samples[5:]])), 1),
+                "p99": round(float(np.percentile([s.tick_us[k] for s in rec.samples[5:]], 99)), 1),
+            }
+            for k in ("model", "assembly", "solve")
+        }
+        if len(rec.samples) > 5
+        else {}
+    )
     summary = {
         "scenario": scenario,
         "robot": robot,
@@ -162,7 +223,11 @@ def summarize(rec: Recorder, scenario: str, robot: str, duration: float, fell: b
         "fallback_ticks": int(sum(s.fallback for s in rec.samples)),
         "torque_ratio_max": _num(max((s.torque_ratio for s in rec.samples), default=np.nan)),
         "non_foot_floor_contacts": int(sum(s.other_contacts for s in rec.samples)),
-        "tick_us": {"median": _num(np.median(ticks), 1), "p99": _num(np.percentile(ticks, 99), 1), "split": split},
+        "tick_us": {
+            "median": _num(np.median(ticks), 1),
+            "p99": _num(np.percentile(ticks, 99), 1),
+            "split": split,
+        },
         "barriers": {},
         "metrics_from": "mujoco",
         "metrics_start_s": rec.settle_s,
@@ -194,7 +259,12 @@ def _barrier_summary(rec: Recorder) -> dict:
         if not hs:
             continue
         h_min, t_min = min(hs)
-        slacks = [d["slack"] for s in rec.samples for n, d in s.barrier_ctrl.items() if n == spec.name or n.startswith(spec.name + "/")]
+        slacks = [
+            d["slack"]
+            for s in rec.samples
+            for n, d in s.barrier_ctrl.items()
+            if n == spec.name or n.startswith(spec.name + "/")
+        ]
         out[spec.name] = {
             "type": spec.type,
             "enforced": spec.enforce,
@@ -233,15 +303,23 @@ def commanded_lateral_path(cfg, T: float) -> float:
     """Lateral displacement the commands ask for by time T: vy (and the scheduled changes'
     vy) integrated from the end of the initial double support."""
     t0 = getattr(cfg, "start_shift_s", 0.0)
-    points = [(t0, getattr(cfg, "vy", 0.0))] + [(max(c.t, t0), c.vy) for c in sorted(getattr(cfg, "velocity_changes", []), key=lambda c: c.t)]
+    points = [(t0, getattr(cfg, "vy", 0.0))] + [
+        (max(c.t, t0), c.vy) for c in sorted(getattr(cfg, "velocity_changes", []), key=lambda c: c.t)
+    ]
     total = 0.0
     for (ta, vy), (tb, _) in zip(points, points[1:] + [(max(T, t0), 0.0)]):
         total += vy * max(0.0, min(tb, T) - ta)
     return total
 
 
-def walking_summary(rec: Recorder, touchdowns: list | None, leg_collisions: int | None, clearance: float | None = None,
-                    velocity_changes: list | None = None, lateral_path_m: float = 0.0) -> dict:
+def walking_summary(
+    rec: Recorder,
+    touchdowns: list | None,
+    leg_collisions: int | None,
+    clearance: float | None = None,
+    velocity_changes: list | None = None,
+    lateral_path_m: float = 0.0,
+) -> dict:
     """Walking metrics measured in MuJoCo: forward speed over the last 15 s (or the last three
     quarters of a shorter run), lateral drift (mean lateral CoM position over the last second
     against the commanded path `lateral_path_m`, so the gait's sway does not count), steps taken (touchdowns), MuJoCo
@@ -265,7 +343,9 @@ def walking_summary(rec: Recorder, touchdowns: list | None, leg_collisions: int 
         "speed_window_s": [_num(t[i0], 3), _num(T, 3)],
         "yaw_rate_mean_rps": _num((yaw[-1] - yaw[i0]) / max(1e-9, t[-1] - t[i0])),
         # straight walking only: lateral distance from the commanded path (None when turning)
-        "lateral_drift_m": _num(abs(float(np.mean(com[last, 1])) - com[0, 1] - lateral_path_m)) if abs(yaw[-1] - yaw[0]) < 0.1 else None,
+        "lateral_drift_m": _num(abs(float(np.mean(com[last, 1])) - com[0, 1] - lateral_path_m))
+        if abs(yaw[-1] - yaw[0]) < 0.1
+        else None,
         "steps": len(touchdowns),
         "touchdowns_by_contact": sum(1 for _, _, how in touchdowns if how == "contact"),
         "leg_collisions": leg_collisions,
@@ -276,7 +356,11 @@ def walking_summary(rec: Recorder, touchdowns: list | None, leg_collisions: int 
         if j < len(t) - 1:
             out["speed_after_last_change_mps"] = _num((com[-1, 0] - com[j, 0]) / max(1e-9, t[-1] - t[j]))
     if clearance is not None:
-        ref_h = [(s.t, lateral_from_stance(s.swing, s.swing["ref"]) - clearance) for s in rec.samples if s.swing is not None]
+        ref_h = [
+            (s.t, lateral_from_stance(s.swing, s.swing["ref"]) - clearance)
+            for s in rec.samples
+            if s.swing is not None
+        ]
         if ref_h:
             tm, hm = min(ref_h, key=lambda x: x[1])
             out["swing_reference_clearance_min_m"] = _num(hm)

@@ -92,7 +92,9 @@ def _swing_figures(rec: Recorder, swing: list, out_dir: Path, scenario: str) -> 
         ax.axhline(spec.min, color="k", ls="--", lw=1, label=f"boundary d = {spec.min:g} m")
         ax.set_ylabel("swing foot lateral\nfrom stance [m]")
         ax.set_xlabel("time [s]")
-        ax.set_title(f"{scenario}: swing clearance h = y_sw - d, {'enforced' if spec.enforce else 'observed only'} (Fig. 12)")
+        ax.set_title(
+            f"{scenario}: swing clearance h = y_sw - d, {'enforced' if spec.enforce else 'observed only'} (Fig. 12)"
+        )
         ax.legend(loc="best", fontsize=8)
         ax.grid(alpha=0.3)
         paths.append(_save(fig, out_dir / "swing_clearance.png"))
@@ -101,20 +103,48 @@ def _swing_figures(rec: Recorder, swing: list, out_dir: Path, scenario: str) -> 
 
 def write_plots(rec: Recorder, out_dir: Path, scenario: str) -> list[Path]:
     out_dir.mkdir(parents=True, exist_ok=True)
-    if not rec.samples:   # the run ended before the settling time: nothing to plot
+    if not rec.samples:  # the run ended before the settling time: nothing to plot
         print(f"plots: no samples after the {rec.settle_s} s settling time, no plots written")
         return []
     t = _series(rec, "t")
     paths = [
-        _tracking_figure(t, _series(rec, "com"), _series(rec, "com_ref"), ["x", "y", "z"], f"{scenario}: CoM position", "m", out_dir / "com.png"),
-        _tracking_figure(t, _series(rec, "torso"), _series(rec, "torso_ref"), ["yaw", "pitch", "roll"], f"{scenario}: torso Euler ZYX", "rad", out_dir / "torso.png"),
+        _tracking_figure(
+            t,
+            _series(rec, "com"),
+            _series(rec, "com_ref"),
+            ["x", "y", "z"],
+            f"{scenario}: CoM position",
+            "m",
+            out_dir / "com.png",
+        ),
+        _tracking_figure(
+            t,
+            _series(rec, "torso"),
+            _series(rec, "torso_ref"),
+            ["yaw", "pitch", "roll"],
+            f"{scenario}: torso Euler ZYX",
+            "rad",
+            out_dir / "torso.png",
+        ),
     ]
     arms, arms_ref = _series(rec, "arms"), _series(rec, "arms_ref")
     if arms.size:
         names = rec.desc.arm_joints
-        moving = [i for i in range(arms_ref.shape[1]) if np.ptp(arms_ref[:, i]) > 1e-6][:4] or list(range(min(4, arms.shape[1])))
+        moving = [i for i in range(arms_ref.shape[1]) if np.ptp(arms_ref[:, i]) > 1e-6][:4] or list(
+            range(min(4, arms.shape[1]))
+        )
         short = [names[i].replace("_joint", "") for i in moving]
-        paths.append(_tracking_figure(t, arms[:, moving], arms_ref[:, moving], short, f"{scenario}: arm joints (Fig. 10)", "rad", out_dir / "arms.png"))
+        paths.append(
+            _tracking_figure(
+                t,
+                arms[:, moving],
+                arms_ref[:, moving],
+                short,
+                f"{scenario}: arm joints (Fig. 10)",
+                "rad",
+                out_dir / "arms.png",
+            )
+        )
     if rec.specs:
         paths.append(_barrier_figure(rec, t, out_dir / "barriers.png", scenario))
     swing = [s for s in rec.samples if s.swing is not None]

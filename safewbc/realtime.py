@@ -34,7 +34,11 @@ def request_fifo(priority: int) -> str:
 
 def thread_policies() -> dict[str, int]:
     """How many of this process's threads run under each scheduling class (Linux /proc)."""
-    names = {getattr(os, n): n for n in ("SCHED_OTHER", "SCHED_FIFO", "SCHED_RR", "SCHED_BATCH", "SCHED_IDLE") if hasattr(os, n)}
+    names = {
+        getattr(os, n): n
+        for n in ("SCHED_OTHER", "SCHED_FIFO", "SCHED_RR", "SCHED_BATCH", "SCHED_IDLE")
+        if hasattr(os, n)
+    }
     counts: dict[str, int] = {}
     try:
         tids = os.listdir("/proc/self/task")

@@ -14,7 +14,17 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from schemas import EStop, GatewayStatus, RobotState, RunConfigMsg, SafetyStatus, ServiceEvent, TaskReferences, TorqueCommand, WbcDiagnostics
+from schemas import (
+    EStop,
+    GatewayStatus,
+    RobotState,
+    RunConfigMsg,
+    SafetyStatus,
+    ServiceEvent,
+    TaskReferences,
+    TorqueCommand,
+    WbcDiagnostics,
+)
 from schemas.topics import PREFIX, key
 
 from .mcap_log import messages_by_topic
@@ -48,12 +58,19 @@ def _walking(cfg, rec, refs: dict, states: list) -> dict:
     if cfg.scenario not in ("walk", "push"):
         return {}
     touchdowns = [(r.header.t, None, r.touchdown) for _, r in sorted(refs.items()) if r.touchdown is not None]
-    return walking_summary(rec, touchdowns, states[-1].leg_contacts, getattr(cfg, "clearance", None),
-                               getattr(cfg, "velocity_changes", None),
-                               commanded_lateral_path(cfg, rec.samples[-1].t - 0.5 if rec.samples else 0.0))
+    return walking_summary(
+        rec,
+        touchdowns,
+        states[-1].leg_contacts,
+        getattr(cfg, "clearance", None),
+        getattr(cfg, "velocity_changes", None),
+        commanded_lateral_path(cfg, rec.samples[-1].t - 0.5 if rec.samples else 0.0),
+    )
 
 
-def build_report(mcap_path: str | Path, out_dir: str | Path | None = None, plots: bool = True, with_recorder: bool = False):
+def build_report(
+    mcap_path: str | Path, out_dir: str | Path | None = None, plots: bool = True, with_recorder: bool = False
+):
     """The summary (and, with `with_recorder`, the per-tick samples) rebuilt from a log."""
     mcap_path = Path(mcap_path)
     if not mcap_path.exists():
@@ -78,8 +95,9 @@ def build_report(mcap_path: str | Path, out_dir: str | Path | None = None, plots
     mj = build_mujoco(desc, cfg.sim_dt)
     data = mujoco.MjData(mj)
     smap = StateMap(robot.model, mj, desc.actuated_joints)
-    rec = Recorder(desc, cfg.settle_s, specs=specs,
-                   measured=MeasuredBarriers.for_description(mj, specs, desc))
+    rec = Recorder(
+        desc, cfg.settle_s, specs=specs, measured=MeasuredBarriers.for_description(mj, specs, desc)
+    )
 
     states = _parse(by_topic.get(k("state"), []), RobotState)
     refs = {m.tick: m for m in _parse(by_topic.get(k("references"), []), TaskReferences)}
@@ -101,12 +119,31 @@ def build_report(mcap_path: str | Path, out_dir: str | Path | None = None, plots
         wrenches = {name: np.asarray(w) for name, w in st.wrenches.items()}
         ok = dg.ok if dg is not None else c.ok
         failures += 0 if ok else 1
-        tick_us = dg.timings_us if dg is not None else {"model": 0.0, "assembly": 0.0, "solve": 0.0, "total": 0.0}
-        bctrl = {n: {kk: (float("nan") if vv is None else vv) for kk, vv in b.model_dump().items()}
-                 for n, b in (dg.barriers.items() if dg is not None else [])}
-        rec.record(st.header.t, mj, data, wrenches, st.other_contacts, tuple(r.contacts), r.com.pos, r.torso.pos,
-                   r.arms.pos if r.arms is not None else None, np.asarray(c.torque), robot.torque_limit, ok, c.fallback,
-                   tick_us, bctrl, swing_refs={sf.frame: sf.ref.pos for sf in r.swing_feet})
+        tick_us = (
+            dg.timings_us if dg is not None else {"model": 0.0, "assembly": 0.0, "solve": 0.0, "total": 0.0}
+        )
+        bctrl = {
+            n: {kk: (float("nan") if vv is None else vv) for kk, vv in b.model_dump().items()}
+            for n, b in (dg.barriers.items() if dg is not None else [])
+        }
+        rec.record(
+            st.header.t,
+            mj,
+            data,
+            wrenches,
+            st.other_contacts,
+            tuple(r.contacts),
+            r.com.pos,
+            r.torso.pos,
+            r.arms.pos if r.arms is not None else None,
+            np.asarray(c.torque),
+            robot.torque_limit,
+            ok,
+            c.fallback,
+            tick_us,
+            bctrl,
+            swing_refs={sf.frame: sf.ref.pos for sf in r.swing_feet},
+        )
 
     done = [e for e in events if e.service == "sim" and e.event == "done"]
     loop = json.loads(done[-1].detail) if done else {}
@@ -118,32 +155,47 @@ def build_report(mcap_path: str | Path, out_dir: str | Path | None = None, plots
         elif e.event == "stop" and e.service == "safety_monitor" and detail:
             monitor = detail
         elif e.event == "stop" and e.service == "wbc" and "wait" in detail:
-            loop["wbc_wait"] = detail["wait"]   # block / spin (realtime) or lockstep
+            loop["wbc_wait"] = detail["wait"]  # block / spin (realtime) or lockstep
     fell = loop.get("end") == "fell"
     duration = done[-1].header.t if done else states[-1].header.t
-    summary = summarize(rec, cfg.scenario, desc.name, duration, fell, failures, extra={
-        "control_hz": cfg.control_hz, "sim_dt": cfg.sim_dt, "formulation": cfg.formulation,
-        "mode": stack.mode, "source": str(mcap_path),
-        "loop": loop,
-        "messages": {t.split("/", 2)[-1]: len(v) for t, v in by_topic.items()},
-        "safety": {
-            "status_messages": len(statuses),
-            "violations_reported": sum(1 for s in statuses if not s.ok),
-            "estops": [e.reason for e in estops],
-            "gateway_modes": sorted({g.mode for g in gateway}),
-            "damping_reasons": sorted({g.reason for g in gateway if g.mode == "damping"}),
-            # the monitor's own account (None if it was killed before it could write it)
-            "monitor_states_checked": monitor.get("states_checked"),
-            "missing_from_log": monitor.get("missing_from_log"),
+    summary = summarize(
+        rec,
+        cfg.scenario,
+        desc.name,
+        duration,
+        fell,
+        failures,
+        extra={
+            "control_hz": cfg.control_hz,
+            "sim_dt": cfg.sim_dt,
+            "formulation": cfg.formulation,
+            "mode": stack.mode,
+            "source": str(mcap_path),
+            "loop": loop,
+            "messages": {t.split("/", 2)[-1]: len(v) for t, v in by_topic.items()},
+            "safety": {
+                "status_messages": len(statuses),
+                "violations_reported": sum(1 for s in statuses if not s.ok),
+                "estops": [e.reason for e in estops],
+                "gateway_modes": sorted({g.mode for g in gateway}),
+                "damping_reasons": sorted({g.reason for g in gateway if g.mode == "damping"}),
+                # the monitor's own account (None if it was killed before it could write it)
+                "monitor_states_checked": monitor.get("states_checked"),
+                "missing_from_log": monitor.get("missing_from_log"),
+            },
+            "service_events": [
+                f"{e.service}:{e.event}" + (f" ({e.detail[:120]})" if e.detail and e.event != "done" else "")
+                for e in events
+            ],
+            "config": cfg.model_dump(mode="json"),
+            **_walking(cfg, rec, refs, states),
         },
-        "service_events": [f"{e.service}:{e.event}" + (f" ({e.detail[:120]})" if e.detail and e.event != "done" else "") for e in events],
-        "config": cfg.model_dump(mode="json"),
-        **_walking(cfg, rec, refs, states),
-    })
+    )
     if out_dir is not None:
         out = Path(out_dir)
         write_summary(summary, out)
         if plots:
             from .plots import write_plots
+
             write_plots(rec, out, cfg.scenario)
     return (summary, rec) if with_recorder else summary

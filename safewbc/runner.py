@@ -17,9 +17,9 @@ from .control.controller import WholeBodyController
 from .metrics import Recorder, commanded_lateral_path, summarize, walking_summary, write_summary
 from .robot.description import load_description
 from .robot.model import RobotModel
+from .safety.measured_barriers import MeasuredBarriers
 from .scenarios.config import RunConfig
 from .scenarios.references import make_planner
-from .safety.measured_barriers import MeasuredBarriers
 from .sim.mujoco_sim import MujocoSimulator
 
 
@@ -87,13 +87,28 @@ def run_scenario(cfg: RunConfig, out_dir: Path | None = None, plots: bool = True
     for k in range(n_ticks):
         t = sim.time
         q, v = sim.state()
-        wrenches, others = sim.foot_contacts()   # one measurement per tick: planner and recorder
+        wrenches, others = sim.foot_contacts()  # one measurement per tick: planner and recorder
         refs = planner.references(t, q, v, wrenches)
         out = ctrl.compute(q, v, refs)
         sim.set_torque(out.torque)
-        s = rec.record(t, sim.model, sim.data, wrenches, others, refs.contacts, refs.com.pos, refs.torso.pos,
-                       refs.arms.pos if refs.arms is not None else None, out.torque, robot.torque_limit, out.ok,
-                       out.fallback, out.timings_us, out.barriers, swing_refs={f: r.pos for f, (r, _) in refs.swing_foot.items()})
+        s = rec.record(
+            t,
+            sim.model,
+            sim.data,
+            wrenches,
+            others,
+            refs.contacts,
+            refs.com.pos,
+            refs.torso.pos,
+            refs.arms.pos if refs.arms is not None else None,
+            out.torque,
+            robot.torque_limit,
+            out.ok,
+            out.fallback,
+            out.timings_us,
+            out.barriers,
+            swing_refs={f: r.pos for f, (r, _) in refs.swing_foot.items()},
+        )
         if s.other_contacts > 0 or s.base_height < 0.5 * base0:
             fell = True
             break
@@ -103,16 +118,35 @@ def run_scenario(cfg: RunConfig, out_dir: Path | None = None, plots: bool = True
         legs += sim.leg_contacts()
         if progress is not None and k % 100 == 0:
             progress(k / n_ticks)
-    summary = summarize(rec, cfg.scenario, desc.name, sim.time, fell, ctrl.failures,
-                        extra={"control_hz": cfg.control_hz, "sim_dt": cfg.sim_dt, "formulation": cfg.formulation,
-                               "barrier_events": list(ctrl.barrier_log), "pushes": pushes.log, "leg_collisions": legs,
-                               **walking_summary(rec, getattr(planner, "touchdowns", None), legs, getattr(cfg, "clearance", None),
-                               getattr(cfg, "velocity_changes", None),
-                               commanded_lateral_path(cfg, rec.samples[-1].t - 0.5 if rec.samples else 0.0)),
-                               "config": cfg.model_dump(mode="json")})
+    summary = summarize(
+        rec,
+        cfg.scenario,
+        desc.name,
+        sim.time,
+        fell,
+        ctrl.failures,
+        extra={
+            "control_hz": cfg.control_hz,
+            "sim_dt": cfg.sim_dt,
+            "formulation": cfg.formulation,
+            "barrier_events": list(ctrl.barrier_log),
+            "pushes": pushes.log,
+            "leg_collisions": legs,
+            **walking_summary(
+                rec,
+                getattr(planner, "touchdowns", None),
+                legs,
+                getattr(cfg, "clearance", None),
+                getattr(cfg, "velocity_changes", None),
+                commanded_lateral_path(cfg, rec.samples[-1].t - 0.5 if rec.samples else 0.0),
+            ),
+            "config": cfg.model_dump(mode="json"),
+        },
+    )
     if out_dir is not None:
         write_summary(summary, out_dir)
         if plots:
             from .plots import write_plots
+
             write_plots(rec, out_dir, cfg.scenario)
     return RunResult(summary=summary, recorder=rec, wall_s=time.perf_counter() - wall0)

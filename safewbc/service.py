@@ -28,13 +28,25 @@ class Service(Protocol):
     def run(self) -> int: ...
 
 
-def service_main(name: str, build: Callable[[Node, StackConfig, threading.Event, argparse.Namespace], "Service"],
-                 extra_args: Callable[[argparse.ArgumentParser], None] | None = None, argv=None) -> int:
+def service_main(
+    name: str,
+    build: Callable[[Node, StackConfig, threading.Event, argparse.Namespace], "Service"],
+    extra_args: Callable[[argparse.ArgumentParser], None] | None = None,
+    argv=None,
+) -> int:
     p = argparse.ArgumentParser(prog=f"services.{name}", description=f"safewbc {name} service")
-    p.add_argument("--stack", required=True, help="run configuration JSON written by `safewbc launch` (run.json)")
-    p.add_argument("--zenoh-config", default=None, help="Zenoh json5 config (else loopback peer from --listen/--connect)")
-    p.add_argument("--mode", default="peer", choices=["peer", "client"], help="Zenoh mode without --zenoh-config")
-    p.add_argument("--listen", action="append", default=[], help="Zenoh listen endpoint, e.g. tcp/127.0.0.1:7447")
+    p.add_argument(
+        "--stack", required=True, help="run configuration JSON written by `safewbc launch` (run.json)"
+    )
+    p.add_argument(
+        "--zenoh-config", default=None, help="Zenoh json5 config (else loopback peer from --listen/--connect)"
+    )
+    p.add_argument(
+        "--mode", default="peer", choices=["peer", "client"], help="Zenoh mode without --zenoh-config"
+    )
+    p.add_argument(
+        "--listen", action="append", default=[], help="Zenoh listen endpoint, e.g. tcp/127.0.0.1:7447"
+    )
     p.add_argument("--connect", action="append", default=[], help="Zenoh connect endpoint")
     p.add_argument("--log-level", default="INFO")
     if extra_args:
@@ -73,7 +85,7 @@ def service_main(name: str, build: Callable[[Node, StackConfig, threading.Event,
     try:
         events.put(0.0, service=name, event="start", detail=json.dumps({"scheduling": scheduling}))
         service = build(node, stack, stop, args)
-        settle_heap()   # after building the models, before the loop
+        settle_heap()  # after building the models, before the loop
         rc = service.run()
     except Exception as e:  # report, then exit non-zero
         log.exception("failed")
@@ -84,9 +96,20 @@ def service_main(name: str, build: Callable[[Node, StackConfig, threading.Event,
         rc = 1
     finally:
         try:
-            events.put(0.0, service=name, event="stop", detail=json.dumps({"exit_code": rc, "rejected": dict(node.rejected),
-                                                                        "thread_policies": thread_policies(),
-                                                                        "cpu_s": round(time.process_time(), 3), **node.stats}))
+            events.put(
+                0.0,
+                service=name,
+                event="stop",
+                detail=json.dumps(
+                    {
+                        "exit_code": rc,
+                        "rejected": dict(node.rejected),
+                        "thread_policies": thread_policies(),
+                        "cpu_s": round(time.process_time(), 3),
+                        **node.stats,
+                    }
+                ),
+            )
         except Exception:
             pass
         node.close()

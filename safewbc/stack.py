@@ -12,22 +12,37 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
-from .scenarios.config import ConfigError, RunConfig, parse_value, make_config
+from .scenarios.config import ConfigError, RunConfig, make_config, parse_value
 
-
-SERVICES = ("safety_monitor", "sim", "planner", "wbc")   # the launcher starts them in this order
+SERVICES = ("safety_monitor", "sim", "planner", "wbc")  # the launcher starts them in this order
 
 
 class MonitorConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
     status_hz: float = Field(50.0, gt=0, le=1000)
-    drain_hz: float = Field(200.0, gt=0, le=5000, description="how often the monitor checks and logs what arrived (bounds its e-stop latency)")
-    inbox_capacity: int = Field(16384, ge=256, description="samples buffered between two drains; when full the oldest are dropped (counted as missing_from_log), publishers never block")
+    drain_hz: float = Field(
+        200.0,
+        gt=0,
+        le=5000,
+        description="how often the monitor checks and logs what arrived (bounds its e-stop latency)",
+    )
+    inbox_capacity: int = Field(
+        16384,
+        ge=256,
+        description=(
+            "samples buffered between two drains; when full the oldest are dropped "
+            "(counted as missing_from_log), publishers never block"
+        ),
+    )
     barrier_tolerance: float = Field(0.002, ge=0, description="h below -tolerance is a violation")
     zmp_tolerance: float = Field(0.005, ge=0, description="m outside the measured support polygon")
     friction_tolerance: float = Field(0.05, ge=0, description="friction margin below -tolerance")
-    estop_after_ms: float = Field(40.0, ge=0, description="a violation persisting this long (robot time) triggers the e-stop")
-    mcap_chunk_bytes: int = Field(64 * 1024, ge=1024, description="small chunks bound what a killed logger can lose")
+    estop_after_ms: float = Field(
+        40.0, ge=0, description="a violation persisting this long (robot time) triggers the e-stop"
+    )
+    mcap_chunk_bytes: int = Field(
+        64 * 1024, ge=1024, description="small chunks bound what a killed logger can lose"
+    )
 
 
 class StackConfig(BaseModel):
@@ -37,31 +52,48 @@ class StackConfig(BaseModel):
     mode: Literal["lockstep", "realtime"] = "lockstep"
     robot: str = "g1"
     start_timeout_s: float = Field(60.0, gt=0)
-    command_timeout_s: float = Field(5.0, gt=0, description="lockstep: longest wait for the command of a tick")
-    stale_command_periods: float = Field(10.0, gt=0, description="realtime watchdog: command older than this many control periods")
+    command_timeout_s: float = Field(
+        5.0, gt=0, description="lockstep: longest wait for the command of a tick"
+    )
+    stale_command_periods: float = Field(
+        10.0, gt=0, description="realtime watchdog: command older than this many control periods"
+    )
     damping_ramp_s: float = Field(0.02, gt=0, description="torque ramp into damping mode (no torque spikes)")
-    realtime_warmup_ticks: int = Field(50, ge=1, description="realtime: the first ticks run in lockstep before the wall clock starts")
+    realtime_warmup_ticks: int = Field(
+        50, ge=1, description="realtime: the first ticks run in lockstep before the wall clock starts"
+    )
     realtime_priority: dict[str, int] = Field(
         default_factory=lambda: {"sim": 80, "wbc": 70},
-        description="realtime: SCHED_FIFO priority (1-99) per service; services not listed keep the default scheduler")
-    wbc_wait: Literal["block", "spin"] = Field("block", description=(
-        "realtime: how the wbc waits for the next state. block sleeps until the state arrives. spin "
-        "polls without sleeping and keeps its CPU out of idle (on the development VM a CPU left idle "
-        "for 0.3 ms or more comes back slow: the next QP tick takes about 1.7x as long, "
-        "benchmarks/loop_probes.py): the lower late share on a dedicated core, but a shared VM's host "
-        "preempts a CPU that never idles for tens of ms now and then, which trips the watchdog (README, "
-        "Realtime). Lockstep always blocks, and so does a wbc allowed only one CPU (logged; the wbc's "
-        "stop event says which wait it used)."))
+        description=(
+            "realtime: SCHED_FIFO priority (1-99) per service; services not listed keep the default scheduler"
+        ),
+    )
+    wbc_wait: Literal["block", "spin"] = Field(
+        "block",
+        description=(
+            "realtime: how the wbc waits for the next state. block sleeps until the state arrives. spin "
+            "polls without sleeping and keeps its CPU out of idle (on the development VM a CPU left idle "
+            "for 0.3 ms or more comes back slow: the next QP tick takes about 1.7x as long, "
+            "benchmarks/loop_probes.py): the lower late share on a dedicated core, but a shared VM's host "
+            "preempts a CPU that never idles for tens of ms now and then, which trips the watchdog (README, "
+            "Realtime). Lockstep always blocks, and so does a wbc allowed only one CPU (logged; the wbc's "
+            "stop event says which wait it used)."
+        ),
+    )
     mcap_path: str = "run.mcap"
     monitor: MonitorConfig = MonitorConfig()
-    wbc_disabled_barriers: list[str] = Field(default_factory=list, description="fault injection: barriers the wbc leaves out")
+    wbc_disabled_barriers: list[str] = Field(
+        default_factory=list, description="fault injection: barriers the wbc leaves out"
+    )
 
     @field_validator("realtime_priority")
     @classmethod
     def _priorities(cls, v: dict[str, int]) -> dict[str, int]:
         for name, prio in v.items():
             if name not in SERVICES:
-                raise ValueError(f"realtime_priority: unknown service {name!r} (services: {', '.join(SERVICES)})")
+                raise ValueError(
+                    f"realtime_priority: unknown service {name!r} (services: {', '.join(SERVICES)})"
+                )
             if not 1 <= prio <= 99:
                 raise ValueError(f"realtime_priority: {name} priority {prio} outside 1-99")
         return v
@@ -69,8 +101,13 @@ class StackConfig(BaseModel):
     @classmethod
     def for_run(cls, cfg: RunConfig, mode: str = "lockstep", **fields) -> "StackConfig":
         """The stack configuration of one scenario run (the scenario config embedded as JSON)."""
-        return cls(scenario=cfg.scenario, run=cfg.model_dump(mode="json", exclude={"scenario"}), mode=mode,
-                   robot=cfg.robot, **fields)
+        return cls(
+            scenario=cfg.scenario,
+            run=cfg.model_dump(mode="json", exclude={"scenario"}),
+            mode=mode,
+            robot=cfg.robot,
+            **fields,
+        )
 
     def run_config(self) -> RunConfig:
         return make_config(self.scenario, [], **self.run)
@@ -85,8 +122,10 @@ def apply_overrides(stack: StackConfig, overrides: list[str]) -> StackConfig:
     `realtime_priority={}`; values parsed as YAML scalars or flow collections). Unknown keys and
     invalid values raise ConfigError naming the known keys."""
     data = stack.model_dump(mode="json")
-    settable = sorted([k for k in StackConfig.model_fields if k not in _NOT_SETTABLE and k != "monitor"]
-                      + [f"monitor.{k}" for k in MonitorConfig.model_fields])
+    settable = sorted(
+        [k for k in StackConfig.model_fields if k not in _NOT_SETTABLE and k != "monitor"]
+        + [f"monitor.{k}" for k in MonitorConfig.model_fields]
+    )
     for item in overrides:
         if "=" not in item:
             raise ConfigError(f"--stack-set expects key=value, got {item!r}")

@@ -27,12 +27,17 @@ log = logging.getLogger("safewbc.transport")
 
 class _Envelope(BaseModel):
     """Any message, read for its header only (pass-through logging)."""
+
     model_config = ConfigDict(extra="ignore")
     header: Header
 
 
-def zenoh_config(mode: str = "peer", listen: list[str] | None = None, connect: list[str] | None = None,
-                 config_file: str | Path | None = None) -> zenoh.Config:
+def zenoh_config(
+    mode: str = "peer",
+    listen: list[str] | None = None,
+    connect: list[str] | None = None,
+    config_file: str | Path | None = None,
+) -> zenoh.Config:
     """A Zenoh config: from a file (json5) if given, else loopback peers without multicast scouting."""
     if config_file is not None:
         return zenoh.Config.from_file(str(config_file))
@@ -51,7 +56,7 @@ class Node:
         self.name, self.robot = name, robot
         self.session = zenoh.open(config)
         self.rejected: Counter = Counter()
-        self.stats: dict = {}   # service-specific counters reported in the stop event
+        self.stats: dict = {}  # service-specific counters reported in the stop event
         self._seq: dict[str, int] = {}
         self._last_seq: dict[tuple[str, str], int] = {}
         self._lock = threading.Lock()
@@ -68,13 +73,16 @@ class Node:
     def publisher(self, topic: str) -> "Pub":
         if topic not in TOPICS:
             raise KeyError(f"unknown topic {topic!r}; registry: {sorted(TOPICS)}")
-        pub = self.session.declare_publisher(key(self.robot, topic), congestion_control=zenoh.CongestionControl.BLOCK,
-                                             express=True)
+        pub = self.session.declare_publisher(
+            key(self.robot, topic), congestion_control=zenoh.CongestionControl.BLOCK, express=True
+        )
         self._undeclare.append(pub)
         return Pub(self, topic, pub)
 
     # --- subscribing -------------------------------------------------------------------
-    def subscribe(self, topic: str, callback: Callable, *, check_order: bool = True, max_age_s: float | None = None):
+    def subscribe(
+        self, topic: str, callback: Callable, *, check_order: bool = True, max_age_s: float | None = None
+    ):
         """Validated subscription: `callback(msg, raw_bytes)` for each good sample."""
         spec = TOPICS[topic]
         model = spec.model
@@ -107,7 +115,9 @@ class Node:
         `Poller.newest()` validates them. For a loop that spins instead of sleeping."""
         return Poller(self, topic, self.inbox(key(self.robot, topic), capacity))
 
-    def validate(self, topic: str, model, raw: bytes, check_order: bool = True, max_age_s: float | None = None):
+    def validate(
+        self, topic: str, model, raw: bytes, check_order: bool = True, max_age_s: float | None = None
+    ):
         """The message, or None after counting and logging why it was dropped."""
         msg, reason, detail = self.check(topic, model, raw, check_order, max_age_s)
         if msg is None:
@@ -155,7 +165,7 @@ class Node:
         except ValidationError as e:
             first = e.errors()[0]
             return "wrong_schema", f"{'.'.join(map(str, first['loc']))}: {first['msg']}"
-        return "wrong_schema", "not valid as JSON of this model"   # valid as a Python object only
+        return "wrong_schema", "not valid as JSON of this model"  # valid as a Python object only
 
     def check_header(self, raw: bytes):
         """Light check for pass-through (logging): valid JSON with a valid current-version header
@@ -181,9 +191,11 @@ class Node:
 
     def stop_when_run_ends(self, stop: threading.Event, grace_s: float = 0.5) -> None:
         """Set `stop` `grace_s` after the sim announces the end of the run (`events` done)."""
+
         def on_event(msg, _raw):
             if msg.service == "sim" and msg.event == "done":
                 threading.Timer(grace_s, stop.set).start()
+
         self.subscribe("events", on_event, check_order=False)
 
     # --- liveliness --------------------------------------------------------------------
@@ -197,7 +209,7 @@ class Node:
         prefix = liveliness_key(self.robot, "")
 
         def on_sample(sample: zenoh.Sample) -> None:
-            service = str(sample.key_expr)[len(prefix):]
+            service = str(sample.key_expr)[len(prefix) :]
             callback(service, sample.kind == zenoh.SampleKind.PUT)
 
         sub = self.session.liveliness().declare_subscriber(prefix + "*", on_sample, history=True)
@@ -265,7 +277,7 @@ class Pub:
         """True once a subscriber matches this key (a new session learns the others' routes
         after it opens; what it publishes before that reaches no one)."""
         deadline = time.monotonic() + timeout_s
-        while not self.pub.matching_status.matching:   # (the status object itself is always truthy)
+        while not self.pub.matching_status.matching:  # (the status object itself is always truthy)
             if time.monotonic() > deadline:
                 return False
             time.sleep(0.01)

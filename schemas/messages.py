@@ -46,9 +46,13 @@ class RobotState(_Msg):
     tick: int = Field(ge=0, description="control tick index")
     q: FloatList
     v: FloatList
-    wrenches: dict[str, FloatList] = Field(description="measured contact wrench per contact frame (world frame, about the sole origin)")
+    wrenches: dict[str, FloatList] = Field(
+        description="measured contact wrench per contact frame (world frame, about the sole origin)"
+    )
     other_contacts: int = Field(0, ge=0, description="floor contacts on bodies other than the feet")
-    leg_contacts: int = Field(0, ge=0, description="cumulative count of contacts between the legs (collision groups) so far")
+    leg_contacts: int = Field(
+        0, ge=0, description="cumulative count of contacts between the legs (collision groups) so far"
+    )
     mode: Literal["torque", "damping"] = "torque"
 
     @field_validator("wrenches")
@@ -83,10 +87,16 @@ class TaskReferences(_Msg):
     arms: TaskRef | None = None
     swing_feet: list[SwingFootRef] = Field(default_factory=list)
     com_axes: list[bool] = Field(default_factory=lambda: [True, True, True], min_length=3, max_length=3)
-    contact_force_max: dict[str, float] = Field(default_factory=dict, description="N, normal-force upper bounds (contact blending)")
+    contact_force_max: dict[str, float] = Field(
+        default_factory=dict, description="N, normal-force upper bounds (contact blending)"
+    )
     torque_fraction: dict[str, Annotated[float, Field(ge=0, le=1)]] = Field(
-        default_factory=dict, description="joint -> share of its motor limit this tick; 0 = passive (ALIP's stance ankle)")
-    touchdown: Literal["contact", "time"] | None = Field(None, description="walking: a touchdown was detected at this state, and how")
+        default_factory=dict,
+        description="joint -> share of its motor limit this tick; 0 = passive (ALIP's stance ankle)",
+    )
+    touchdown: Literal["contact", "time"] | None = Field(
+        None, description="walking: a touchdown was detected at this state, and how"
+    )
 
 
 class TorqueCommand(_Msg):
@@ -117,15 +127,22 @@ class WbcDiagnostics(_Msg):
     iterations: int
     dynamics_residual: float | None
     timings_us: dict[str, float]
-    pipeline_us: dict[str, float] = Field(default_factory=dict, description=(
-        "where this tick's state waited before the QP, µs: state_transit (state stamp -> the wbc has it: "
-        "its Zenoh callback, or its polling loop when it spins; two wall clocks, so meaningful on one host), "
-        "hand_off (callback -> the control loop picked it up; ~0 when spinning), references (waiting for "
-        "fresh references)"))
+    pipeline_us: dict[str, float] = Field(
+        default_factory=dict,
+        description=(
+            "where this tick's state waited before the QP, µs: state_transit (state stamp -> the wbc has it: "
+            "its Zenoh callback, or its polling loop when it spins; two wall clocks, so meaningful on one "
+            "host), "
+            "hand_off (callback -> the control loop picked it up; ~0 when spinning), references (waiting for "
+            "fresh references)"
+        ),
+    )
     barriers: dict[str, BarrierDiag] = Field(default_factory=dict)
     binding: list[str] = Field(default_factory=list)
     wrenches: FloatList = Field(default_factory=list, description="QP contact wrenches λ (contact frames)")
-    zmp: FloatList = Field(default_factory=list, description="ZMP of the QP wrenches (world xy); empty if undefined")
+    zmp: FloatList = Field(
+        default_factory=list, description="ZMP of the QP wrenches (world xy); empty if undefined"
+    )
     task_errors: dict[str, FloatList] = Field(default_factory=dict)
     rejected: dict[str, int] = Field(default_factory=dict, description="inputs dropped so far, by reason")
 
@@ -136,8 +153,12 @@ class SafetyStatus(_Msg):
     header: Header
     ok: bool
     violations: list[str]
-    barriers: dict[str, float] = Field(description="h evaluated from the measured state (monitor's own kinematics)")
-    zmp_margin: float | None = Field(description="m, > 0 inside the measured support polygon; None if unloaded or not checked")
+    barriers: dict[str, float] = Field(
+        description="h evaluated from the measured state (monitor's own kinematics)"
+    )
+    zmp_margin: float | None = Field(
+        description="m, > 0 inside the measured support polygon; None if unloaded or not checked"
+    )
     zmp_enforced: bool = True
     cop_margins: dict[str, float] = Field(default_factory=dict)
     friction_margin: float | None
@@ -198,6 +219,21 @@ class VelocityCommand(_Msg):
     yaw_rate: float
 
 
-__all__ = ["SCHEMA_VERSION", "Header", "RobotState", "TaskRef", "SwingFootRef", "TaskReferences", "TorqueCommand",
-           "BarrierDiag", "WbcDiagnostics", "SafetyStatus", "EStop", "GatewayStatus", "Rearm", "ServiceEvent",
-           "RunConfigMsg", "VelocityCommand"]
+__all__ = [
+    "SCHEMA_VERSION",
+    "Header",
+    "RobotState",
+    "TaskRef",
+    "SwingFootRef",
+    "TaskReferences",
+    "TorqueCommand",
+    "BarrierDiag",
+    "WbcDiagnostics",
+    "SafetyStatus",
+    "EStop",
+    "GatewayStatus",
+    "Rearm",
+    "ServiceEvent",
+    "RunConfigMsg",
+    "VelocityCommand",
+]

@@ -1,7 +1,7 @@
 """Topic registry: Zenoh key expressions -> message model, with the robot name in every key.
 
-    safewbc/<robot>/<topic>          e.g. safewbc/g1/state
-    safewbc/<robot>/alive/<service>  liveliness tokens
+safewbc/<robot>/<topic>          e.g. safewbc/g1/state
+safewbc/<robot>/alive/<service>  liveliness tokens
 """
 
 from __future__ import annotations
@@ -23,19 +23,22 @@ class Topic:
     rate: str
 
 
-TOPICS: dict[str, Topic] = {t.name: t for t in [
-    Topic("state", m.RobotState, "sim", "control rate (500 Hz default)"),
-    Topic("references", m.TaskReferences, "planner", "one per state"),
-    Topic("command", m.TorqueCommand, "wbc", "one per state"),
-    Topic("diagnostics", m.WbcDiagnostics, "wbc", "one per state"),
-    Topic("safety/status", m.SafetyStatus, "safety_monitor", "50 Hz"),
-    Topic("safety/estop", m.EStop, "safety_monitor", "on violation"),
-    Topic("gateway/status", m.GatewayStatus, "sim", "10 Hz and on mode change"),
-    Topic("gateway/rearm", m.Rearm, "operator", "on demand"),
-    Topic("events", m.ServiceEvent, "any", "on lifecycle change"),
-    Topic("config", m.RunConfigMsg, "launcher", "once per run"),
-    Topic("cmd_vel", m.VelocityCommand, "operator", "on demand"),
-]}
+TOPICS: dict[str, Topic] = {
+    t.name: t
+    for t in [
+        Topic("state", m.RobotState, "sim", "control rate (500 Hz default)"),
+        Topic("references", m.TaskReferences, "planner", "one per state"),
+        Topic("command", m.TorqueCommand, "wbc", "one per state"),
+        Topic("diagnostics", m.WbcDiagnostics, "wbc", "one per state"),
+        Topic("safety/status", m.SafetyStatus, "safety_monitor", "50 Hz"),
+        Topic("safety/estop", m.EStop, "safety_monitor", "on violation"),
+        Topic("gateway/status", m.GatewayStatus, "sim", "10 Hz and on mode change"),
+        Topic("gateway/rearm", m.Rearm, "operator", "on demand"),
+        Topic("events", m.ServiceEvent, "any", "on lifecycle change"),
+        Topic("config", m.RunConfigMsg, "launcher", "once per run"),
+        Topic("cmd_vel", m.VelocityCommand, "operator", "on demand"),
+    ]
+}
 
 
 def _check_robot(robot: str) -> str:
@@ -56,4 +59,4 @@ def topic_of_key(robot: str, key_expr: str) -> Topic | None:
     prefix = f"{PREFIX}/{robot}/"
     if not key_expr.startswith(prefix):
         return None
-    return TOPICS.get(key_expr[len(prefix):])
+    return TOPICS.get(key_expr[len(prefix) :])

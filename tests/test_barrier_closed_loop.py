@@ -17,8 +17,8 @@ def test_arms_left_fist_held_right_fist_crosses(tmp_path):
     s = res.summary
     b = s["barriers"]
     assert not s["fell"] and s["qp_failures"] == 0
-    assert b["left_fist_height"]["h_min"] >= -0.001          # enforced: held within 1 mm (MuJoCo)
-    assert b["right_fist_height"]["h_min"] <= -0.02          # observed: the reference carries it past
+    assert b["left_fist_height"]["h_min"] >= -0.001  # enforced: held within 1 mm (MuJoCo)
+    assert b["right_fist_height"]["h_min"] <= -0.02  # observed: the reference carries it past
     assert max(s["tasks"]["com"]["rmse"]) <= 0.005
     assert max(s["tasks"]["torso"]["rmse"]) <= 0.02
     assert (tmp_path / "barriers.png").exists()
@@ -29,6 +29,7 @@ def test_arms_reference_crosses_threshold_by_3cm(g1_desc):
     cfg = make_config("arms")
     from safewbc.robot.model import RobotModel
     from safewbc.scenarios.references import ArmsPlanner
+
     robot = RobotModel(g1_desc)
     planner = ArmsPlanner(cfg, robot)
     q = planner.q0.copy()
@@ -56,7 +57,12 @@ def test_squat_with_com_floor(tmp_path):
 
 
 def _feet_nullspace(robot, rng):
-    J = np.vstack([robot.frame_jacobian(robot.frame_id(c), pin.ReferenceFrame.LOCAL) for c in ("left_sole", "right_sole")])
+    J = np.vstack(
+        [
+            robot.frame_jacobian(robot.frame_id(c), pin.ReferenceFrame.LOCAL)
+            for c in ("left_sole", "right_sole")
+        ]
+    )
     N = np.eye(robot.nv) - np.linalg.pinv(J) @ J
     return N @ rng.normal(0, 0.1, robot.nv)
 
@@ -79,15 +85,24 @@ def test_forward_invariance_on_the_robot(g1_desc):
         ctrl = WholeBodyController(g1_desc, robot=r, barriers=[spec])
         sim = MujocoSimulator(g1_desc, r.model)
         sim.reset(q0, v0)
-        measured = MeasuredBarriers(sim.model, [spec], g1_desc.torso_frame, g1_desc.base_link, g1_desc.actuated_joints,
-                                    [c.name for c in g1_desc.contacts])
+        measured = MeasuredBarriers(
+            sim.model,
+            [spec],
+            g1_desc.torso_frame,
+            g1_desc.base_link,
+            g1_desc.actuated_joints,
+            [c.name for c in g1_desc.contacts],
+        )
         c0 = r.com().copy()
         hs, bounds = [], []
         eta0 = np.array([z0 - floor, vz0])
         for k in range(300):
             q, v = sim.state()
-            refs = References(contacts=("left_sole", "right_sole"), com=TaskReference(c0 - [0, 0, 0.12]),
-                              torso=TaskReference(np.zeros(3)))
+            refs = References(
+                contacts=("left_sole", "right_sole"),
+                com=TaskReference(c0 - [0, 0, 0.12]),
+                torso=TaskReference(np.zeros(3)),
+            )
             out = ctrl.compute(q, v, refs)
             assert out.ok, out.status
             if k == 0:

@@ -7,31 +7,50 @@ import numpy as np
 import pytest
 from pydantic import TypeAdapter, ValidationError
 
-from safewbc.barrier_specs import (AngularMomentumSpec, BarrierSpec, ComHeightSpec, FrameDistanceSpec, FramePositionSpec,
-                                   JointLimitsSpec, SelfCollisionSpec, TorsoTiltSpec)
-from safewbc.control.barriers import (BarrierConfigError, TheoremOneError, auto_poles, b_family, build_barriers,
-                                      check_theorem1, ecbf_gains)
+from safewbc.barrier_specs import (
+    AngularMomentumSpec,
+    BarrierSpec,
+    ComHeightSpec,
+    FrameDistanceSpec,
+    FramePositionSpec,
+    JointLimitsSpec,
+    SelfCollisionSpec,
+    TorsoTiltSpec,
+)
+from safewbc.control.barriers import (
+    BarrierConfigError,
+    TheoremOneError,
+    auto_poles,
+    b_family,
+    build_barriers,
+    check_theorem1,
+    ecbf_gains,
+)
 from safewbc.robot.conventions import StateMap
 from safewbc.robot.loader import build_mujoco
 from safewbc.robot.model import RobotModel
 
 SPECS = [
-    FramePositionSpec(name="fist_z_torso", frame="left_rubber_hand", relative_to="torso_link", axis="z", max=0.1),
+    FramePositionSpec(
+        name="fist_z_torso", frame="left_rubber_hand", relative_to="torso_link", axis="z", max=0.1
+    ),
     FramePositionSpec(name="fist_x_world", frame="right_rubber_hand", axis="x", min=-0.5),
     FrameDistanceSpec(name="feet_y", frame="left_sole", from_frame="right_sole", axis="y", min=0.05),
     ComHeightSpec(name="com_floor", min=0.3),
     TorsoTiltSpec(name="tilt", max_tilt=1.0),
     JointLimitsSpec(name="knees", joints=["left_knee_joint", "right_knee_joint"]),
     AngularMomentumSpec(name="angmom", max_norm=5.0),
-    SelfCollisionSpec(name="hands", frame_a="left_rubber_hand", frame_b="right_rubber_hand", radius_a=0.04, radius_b=0.04),
+    SelfCollisionSpec(
+        name="hands", frame_a="left_rubber_hand", frame_b="right_rubber_hand", radius_a=0.04, radius_b=0.04
+    ),
 ]
 
 
 @pytest.fixture(scope="module")
 def trajectory(g1_desc):
     """A MuJoCo trajectory of G1 in free flight (no floor contact) under smooth random torques,
-    stepped at 10 µs (light wrist links make accelerations change fast), with a smooth external wrench on the pelvis (so momentum changes): states
-    q, v and Pinocchio accelerations a = v̇ at every step."""
+    stepped at 10 µs (light wrist links make accelerations change fast), with a smooth external
+    wrench on the pelvis (so momentum changes): states q, v and Pinocchio accelerations a = v̇ at every step."""
     robot = RobotModel(g1_desc)
     mj = build_mujoco(g1_desc, timestep=1e-5)
     mj.opt.gravity[:] = [0, 0, -9.81]
@@ -91,7 +110,7 @@ def test_gains_place_the_poles():
         r = len(poles)
         A = np.zeros((r, r))
         A[:-1, 1:] = np.eye(r - 1)
-        A[-1] = -K                                    # F_b - G_b K_α (21)
+        A[-1] = -K  # F_b - G_b K_α (21)
         assert np.allclose(sorted(np.linalg.eigvals(A).real), sorted(-np.array(poles)), atol=1e-8)
 
 
@@ -100,8 +119,8 @@ def test_b_family_is_the_recursion_of_eq25():
     p = [1.0, 2.0, 3.0, 4.0]
     B = b_family(eta, p)
     assert np.isclose(B[0], 0.3)
-    assert np.isclose(B[1], -0.2 + 1.0 * 0.3)                               # ḣ + p1 h
-    assert np.isclose(B[2], 0.5 + (1 + 2) * -0.2 + 1 * 2 * 0.3)             # ḧ + (p1+p2) ḣ + p1p2 h
+    assert np.isclose(B[1], -0.2 + 1.0 * 0.3)  # ḣ + p1 h
+    assert np.isclose(B[2], 0.5 + (1 + 2) * -0.2 + 1 * 2 * 0.3)  # ḧ + (p1+p2) ḣ + p1p2 h
 
 
 def test_theorem1_errors_name_the_barrier_and_bound():
@@ -135,6 +154,7 @@ def test_config_errors(g1_desc):
 
 
 # --- forward invariance on chains of integrators (r = 1..4) ------------------------------------
+
 
 def _simulate_chain(r, eta0, poles, u_des, T=4.0, dt=1e-4):
     """x^(r) = u with the A-ECBF filter u >= -K_α η (F = 0, G = 1): the QP min (u - u_des)^2
@@ -185,13 +205,17 @@ def test_forward_invariance_chain_of_integrators(r):
 
 def _stand(g1_desc, specs):
     from safewbc.control.controller import References, TaskReference, WholeBodyController
+
     ctrl = WholeBodyController(g1_desc, barriers=specs)
     r = ctrl.robot
     q = r.standing_configuration()
     v = np.zeros(r.nv)
     r.update(q, v)
-    refs = References(contacts=("left_sole", "right_sole"), com=TaskReference(r.com() - [0, 0, 0.05]),
-                      torso=TaskReference(np.zeros(3)))
+    refs = References(
+        contacts=("left_sole", "right_sole"),
+        com=TaskReference(r.com() - [0, 0, 0.05]),
+        torso=TaskReference(np.zeros(3)),
+    )
     return ctrl, q, v, refs
 
 
@@ -200,8 +224,10 @@ def test_conflicting_hard_barriers_are_named_and_the_command_is_safe(g1_desc):
     acceleration far beyond gravity, which unilateral contacts (fz >= fz_min) cannot produce. The
     QP is infeasible; the output names the binding barrier and falls back to damping."""
     z0 = 0.690
-    specs = [ComHeightSpec(name="up", min=z0 - 1e-3, poles=[400.0, 400.0], auto_poles=True),
-             ComHeightSpec(name="down", max=z0 + 1e-3, poles=[400.0, 400.0], auto_poles=True)]
+    specs = [
+        ComHeightSpec(name="up", min=z0 - 1e-3, poles=[400.0, 400.0], auto_poles=True),
+        ComHeightSpec(name="down", max=z0 + 1e-3, poles=[400.0, 400.0], auto_poles=True),
+    ]
     ctrl, q, v, refs = _stand(g1_desc, specs)
     v = v.copy()
     v[2] = 0.5  # base moving up fast: 'down' (max height) needs a large downward acceleration
@@ -212,33 +238,42 @@ def test_conflicting_hard_barriers_are_named_and_the_command_is_safe(g1_desc):
 
 def test_soft_barrier_reports_slack_every_tick(g1_desc):
     z0 = 0.690
-    soft = [ComHeightSpec(name="up", min=z0 - 1e-3, poles=[400.0, 400.0], auto_poles=True, mode="soft"),
-            ComHeightSpec(name="down", max=z0 + 1e-3, poles=[400.0, 400.0], auto_poles=True, mode="soft")]
+    soft = [
+        ComHeightSpec(name="up", min=z0 - 1e-3, poles=[400.0, 400.0], auto_poles=True, mode="soft"),
+        ComHeightSpec(name="down", max=z0 + 1e-3, poles=[400.0, 400.0], auto_poles=True, mode="soft"),
+    ]
     ctrl, q, v, refs = _stand(g1_desc, soft)
     v = v.copy()
     v[2] = 0.5
     out = ctrl.compute(q, v, refs)
     assert out.ok and not out.fallback
     assert set(out.barriers) == {"up", "down"}
-    assert out.barriers["down"]["slack"] > 0.0          # the soft constraint gave way, and says how much
+    assert out.barriers["down"]["slack"] > 0.0  # the soft constraint gave way, and says how much
     for d in out.barriers.values():
         assert {"h", "hdot", "margin", "slack"} <= set(d)
-        assert d["margin"] >= -d["slack"] - 1e-6          # (30) holds up to the reported slack
+        assert d["margin"] >= -d["slack"] - 1e-6  # (30) holds up to the reported slack
 
 
 def test_mid_run_activation_outside_the_set_fails_safe(g1_desc):
     """A barrier that becomes active at a domain switch from outside its set: the tick falls back
     to the safe command with the reason (the first tick raises, as a configuration error)."""
     from safewbc.control.controller import References, TaskReference, WholeBodyController
-    spec = ComHeightSpec(name="high_floor", min=0.80, domains=["single"])   # CoM is at 0.69 m
+
+    spec = ComHeightSpec(name="high_floor", min=0.80, domains=["single"])  # CoM is at 0.69 m
     ctrl = WholeBodyController(g1_desc, barriers=[spec])
     r = ctrl.robot
     q = r.standing_configuration()
     v = np.zeros(r.nv)
     r.update(q, v)
-    both = References(contacts=("left_sole", "right_sole"), com=TaskReference(r.com().copy()), torso=TaskReference(np.zeros(3)))
-    one = References(contacts=("left_sole",), com=TaskReference(r.com().copy()), torso=TaskReference(np.zeros(3)))
-    assert ctrl.compute(q, v, both).ok                      # barrier not in the double-support domain
+    both = References(
+        contacts=("left_sole", "right_sole"),
+        com=TaskReference(r.com().copy()),
+        torso=TaskReference(np.zeros(3)),
+    )
+    one = References(
+        contacts=("left_sole",), com=TaskReference(r.com().copy()), torso=TaskReference(np.zeros(3))
+    )
+    assert ctrl.compute(q, v, both).ok  # barrier not in the double-support domain
     out = ctrl.compute(q, v, one)
     assert out.fallback and out.status.startswith("BARRIER_ACTIVATION") and "high_floor" in out.status
     assert np.all(np.isfinite(out.torque))

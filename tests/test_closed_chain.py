@@ -29,8 +29,8 @@ from safewbc.robot.closed_chain import LoopClosure, loop_closures_from_mujoco
 # Grashof crank-rocker (shortest + longest <= sum of the others, crank shortest): the crank can
 # turn fully and the loop never reaches a singular (folded) configuration.
 GROUND, CRANK, COUPLER, ROCKER = 0.40, 0.15, 0.40, 0.30
-CRANK0 = np.deg2rad(60.0)           # crank angle of the MJCF pose (joint angle 0)
-TILT = np.deg2rad(30.0)             # the linkage plane is tilted about world x
+CRANK0 = np.deg2rad(60.0)  # crank angle of the MJCF pose (joint angle 0)
+TILT = np.deg2rad(30.0)  # the linkage plane is tilted about world x
 MASSES = {"crank": 0.5, "coupler": 1.0, "rocker": 0.8}
 DT = 1e-3
 # MuJoCo's loop is a spring-damper with time constant 2*DT (the smallest value MuJoCo accepts
@@ -38,7 +38,7 @@ DT = 1e-3
 LOOP_SOLREF = (2 * DT, 1.0)
 LOOP_SOLIMP = (0.9999, 0.9999, 0.001)
 TORQUE_LIMIT = np.array([20.0])
-GAMMA = (1e-6, 1e-6, 1e-6)          # the project's default Regularization (eq. 16)
+GAMMA = (1e-6, 1e-6, 1e-6)  # the project's default Regularization (eq. 16)
 KP, KD = 400.0, 40.0
 REF_AMPLITUDE, REF_OMEGA = 0.5, np.pi  # crank reference q_d(t) = A (1 - cos w t), 0.5 Hz
 RUN_SECONDS = 3.0
@@ -91,14 +91,16 @@ def fourbar_xml(joint_offset: float = 0.0, coupler_name: str = "coupler", by_sit
   <option timestep="{DT}" gravity="0 0 -9.81" jacobian="dense" integrator="Euler"/>
   <worldbody>
     <body name="base">
-      <geom name="ground_link" type="capsule" size="0.01" contype="0" conaffinity="0" fromto="{world(A)} {world(D)}"/>
+      <geom name="ground_link" type="capsule" size="0.01" contype="0" conaffinity="0"
+            fromto="{world(A)} {world(D)}"/>
       <body name="crank" pos="{world(A)}" quat="{quat}">
         <joint name="crank_joint" type="hinge" axis="0 1 0"/>
         <geom type="capsule" size="0.01" contype="0" conaffinity="0" fromto="0 0 0 {loc(B - A)}" mass="0"/>
         {inertial(B - A, MASSES["crank"])}
         <body name="{coupler_name}" pos="{loc(B - A + o)}">
           <joint name="coupler_joint" type="hinge" axis="0 1 0" pos="{loc(-o)}"/>
-          <geom type="capsule" size="0.01" contype="0" conaffinity="0" fromto="{loc(-o)} {loc(C - B - o)}" mass="0"/>
+          <geom type="capsule" size="0.01" contype="0" conaffinity="0"
+                fromto="{loc(-o)} {loc(C - B - o)}" mass="0"/>
           <site name="loop_a" pos="{loc(C - B - o)}"/>
           {inertial(C - B - o, MASSES["coupler"], -o)}
         </body>
@@ -138,13 +140,13 @@ class Rig:
     data: pin.Data
     loop: LoopClosure
     perm: np.ndarray
-    crank: int                   # Pinocchio velocity index of the crank
-    passive: np.ndarray          # Pinocchio velocity indices of the passive joints
+    crank: int  # Pinocchio velocity index of the crank
+    passive: np.ndarray  # Pinocchio velocity indices of the passive joints
     B: np.ndarray = field(repr=False)
 
     def pin_state(self) -> tuple[np.ndarray, np.ndarray]:
         q, v = np.empty(self.model.nq), np.empty(self.model.nv)
-        q[self.perm], v[self.perm] = self.md.qpos, self.md.qvel   # hinges only: qpos/qvel adr = dof
+        q[self.perm], v[self.perm] = self.md.qpos, self.md.qvel  # hinges only: qpos/qvel adr = dof
         return q, v
 
     def set_mj_state(self, q: np.ndarray, v: np.ndarray) -> None:
@@ -154,7 +156,7 @@ class Rig:
         """M, h and the loop rows of eq. (2) at (q, v), in the order LoopClosure.compute needs."""
         m, d = self.model, self.data
         M = pin.crba(m, d, q)
-        M = np.triu(M) + np.triu(M, 1).T          # some Pinocchio versions fill only the upper triangle
+        M = np.triu(M) + np.triu(M, 1).T  # some Pinocchio versions fill only the upper triangle
         h = pin.nonLinearEffects(m, d, q, v).copy()
         pin.computeJointJacobians(m, d, q)
         pin.forwardKinematics(m, d, q, v, np.zeros(m.nv))
@@ -164,7 +166,9 @@ class Rig:
 
     def mj_loop_rows(self) -> np.ndarray:
         """Indices of MuJoCo's constraint rows of the connect equality (after mj_forward)."""
-        rows = np.flatnonzero((self.md.efc_type == mujoco.mjtConstraint.mjCNSTR_EQUALITY) & (self.md.efc_id == 0))
+        rows = np.flatnonzero(
+            (self.md.efc_type == mujoco.mjtConstraint.mjCNSTR_EQUALITY) & (self.md.efc_id == 0)
+        )
         assert len(rows) == 3
         return rows
 
@@ -194,8 +198,17 @@ def build_rig(**xml_kwargs) -> Rig:
     crank = int(perm[mj.jnt_dofadr[mj.joint("crank_joint").id]])
     B = np.zeros((model.nv, 1))
     B[crank, 0] = 1.0
-    return Rig(mj, mujoco.MjData(mj), model, data, loops[0], perm, crank,
-               np.setdiff1d(np.arange(model.nv), [crank]), B)
+    return Rig(
+        mj,
+        mujoco.MjData(mj),
+        model,
+        data,
+        loops[0],
+        perm,
+        crank,
+        np.setdiff1d(np.arange(model.nv), [crank]),
+        B,
+    )
 
 
 def make_qp(qp_cls, B: np.ndarray, n_lambda: int = 3):
@@ -219,7 +232,9 @@ def crank_term(rig: Rig, q: np.ndarray, v: np.ndarray, t: float) -> TaskTerm:
     """Joint task on the crank with PD output dynamics, eq. (15)."""
     r, rd, rdd = crank_reference(t)
     target = -KP * (q[rig.crank] - r) - KD * (v[rig.crank] - rd) + rdd
-    return TaskTerm(J=None, indices=np.array([rig.crank]), drift=np.zeros(1), target=np.array([target]), weight=1.0)
+    return TaskTerm(
+        J=None, indices=np.array([rig.crank]), drift=np.zeros(1), target=np.array([target]), weight=1.0
+    )
 
 
 def assembled_state(rig: Rig, crank_angle: float, crank_rate: float) -> tuple[np.ndarray, np.ndarray]:
@@ -330,7 +345,7 @@ def test_mujoco_soft_loop_law(rig):
         Minv = np.linalg.inv(M)
         A = J @ Minv @ J.T
         f = -np.linalg.solve(A + np.diag(md.efc_R[rows]), J @ Minv @ tau - md.efc_aref[rows])
-        assert np.linalg.norm(md.efc_pos[rows]) > 1e-4      # a real gap, so a_ref matters
+        assert np.linalg.norm(md.efc_pos[rows]) > 1e-4  # a real gap, so a_ref matters
         np.testing.assert_allclose(f, md.efc_force[rows], rtol=0, atol=1e-9 * np.abs(f).max())
         qacc = Minv @ (tau + J.T @ f)
         np.testing.assert_allclose(qacc[rig.perm], md.qacc, rtol=0, atol=1e-9 * np.abs(qacc).max())
@@ -342,20 +357,29 @@ def test_qp_tolerates_redundant_loop_rows(rig, formulation):
     """3 loop rows of rank 2 (planar loop): the QP solves and gives the rigid-loop solution, the
     same as with the 2 independent rows or with the redundant row made exactly zero."""
     rng = np.random.default_rng(3)
-    qps = {key: make_qp(FORMULATIONS[formulation], rig.B, n) for key, n in (("3 rows", 3), ("2 rows", 2), ("zero row", 3))}
+    qps = {
+        key: make_qp(FORMULATIONS[formulation], rig.B, n)
+        for key, n in (("3 rows", 3), ("2 rows", 2), ("zero row", 3))
+    }
     for k in range(5):  # cold solve at rest in the MJCF pose, then warm-started solves elsewhere
-        q, v = (np.zeros(3), np.zeros(3)) if k == 0 else assembled_state(rig, *rng.uniform([-1.0, -3.0], [1.5, 3.0]))
+        q, v = (
+            (np.zeros(3), np.zeros(3))
+            if k == 0
+            else assembled_state(rig, *rng.uniform([-1.0, -3.0], [1.5, 3.0]))
+        )
         M, h, J, drift = rig.update(q, v)
         np.testing.assert_allclose(J @ v, 0.0, atol=1e-12)
         U, s, Vt = np.linalg.svd(J)
-        assert s[1] > 0.05 and s[2] < 1e-12 * s[0]           # rank 2 ...
-        assert np.min(np.linalg.norm(J, axis=1)) > 1e-2       # ... with no zero row
+        assert s[1] > 0.05 and s[2] < 1e-12 * s[0]  # rank 2 ...
+        assert np.min(np.linalg.norm(J, axis=1)) > 1e-2  # ... with no zero row
         term = crank_term(rig, q, v, 0.1 * k)
         Jz, dz = U.T @ J, U.T @ drift
         Jz[2], dz[2] = 0.0, 0.0
         sols = {
             "3 rows": qps["3 rows"].solve(M, h, J, drift, [term], NO_ROWS, NO_BOUNDS),
-            "2 rows": qps["2 rows"].solve(M, h, (U.T @ J)[:2], (U.T @ drift)[:2], [term], np.zeros((0, 2)), NO_BOUNDS),
+            "2 rows": qps["2 rows"].solve(
+                M, h, (U.T @ J)[:2], (U.T @ drift)[:2], [term], np.zeros((0, 2)), NO_BOUNDS
+            ),
             "zero row": qps["zero row"].solve(M, h, Jz, dz, [term], NO_ROWS, NO_BOUNDS),
         }
         assert all(s_.ok for s_ in sols.values()), {key: s_.status for key, s_ in sols.items()}
@@ -374,9 +398,9 @@ def test_qp_tolerates_redundant_loop_rows(rig, formulation):
 # ---- closed loop in MuJoCo ---------------------------------------------------------------------
 @dataclass
 class Run:
-    gaps: np.ndarray            # |loop gap| from MuJoCo's poses, every tick
-    crank_error: np.ndarray     # q_crank - q_d, every tick
-    max_drift: float            # max |J̇q̇| seen by the controller
+    gaps: np.ndarray  # |loop gap| from MuJoCo's poses, every tick
+    crank_error: np.ndarray  # q_crank - q_d, every tick
+    max_drift: float  # max |J̇q̇| seen by the controller
     failures: int
     samples: list[dict]
 
@@ -409,11 +433,24 @@ def run(request) -> Run:
         max_drift = max(max_drift, float(np.linalg.norm(drift)))
         if k in sample_ticks:
             rows = r.mj_loop_rows()
-            samples.append(dict(t=t, q=q, v=v, M=M, h=h, J=J, drift=drift, sol=sol, term=term,
-                                pin_gap=r.loop.error(r.data).copy(), mj_gap=r.mj_gap(),
-                                qacc=md.qacc[np.argsort(r.perm)].copy(),   # MuJoCo dofs -> Pinocchio order
-                                efc_force=md.efc_force[rows].copy(),
-                                qfrc_constraint=md.qfrc_constraint[np.argsort(r.perm)].copy()))
+            samples.append(
+                dict(
+                    t=t,
+                    q=q,
+                    v=v,
+                    M=M,
+                    h=h,
+                    J=J,
+                    drift=drift,
+                    sol=sol,
+                    term=term,
+                    pin_gap=r.loop.error(r.data).copy(),
+                    mj_gap=r.mj_gap(),
+                    qacc=md.qacc[np.argsort(r.perm)].copy(),  # MuJoCo dofs -> Pinocchio order
+                    efc_force=md.efc_force[rows].copy(),
+                    qfrc_constraint=md.qfrc_constraint[np.argsort(r.perm)].copy(),
+                )
+            )
         mujoco.mj_Euler(mj, md)
     return Run(gaps, errs, max_drift, failures, samples)
 
@@ -425,7 +462,7 @@ def test_four_bar_closed_loop_in_mujoco(run):
     # balances the centripetal drift J̇q̇ that MuJoCo's loop law omits: |gap| ~ |J̇q̇| / k
     # (about 1 µm here). Allow twice that estimate, and never more than 10 µm.
     k_loop = 1.0 / (LOOP_SOLIMP[1] * LOOP_SOLREF[0]) ** 2
-    assert run.max_drift > 0.1                      # the linkage really moved
+    assert run.max_drift > 0.1  # the linkage really moved
     assert run.gaps.max() < 2 * run.max_drift / k_loop
     assert run.gaps.max() < 1e-5
     # Tracking: PD output dynamics (kp 400, kd 40) at 1 kHz with a one-tick input lag and a
@@ -433,7 +470,7 @@ def test_four_bar_closed_loop_in_mujoco(run):
     rmse = float(np.sqrt(np.mean(run.crank_error**2)))
     assert rmse < 5e-4
     assert np.abs(run.crank_error).max() < 1e-3
-    for s in run.samples:   # LoopClosure.error sees the same gap as MuJoCo
+    for s in run.samples:  # LoopClosure.error sees the same gap as MuJoCo
         np.testing.assert_allclose(s["pin_gap"], s["mj_gap"], atol=1e-12)
 
 
@@ -450,7 +487,7 @@ def test_constraint_force_matches_passive_joint_relation(run, rig):
         np.testing.assert_allclose(J @ sol.qdd, -drift, atol=1e-6)
         # (b) passive joints carry no motor: their torques come from the loop force alone ...
         np.testing.assert_allclose(lhs[rig.passive], JTl[rig.passive], atol=1e-6)
-        assert np.abs(JTl[rig.passive]).min() > 0.1            # ... and they are not trivially zero
+        assert np.abs(JTl[rig.passive]).min() > 0.1  # ... and they are not trivially zero
         # ... and the loop maps them onto the crank: along the loop's single free motion n
         # (J n = 0), the loop force does no work, so n·(M q̈ + h) = n_crank u.
         n = np.linalg.svd(J)[2][2]
@@ -463,7 +500,9 @@ def test_constraint_force_matches_passive_joint_relation(run, rig):
         delta = s["qacc"] - sol.qdd
         e = J @ s["qacc"] + drift
         Minv = np.linalg.inv(M)
-        np.testing.assert_allclose(delta, Minv @ J.T @ np.linalg.pinv(J @ Minv @ J.T) @ e, atol=1e-6)  # QP tolerance
+        np.testing.assert_allclose(
+            delta, Minv @ J.T @ np.linalg.pinv(J @ Minv @ J.T) @ e, atol=1e-6
+        )  # QP tolerance
         # ... and that gap acceleration is small: the soft loop tracks within 1 % of the drift the
         # rigid loop compensates (measured: |e| <= 1e-3 m/s², |J̇q̇| up to 0.3 m/s²), which keeps
         # the mismatch at the 1e-3 rad/s² level on accelerations of several rad/s².

@@ -25,8 +25,8 @@ def _assert_common(s):
     assert not s["fell"]
     assert s["non_foot_floor_contacts"] == 0
     assert s["qp_failures"] == 0 and s["fallback_ticks"] == 0
-    assert s["zmp_margin_min_m"] > 0.0          # measured CoP strictly inside the support polygon
-    assert s["friction_margin_min"] > 0.0       # measured forces inside the friction cone
+    assert s["zmp_margin_min_m"] > 0.0  # measured CoP strictly inside the support polygon
+    assert s["friction_margin_min"] > 0.0  # measured forces inside the friction cone
     assert s["torque_ratio_max"] <= 1.0
 
 
@@ -48,15 +48,25 @@ def test_bow_tracks_torso_pitch(bow):
     _assert_common(s)
     assert s["tasks"]["torso"]["rmse"][1] <= 0.03
     assert max(s["tasks"]["com"]["rmse"][:2]) <= 0.01
-    peak = max(x.torso[1] for x in res.recorder.samples)   # measured in MuJoCo
+    peak = max(x.torso[1] for x in res.recorder.samples)  # measured in MuJoCo
     assert peak > 0.4
 
 
 def test_outputs_written(squat):
     res, out = squat
     data = json.loads((out / "summary.json").read_text())
-    for key in ("scenario", "robot", "duration_s", "fell", "tasks", "zmp_margin_min_m", "friction_margin_min",
-                "qp_failures", "tick_us", "barriers"):
+    for key in (
+        "scenario",
+        "robot",
+        "duration_s",
+        "fell",
+        "tasks",
+        "zmp_margin_min_m",
+        "friction_margin_min",
+        "qp_failures",
+        "tick_us",
+        "barriers",
+    ):
         assert key in data
     assert set(data["tick_us"]) >= {"median", "p99"}
     for png in ("com.png", "torso.png", "arms.png", "zmp_margin.png"):

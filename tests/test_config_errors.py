@@ -38,10 +38,11 @@ def test_malformed_yaml(tmp_path):
 
 
 def test_invalid_description_names_the_field(tmp_path):
-    good = (load_description("g1").model_dump_json())
+    good = load_description("g1").model_dump_json()
     import json
 
     import yaml
+
     d = json.loads(good)
     d["friction"]["mu"] = -1
     d["contacts"][0]["sole"]["x_min"] = 0.2
@@ -58,6 +59,7 @@ def test_description_rejects_unknown_frame(tmp_path):
     import yaml
 
     from safewbc.robot.model import RobotModel
+
     d = json.loads(load_description("g1").model_dump_json())
     d["torso_frame"] = "no_such_link"
     p = tmp_path / "robot.yaml"
@@ -74,25 +76,32 @@ def test_cli_reports_errors_with_exit_code_2(capsys):
 
 def test_stack_overrides_set_watchdog_priorities_and_monitor():
     from safewbc.stack import StackConfig, apply_overrides
+
     stack = StackConfig.for_run(make_config("squat"), "realtime")
-    out = apply_overrides(stack, ["stale_command_periods=5", "monitor.drain_hz=100", "realtime_priority={}",
-                                  "damping_ramp_s=0.05"])
+    out = apply_overrides(
+        stack,
+        ["stale_command_periods=5", "monitor.drain_hz=100", "realtime_priority={}", "damping_ramp_s=0.05"],
+    )
     assert out.stale_command_periods == 5 and out.monitor.drain_hz == 100 and out.realtime_priority == {}
     assert out.damping_ramp_s == 0.05 and out.mode == "realtime"
-    assert stack.stale_command_periods == 10   # the original is left as it was
+    assert stack.stale_command_periods == 10  # the original is left as it was
 
 
-@pytest.mark.parametrize("item, words", [
-    ("stale_command_period=5", ["unknown stack key", "stale_command_periods", "monitor.drain_hz"]),
-    ("mode=lockstep", ["unknown stack key"]),                    # set by the launcher, not here
-    ("stale_command_periods=-1", ["stale_command_periods", "greater than 0"]),
-    ("realtime_priority={gpu: 10}", ["unknown service 'gpu'"]),
-    ("realtime_priority={sim: 120}", ["outside 1-99"]),
-    ("monitor.drain_hz=fast", ["monitor.drain_hz"]),
-    ("no_equals_sign", ["expects key=value"]),
-])
+@pytest.mark.parametrize(
+    "item, words",
+    [
+        ("stale_command_period=5", ["unknown stack key", "stale_command_periods", "monitor.drain_hz"]),
+        ("mode=lockstep", ["unknown stack key"]),  # set by the launcher, not here
+        ("stale_command_periods=-1", ["stale_command_periods", "greater than 0"]),
+        ("realtime_priority={gpu: 10}", ["unknown service 'gpu'"]),
+        ("realtime_priority={sim: 120}", ["outside 1-99"]),
+        ("monitor.drain_hz=fast", ["monitor.drain_hz"]),
+        ("no_equals_sign", ["expects key=value"]),
+    ],
+)
 def test_bad_stack_overrides_are_named(item, words):
     from safewbc.stack import StackConfig, apply_overrides
+
     with pytest.raises(ConfigError) as e:
         apply_overrides(StackConfig.for_run(make_config("squat")), [item])
     for w in words:
@@ -101,6 +110,7 @@ def test_bad_stack_overrides_are_named(item, words):
 
 def test_cli_stack_set_reaches_run_json(tmp_path, capsys):
     import json
+
     out = tmp_path / "run.json"
     assert main(["stack", "squat", "--stack-set", "stale_command_periods=4", "--out", str(out)]) == 0
     assert json.loads(out.read_text())["stale_command_periods"] == 4

@@ -6,8 +6,15 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from safewbc.control.contacts import (contact_wrench_rows, convex_hull, signed_distance_inside, support_polygon,
-                                      world_wrench_map, zmp_from_wrench, zmp_rows)
+from safewbc.control.contacts import (
+    contact_wrench_rows,
+    convex_hull,
+    signed_distance_inside,
+    support_polygon,
+    world_wrench_map,
+    zmp_from_wrench,
+    zmp_rows,
+)
 from safewbc.control.controller import References, TaskReference, WholeBodyController
 from safewbc.robot.description import Friction, Sole
 
@@ -24,12 +31,12 @@ def test_pyramid_accepts_inside_and_rejects_outside():
     fz = 100.0
     edge = FRIC.mu / math.sqrt(2) * fz
     assert satisfied(np.array([0.99 * edge, -0.99 * edge, fz, 0, 0, 0]))
-    assert not satisfied(np.array([1.01 * edge, 0, fz, 0, 0, 0]))      # (4)
-    assert not satisfied(np.array([0, -1.01 * edge, fz, 0, 0, 0]))     # (5)
-    assert not satisfied(np.array([0, 0, 4.0, 0, 0, 0]))               # (6) below fz_min
-    assert not satisfied(np.array([0, 0, -50.0, 0, 0, 0]))             # pulling on the floor
+    assert not satisfied(np.array([1.01 * edge, 0, fz, 0, 0, 0]))  # (4)
+    assert not satisfied(np.array([0, -1.01 * edge, fz, 0, 0, 0]))  # (5)
+    assert not satisfied(np.array([0, 0, 4.0, 0, 0, 0]))  # (6) below fz_min
+    assert not satisfied(np.array([0, 0, -50.0, 0, 0, 0]))  # pulling on the floor
     assert satisfied(np.array([0, 0, fz, 0, 0, 0.019 * fz]))
-    assert not satisfied(np.array([0, 0, fz, 0, 0, -0.021 * fz]))      # (7) torsion
+    assert not satisfied(np.array([0, 0, fz, 0, 0, -0.021 * fz]))  # (7) torsion
 
 
 def test_foot_cop_rows_match_the_sole_rectangle():
@@ -69,7 +76,9 @@ def test_zmp_rows_agree_with_the_zmp_of_the_wrench():
     rng = np.random.default_rng(1)
     n_in = n_out = 0
     for _ in range(500):
-        lam = np.concatenate([[*rng.normal(0, 20, 2), rng.uniform(50, 300), *rng.normal(0, 15, 3)] for _ in range(2)])
+        lam = np.concatenate(
+            [[*rng.normal(0, 20, 2), rng.uniform(50, 300), *rng.normal(0, 15, 3)] for _ in range(2)]
+        )
         w = A @ lam
         zmp = zmp_from_wrench(w, origin)
         inside_rows = bool(np.all(Z @ w <= 0))
@@ -109,8 +118,11 @@ def solved(g1_desc):
     v = rng.normal(0, 0.05, r.nv)
     r.update(q, v)
     c = r.com().copy()
-    refs = References(contacts=("left_sole", "right_sole"), com=TaskReference(c + [0.01, 0.01, -0.02]),
-                      torso=TaskReference(np.array([0.0, 0.1, 0.0])))
+    refs = References(
+        contacts=("left_sole", "right_sole"),
+        com=TaskReference(c + [0.01, 0.01, -0.02]),
+        torso=TaskReference(np.array([0.0, 0.1, 0.0])),
+    )
     out = ctrl.compute(q, v, refs)
     return ctrl, q, v, out
 
@@ -124,13 +136,13 @@ def test_solution_satisfies_dynamics_and_contacts(solved):
     rhs = r.B @ out.torque
     for k, name in enumerate(("left_sole", "right_sole")):
         J = r.frame_jacobian(r.frame_id(name), pin.ReferenceFrame.LOCAL)
-        rhs = rhs + J.T @ out.wrenches[6 * k:6 * k + 6]
+        rhs = rhs + J.T @ out.wrenches[6 * k : 6 * k + 6]
         acc = J @ out.qdd + r.frame_drift(r.frame_id(name), pin.ReferenceFrame.LOCAL)
-        assert np.max(np.abs(acc)) < 1e-6                      # (3): feet do not accelerate
-    assert np.max(np.abs(lhs - rhs)) < 1e-6                    # (13)
+        assert np.max(np.abs(acc)) < 1e-6  # (3): feet do not accelerate
+    assert np.max(np.abs(lhs - rhs)) < 1e-6  # (13)
     assert np.all(np.abs(out.torque) <= r.torque_limit + 1e-9)  # torque limits
     for k in range(2):
-        assert satisfied_desc(ctrl, out.wrenches[6 * k:6 * k + 6])
+        assert satisfied_desc(ctrl, out.wrenches[6 * k : 6 * k + 6])
 
 
 def satisfied_desc(ctrl, w):
@@ -145,12 +157,18 @@ def test_failed_solve_falls_back_to_damping(g1_desc):
     q = r.standing_configuration()
     v = np.full(r.nv, 0.1)
     r.update(q, v)
-    refs = References(contacts=("left_sole", "right_sole"), com=TaskReference(r.com() + 0.05), torso=TaskReference(np.zeros(3)))
+    refs = References(
+        contacts=("left_sole", "right_sole"),
+        com=TaskReference(r.com() + 0.05),
+        torso=TaskReference(np.zeros(3)),
+    )
     ctrl.domain(refs.contacts).qp.settings.max_iter = 1
     out = ctrl.compute(q, v, refs)
     assert not out.ok and out.fallback and out.status != "PROXQP_SOLVED"
     assert np.all(np.isfinite(out.torque))
-    assert np.allclose(out.torque, np.clip(-g1_desc.damping_gain * v[r.actuated_v_index], -r.torque_limit, r.torque_limit))
+    assert np.allclose(
+        out.torque, np.clip(-g1_desc.damping_gain * v[r.actuated_v_index], -r.torque_limit, r.torque_limit)
+    )
     assert ctrl.failures == 1
 
 
@@ -161,15 +179,23 @@ def test_non_finite_state_never_reaches_the_solver(g1_desc):
     q[10] = np.nan
     v = np.zeros(r.nv)
     v[7] = np.inf
-    refs = References(contacts=("left_sole", "right_sole"), com=TaskReference(np.zeros(3)), torso=TaskReference(np.zeros(3)))
+    refs = References(
+        contacts=("left_sole", "right_sole"), com=TaskReference(np.zeros(3)), torso=TaskReference(np.zeros(3))
+    )
     out = ctrl.compute(q, v, refs)
     assert out.fallback and out.status == "INVALID_STATE"
     assert np.all(np.isfinite(out.torque))
 
 
 def test_euler_zyx_kinematics_against_finite_differences():
-    from safewbc.control.rotations import (euler_rate_matrix, euler_rate_matrix_dot, euler_rate_matrix_inv, euler_zyx,
-                                           matrix_from_euler_zyx)
+    from safewbc.control.rotations import (
+        euler_rate_matrix,
+        euler_rate_matrix_dot,
+        euler_rate_matrix_inv,
+        euler_zyx,
+        matrix_from_euler_zyx,
+    )
+
     rng = np.random.default_rng(5)
     for _ in range(50):
         th = rng.uniform([-3, -1.2, -3], [3, 1.2, 3])
@@ -178,7 +204,7 @@ def test_euler_zyx_kinematics_against_finite_differences():
         assert np.allclose(euler_rate_matrix_inv(th), np.linalg.inv(euler_rate_matrix(th)))
         dt = 1e-6
         R0, R1 = matrix_from_euler_zyx(th), matrix_from_euler_zyx(th + dt * thd)
-        omega = pin.log3(R1 @ R0.T) / dt                      # world angular velocity
+        omega = pin.log3(R1 @ R0.T) / dt  # world angular velocity
         assert np.allclose(euler_rate_matrix(th) @ thd, omega, atol=1e-5)
         Ed = (euler_rate_matrix(th + dt * thd) - euler_rate_matrix(th)) / dt
         assert np.allclose(euler_rate_matrix_dot(th, thd), Ed, atol=1e-5)
@@ -188,6 +214,7 @@ def test_full_and_reduced_formulations_give_the_same_solution(g1_desc):
     """Eq. (16) over X = [q̈, u, λ] as written, and with u substituted from the actuated rows of
     (13): the same optimum, on G1 in double and single support, with a barrier row."""
     from safewbc.barrier_specs import ComHeightSpec
+
     specs = [ComHeightSpec(name="floor", min=0.60)]
     outs = {}
     for form in ("full", "reduced"):
@@ -199,8 +226,11 @@ def test_full_and_reduced_formulations_give_the_same_solution(g1_desc):
         c = r.com().copy()
         res = []
         for contacts in (("left_sole", "right_sole"), ("left_sole",)):
-            refs = References(contacts=contacts, com=TaskReference(c + [0.01, -0.01, -0.02]),
-                              torso=TaskReference(np.array([0.0, 0.05, 0.0])))
+            refs = References(
+                contacts=contacts,
+                com=TaskReference(c + [0.01, -0.01, -0.02]),
+                torso=TaskReference(np.array([0.0, 0.05, 0.0])),
+            )
             out = ctrl.compute(q, v, refs)
             assert out.ok, (form, contacts, out.status)
             res.append((out.qdd, out.torque, out.wrenches))

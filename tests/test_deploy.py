@@ -73,6 +73,7 @@ def _router_listen(compose) -> str:
 
 # --- compose.yaml --------------------------------------------------------------------------------
 
+
 def test_compose_names_exactly_the_five_services(compose):
     assert set(compose["services"]) == {"router", *SERVICES}
 
@@ -85,7 +86,9 @@ def test_every_service_is_built_from_deploy_dockerfile_with_repo_root_context(co
         context = (DEPLOY / build["context"]).resolve()  # relative to the compose file's directory
         assert context == ROOT, f"{name}: build context {context} is not the repository root"
         dockerfile = (context / build.get("dockerfile", "Dockerfile")).resolve()
-        assert dockerfile == DEPLOY / "Dockerfile" and dockerfile.is_file(), f"{name}: dockerfile {dockerfile}"
+        assert dockerfile == DEPLOY / "Dockerfile" and dockerfile.is_file(), (
+            f"{name}: dockerfile {dockerfile}"
+        )
         images.add(svc.get("image"))
     assert len(images) == 1 and None not in images, f"one image for all services, got {images}"
 
@@ -93,7 +96,7 @@ def test_every_service_is_built_from_deploy_dockerfile_with_repo_root_context(co
 def test_services_share_a_user_defined_bridge_network(compose):
     nets = compose.get("networks") or {}
     assert len(nets) == 1
-    (net_name, net), = nets.items()
+    ((net_name, net),) = nets.items()
     assert (net or {}).get("driver", "bridge") == "bridge"
     for name, svc in compose["services"].items():
         assert "network_mode" not in svc, name
@@ -145,8 +148,10 @@ def test_service_entry_point_parses_the_compose_arguments(compose, name, monkeyp
     monkeypatch.setattr(service, "Node", FakeNode)
     monkeypatch.setattr(service.signal, "signal", lambda *a: None)
     cmd = _command(compose["services"][name])
-    monkeypatch.setattr(service, "settle_heap", lambda: None)   # not this test process's heap
-    rc = service.service_main(name, lambda node, stack, stop, args: types.SimpleNamespace(run=lambda: 0), argv=cmd[3:])
+    monkeypatch.setattr(service, "settle_heap", lambda: None)  # not this test process's heap
+    rc = service.service_main(
+        name, lambda node, stack, stop, args: types.SimpleNamespace(run=lambda: 0), argv=cmd[3:]
+    )
     assert rc == 0
     assert seen["stack"] == STACK_IN_CONTAINER
     assert seen["zenoh"][3] == CLIENT_IN_CONTAINER and seen["zenoh"][1:3] == ([], [])
@@ -179,7 +184,9 @@ def test_volumes_mount_zenoh_config_and_logs(compose):
     vols = [v for v in compose["services"]["safety_monitor"]["volumes"] if isinstance(v, str)]
     assert any(v.startswith("./zenoh:/deploy/zenoh:ro") for v in vols), "zenoh configs mounted read-only"
     logs = _mounts(compose["services"]["safety_monitor"]).get("/logs")
-    assert logs is not None and logs in (compose.get("volumes") or {}), "the monitor writes /logs to a declared volume"
+    assert logs is not None and logs in (compose.get("volumes") or {}), (
+        "the monitor writes /logs to a declared volume"
+    )
 
 
 def test_sim_is_never_restarted_automatically(compose):
@@ -188,10 +195,12 @@ def test_sim_is_never_restarted_automatically(compose):
 
 # --- Zenoh configs ---------------------------------------------------------------------------------
 
+
 def test_realtime_services_may_use_their_fifo_priority(compose):
     """The services that ask for SCHED_FIFO in realtime get an RLIMIT_RTPRIO that allows it
     (the image runs as non-root)."""
     from safewbc.stack import StackConfig
+
     prio = StackConfig(scenario="squat", run={}).realtime_priority
     assert set(prio) == {"sim", "wbc"}
     for name, p in prio.items():
@@ -266,6 +275,7 @@ def test_client_config_routes_through_a_safewbc_router():
 
 # --- Dockerfile ------------------------------------------------------------------------------------
 
+
 def _dockerfile_instructions() -> list[tuple[str, str]]:
     text = (DEPLOY / "Dockerfile").read_text()
     text = re.sub(r"\\\n", " ", text)  # line continuations
@@ -299,10 +309,14 @@ def test_dockerfile_installs_the_project_and_all_its_packages():
     for pattern in pyproject["tool"]["setuptools"]["packages"]["find"]["include"]:
         pkg = pattern.rstrip("*")
         if (ROOT / pkg).is_dir():
-            assert pkg in copies and copies[pkg].rstrip("/") == f"{project_dir}/{pkg}", f"package {pkg} not copied next to pyproject.toml"
+            assert pkg in copies and copies[pkg].rstrip("/") == f"{project_dir}/{pkg}", (
+                f"package {pkg} not copied next to pyproject.toml"
+            )
     runs = " && ".join(rest for op, rest in ins if op == "RUN")
     m = re.search(r"pip install\s+(?:-\S+\s+)*(\S+)", runs)
-    assert m and m.group(1).rstrip("/") in (project_dir, "."), f"pip install does not install {project_dir}: {runs}"
+    assert m and m.group(1).rstrip("/") in (project_dir, "."), (
+        f"pip install does not install {project_dir}: {runs}"
+    )
     assert "-e " not in runs and "--editable" not in runs
 
 
@@ -310,13 +324,16 @@ def test_dockerfile_runs_as_non_root_with_a_default_command():
     ins = _dockerfile_instructions()
     users = [rest for op, rest in ins if op == "USER"]
     assert users and users[-1].split(":")[0] not in ("root", "0")
-    assert not [r for op, r in ins if op == "ENTRYPOINT"], "compose commands are full commands (no ENTRYPOINT)"
+    assert not [r for op, r in ins if op == "ENTRYPOINT"], (
+        "compose commands are full commands (no ENTRYPOINT)"
+    )
     assert [r for op, r in ins if op == "CMD"], "no default CMD"
     runs = " ".join(rest for op, rest in ins if op == "RUN")
     assert re.search(r"chown\s+\S+\s+/logs", runs), "the non-root user must be able to write /logs"
 
 
 # --- run.json for the containers ----------------------------------------------------------------------
+
 
 def test_stack_command_writes_a_run_json_for_the_containers(tmp_path, capsys):
     from safewbc.cli import main
@@ -327,8 +344,9 @@ def test_stack_command_writes_a_run_json_for_the_containers(tmp_path, capsys):
     stack = load_stack(out)
     assert stack.mcap_path == "/logs/run.mcap"
     assert stack.mode == "realtime" and stack.scenario == "squat"
-    assert Path(stack.mcap_path).parent.as_posix() in _mounts(yaml.safe_load((DEPLOY / "compose.yaml").read_text())
-                                                              ["services"]["safety_monitor"])
+    assert Path(stack.mcap_path).parent.as_posix() in _mounts(
+        yaml.safe_load((DEPLOY / "compose.yaml").read_text())["services"]["safety_monitor"]
+    )
 
 
 def test_readme_documents_the_commands():
@@ -344,6 +362,7 @@ def test_the_wbc_does_not_load_the_simulator():
     after unmapping its memory, which is what the gateway's liveliness watch waits for)."""
     import subprocess
     import sys
+
     code = """
 import sys, threading
 import services.wbc.service as w

@@ -6,7 +6,9 @@ from pathlib import Path
 
 import numpy as np
 
-_spec = importlib.util.spec_from_file_location("check_assembly", Path(__file__).parents[1] / "benchmarks" / "check_assembly.py")
+_spec = importlib.util.spec_from_file_location(
+    "check_assembly", Path(__file__).parents[1] / "benchmarks" / "check_assembly.py"
+)
 check = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(check)
 

@@ -26,8 +26,15 @@ def _g1_with_loop(tmp_path):
     anchor_in_torso = robot.data.oMf[robot.frame_id("torso_link")].actInv(hand)
     d = json.loads(base.model_dump_json())
     d["name"] = "g1_hand_loop"
-    d["loop_closures"] = [{"name": "hand_on_torso", "body_a": "left_rubber_hand", "anchor_a": [0.0, 0.0, 0.0],
-                           "body_b": "torso_link", "anchor_b": [float(x) for x in anchor_in_torso]}]
+    d["loop_closures"] = [
+        {
+            "name": "hand_on_torso",
+            "body_a": "left_rubber_hand",
+            "anchor_a": [0.0, 0.0, 0.0],
+            "body_b": "torso_link",
+            "anchor_b": [float(x) for x in anchor_in_torso],
+        }
+    ]
     path = tmp_path / "g1_hand_loop.yaml"
     path.write_text(yaml.safe_dump(d))
     return load_description(path)
@@ -63,6 +70,6 @@ def test_loop_closure_from_the_description_holds_in_mujoco(tmp_path):
         p_hand = d.xpos[hand]
         p_anchor = d.xpos[torso] + d.xmat[torso].reshape(3, 3) @ anchor_b
         gaps.append(float(np.linalg.norm(p_hand - p_anchor)))
-    assert max(gaps) < 2e-3, max(gaps)          # the loop stays closed (MuJoCo's connect is soft)
+    assert max(gaps) < 2e-3, max(gaps)  # the loop stays closed (MuJoCo's connect is soft)
     assert np.median(force_err) < 0.2, force_err  # the QP's loop force is the force MuJoCo needs
     assert sim.com()[2] > 0.5  # still standing after the squat start

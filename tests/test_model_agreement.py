@@ -70,7 +70,9 @@ def test_kinematics_and_dynamics_agree(pair):
         # sole sites are the description's contact frames
         for c in robot.desc.contacts:
             sid = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_SITE, c.name)
-            assert np.allclose(robot.placement(robot.frame_id(c.name)).translation, d.site_xpos[sid], atol=TOL)
+            assert np.allclose(
+                robot.placement(robot.frame_id(c.name)).translation, d.site_xpos[sid], atol=TOL
+            )
         # centre of mass, mass matrix and nonlinear effects
         assert np.allclose(robot.com(), d.subtree_com[1], atol=TOL)
         Jc = np.zeros((3, mj.nv))

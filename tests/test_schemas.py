@@ -30,8 +30,15 @@ def test_non_finite_values_are_rejected_everywhere(bad):
     with pytest.raises(ValidationError):
         SwingFootRef.model_validate({"frame": "left_sole", "ref": ref, "rotation": [1.0] * 8 + [bad]})
     with pytest.raises(ValidationError):
-        TaskReferences.model_validate({"header": H, "tick": 0, "contacts": ["left_sole"], "com": {**ref, "acc": [0.0, bad, 0.0]},
-                                       "torso": ref})
+        TaskReferences.model_validate(
+            {
+                "header": H,
+                "tick": 0,
+                "contacts": ["left_sole"],
+                "com": {**ref, "acc": [0.0, bad, 0.0]},
+                "torso": ref,
+            }
+        )
 
 
 def test_nan_literal_in_json_is_rejected_and_good_messages_round_trip():

@@ -78,7 +78,16 @@ def test_log_has_every_topic_with_schemas_foxglove_reads(lockstep_squat):
         schemas = {s.id: s for s in summary.schemas.values()}
         topics = {c.topic: c for c in summary.channels.values()}
         counts = summary.statistics.channel_message_counts
-    for name in ("state", "references", "command", "diagnostics", "safety/status", "gateway/status", "events", "config"):
+    for name in (
+        "state",
+        "references",
+        "command",
+        "diagnostics",
+        "safety/status",
+        "gateway/status",
+        "events",
+        "config",
+    ):
         ch = topics[f"safewbc/g1/{name}"]
         assert ch.message_encoding == "json"
         assert schemas[ch.schema_id].encoding == "jsonschema"
@@ -127,15 +136,20 @@ def test_killing_the_wbc_makes_the_gateway_damp(tmp_path):
 
 
 def test_garbage_on_every_topic_is_counted_and_survived(tmp_path):
-    payloads = [b"\x00\xff garbage", b'{"header": {"schema_version": 1, "seq": 1', b'{"header": {"schema_version": 99}}',
-                b'{"header": {"schema_version": 1, "seq": 0, "stamp_ns": 0, "t": 0, "source": "x"}, "tick": -5}',
-                b"[]", b'{"no": "header"}']
+    payloads = [
+        b"\x00\xff garbage",
+        b'{"header": {"schema_version": 1, "seq": 1',
+        b'{"header": {"schema_version": 99}}',
+        b'{"header": {"schema_version": 1, "seq": 0, "stamp_ns": 0, "t": 0, "source": "x"}, "tick": -5}',
+        b"[]",
+        b'{"no": "header"}',
+    ]
     sent = {"n": 0}
 
     def inject(launch):
         node = launch.join("fuzzer")
         try:
-            node.publisher("state").wait_matched(10.0)   # inject only once the new session's routes are known
+            node.publisher("state").wait_matched(10.0)  # inject only once the new session's routes are known
             for _ in range(3):
                 for topic in TOPICS:
                     for p in payloads:
@@ -154,10 +168,15 @@ def test_garbage_on_every_topic_is_counted_and_survived(tmp_path):
     # are logged after a header check, so the payload with a valid header but a wrong body lands on
     # its own channel (its consumers still drop and count it)
     from services.safety_monitor.service import MonitorService
+
     n_consumed = len(MonitorService.CONSUMED)
     expected = 3 * (n_consumed * len(payloads) + (len(TOPICS) - n_consumed) * (len(payloads) - 1))
     assert rejected_logged == expected and sent["n"] == 3 * len(TOPICS) * len(payloads)
-    stops = {m.service: json.loads(m.detail) for _, m in _parse(tmp_path, "events") if m.event == "stop" and m.detail.startswith("{")}
+    stops = {
+        m.service: json.loads(m.detail)
+        for _, m in _parse(tmp_path, "events")
+        if m.event == "stop" and m.detail.startswith("{")
+    }
     # every service subscribed to a topic counted what it dropped on it, by reason
     for svc in ("sim", "planner", "wbc"):
         assert sum(stops[svc]["rejected"].values()) >= 3 * len(payloads), (svc, stops[svc])
@@ -219,7 +238,7 @@ def test_hung_wbc_trips_the_realtime_watchdog(tmp_path):
             time.sleep(0.15)
             at["rearm"] = time.time_ns()
             rearm = operator.publisher("gateway/rearm")
-            for _ in range(5):   # refused while the wbc has no fresh command yet; ignored once re-armed
+            for _ in range(5):  # refused while the wbc has no fresh command yet; ignored once re-armed
                 rearm.put(0.0, reason="test operator")
                 time.sleep(0.1)
         finally:
@@ -260,10 +279,10 @@ def test_hung_wbc_trips_the_realtime_watchdog(tmp_path):
         assert sched[service] == f"SCHED_FIFO {prio}" or "refused" in sched[service], sched
     assert sched["planner"] == "default scheduler"
     stops = [m for _, m in _parse(tmp_path, "events") if m.event == "stop" and m.detail.startswith("{")]
-    assert next(json.loads(m.detail) for m in stops if m.service == "wbc")["wait"] == "block"   # the default
+    assert next(json.loads(m.detail) for m in stops if m.service == "wbc")["wait"] == "block"  # the default
     assert summary["loop"]["wbc_wait"] == "block"
     for m in stops:
-        if sched.get(m.service, "").startswith("SCHED_FIFO"):   # every thread inherited the class
+        if sched.get(m.service, "").startswith("SCHED_FIFO"):  # every thread inherited the class
             assert set(json.loads(m.detail)["thread_policies"]) == {"SCHED_FIFO"}, m.detail
 
 
@@ -278,13 +297,17 @@ def test_spinning_wbc_answers_every_warm_up_state_and_says_how_it_waited(tmp_pat
     assert rc == 0
     ticks = [m.tick for _, m in _parse(tmp_path, "command")]
     warmup = stack.realtime_warmup_ticks
-    assert ticks[:warmup] == list(range(warmup)), ticks[:warmup + 5]
+    assert ticks[:warmup] == list(range(warmup)), ticks[: warmup + 5]
     assert all(b > a for a, b in zip(ticks, ticks[1:])), "commands out of order"
     diags = [m for _, m in _parse(tmp_path, "diagnostics")]
     assert all(set(d.pipeline_us) == {"state_transit", "hand_off", "references"} for d in diags)
     summary = build_report(tmp_path / "run.mcap", None, plots=False)
     assert summary["loop"]["realtime_ticks"] > 0, "the wall clock never started"
-    stops = {m.service: json.loads(m.detail) for _, m in _parse(tmp_path, "events") if m.event == "stop" and m.detail.startswith("{")}
+    stops = {
+        m.service: json.loads(m.detail)
+        for _, m in _parse(tmp_path, "events")
+        if m.event == "stop" and m.detail.startswith("{")
+    }
     assert stops["wbc"]["wait"] == ("spin" if len(os.sched_getaffinity(0)) >= 2 else "block"), stops["wbc"]
     assert sum(stops["wbc"]["rejected"].values()) == 0
 
@@ -304,6 +327,7 @@ def test_hung_monitor_neither_stalls_the_loop_nor_loses_the_log(tmp_path):
             time.sleep(1.0)
             frozen["to_t"] = launch.sim_t
             os.kill(pid, signal.SIGCONT)
+
         t = threading.Thread(target=run)
         t.start()
         threads.append(t)
@@ -312,7 +336,7 @@ def test_hung_monitor_neither_stalls_the_loop_nor_loses_the_log(tmp_path):
     for t in threads:
         t.join()
     assert rc == 0
-    assert frozen["to_t"] - frozen["from_t"] >= 0.1, frozen   # the simulation went on meanwhile
+    assert frozen["to_t"] - frozen["from_t"] >= 0.1, frozen  # the simulation went on meanwhile
     s = build_report(tmp_path / "run.mcap", None, plots=False)
     n = len(_parse(tmp_path, "state"))
     assert n == 1500 and s["safety"]["monitor_states_checked"] == n

@@ -9,7 +9,9 @@ from safewbc.transport import Node, zenoh_config
 
 
 def _state_fields(tick):
-    return dict(tick=tick, q=[0.0] * 36, v=[0.0] * 35, wrenches={}, other_contacts=0, leg_contacts=0, mode="torque")
+    return dict(
+        tick=tick, q=[0.0] * 36, v=[0.0] * 35, wrenches={}, other_contacts=0, leg_contacts=0, mode="torque"
+    )
 
 
 def _wait_for(poller, timeout_s=5.0):
@@ -29,7 +31,7 @@ def test_poller_validates_counts_and_returns_the_newest_good_message():
         poller = rx.poller("state", capacity=16)
         pub = tx.publisher("state")
         assert pub.wait_matched(10.0)
-        assert poller.newest() is None   # nothing sent yet: no blocking, no message
+        assert poller.newest() is None  # nothing sent yet: no blocking, no message
         pub.put(0.1, **_state_fields(1))
         first = _wait_for(poller)
         assert first is not None and first.tick == 1
@@ -39,11 +41,15 @@ def test_poller_validates_counts_and_returns_the_newest_good_message():
         tx.session.put("safewbc/g1/state", b'{"header": {"schema_version": 99}}')
         pub.put(0.3, **_state_fields(3))
         tx.session.put("safewbc/g1/state", b'{"header": {"schema_version": 1, "seq": 9}}')
-        time.sleep(0.2)   # Zenoh's receiving thread fills the ring buffer meanwhile
+        time.sleep(0.2)  # Zenoh's receiving thread fills the ring buffer meanwhile
         newest = poller.newest()
         assert newest is not None and newest.tick == 3
         assert poller.newest() is None, "a drained message came back"
-        assert rx.rejected["malformed"] == 1 and rx.rejected["wrong_version"] == 1 and rx.rejected["wrong_schema"] == 1, dict(rx.rejected)
+        assert (
+            rx.rejected["malformed"] == 1
+            and rx.rejected["wrong_version"] == 1
+            and rx.rejected["wrong_schema"] == 1
+        ), dict(rx.rejected)
         # a sequence number not above the last one seen is dropped as out of order (as for callbacks)
         tx._seq["state"] = 1
         pub.put(0.4, **_state_fields(4))

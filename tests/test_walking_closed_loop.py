@@ -24,7 +24,7 @@ def walk_6s(tmp_path_factory):
 
 def test_walks_at_the_commanded_speed_without_falling_or_touching_legs(walk_6s):
     s = walk_6s.summary
-    assert _failed(s) == []                              # includes speed within 0.03 m/s, drift <= 0.15 m
+    assert _failed(s) == []  # includes speed within 0.03 m/s, drift <= 0.15 m
     assert s["steps"] >= 10 and s["touchdowns_by_contact"] == s["steps"]
     assert s["leg_collisions"] == 0 and s["qp_failures"] == 0
     assert abs(s["speed_mean_mps"] - 0.2) <= 0.03
@@ -41,16 +41,20 @@ def test_swing_foot_tracks_its_reference_in_mujoco(walk_6s):
 
 
 def test_walking_in_place_and_a_velocity_change_are_followed(tmp_path):
-    s = run_scenario(make_config("walk", ["velocity_changes=[{t: 4.0, vx: 0.0}]"], duration=8.0), tmp_path, plots=False).summary
+    s = run_scenario(
+        make_config("walk", ["velocity_changes=[{t: 4.0, vx: 0.0}]"], duration=8.0), tmp_path, plots=False
+    ).summary
     assert not s["fell"] and s["qp_failures"] == 0
-    assert abs(s["speed_after_last_change_mps"]) <= 0.03   # measured from 2 s after the command to the end
+    assert abs(s["speed_after_last_change_mps"]) <= 0.03  # measured from 2 s after the command to the end
     assert _failed(s) == []
 
 
 def test_push_barrier_holds_where_the_unconstrained_controller_crosses(tmp_path):
     """IV-D at the paper's 30 N: without the barrier the swing foot crosses h = y_sw - d; with it
     h stays >= -1 mm, no leg contact, no fall — while the planner's reference crosses."""
-    free = run_scenario(make_config("push", ["clearance_barrier=false"]), tmp_path / "free", plots=False).summary
+    free = run_scenario(
+        make_config("push", ["clearance_barrier=false"]), tmp_path / "free", plots=False
+    ).summary
     safe = run_scenario(make_config("push"), tmp_path / "safe", plots=False).summary
     assert free["pushes"] and safe["pushes"] and free["pushes"][0]["force"] == safe["pushes"][0]["force"]
     assert free["barriers"]["swing_clearance"]["enforced"] is False
@@ -64,10 +68,14 @@ def test_push_barrier_holds_where_the_unconstrained_controller_crosses(tmp_path)
 def test_walking_through_the_stack_reproduces_the_single_process_run(tmp_path):
     """Passive ankles, force blending, touchdowns: all of it crosses the wire unchanged."""
     cfg = make_config("walk", duration=2.5)
-    launch = Launch(StackConfig.for_run(cfg, "lockstep"), tmp_path / "stack", progress=False, wall_timeout_s=120.0)
+    launch = Launch(
+        StackConfig.for_run(cfg, "lockstep"), tmp_path / "stack", progress=False, wall_timeout_s=120.0
+    )
     assert launch.run() == 0
     assert all(p.poll() is not None for p in launch.procs.values())
-    dist, rec = build_report(tmp_path / "stack" / "run.mcap", tmp_path / "stack", plots=False, with_recorder=True)
+    dist, rec = build_report(
+        tmp_path / "stack" / "run.mcap", tmp_path / "stack", plots=False, with_recorder=True
+    )
     local = run_scenario(cfg, tmp_path / "local", plots=False)
     assert len(rec.samples) == len(local.recorder.samples)
     for a, b in zip(local.recorder.samples, rec.samples):
@@ -86,31 +94,47 @@ def test_velocity_commands_over_zenoh_are_validated_and_the_last_valid_one_kept(
         try:
             pub = node.publisher("cmd_vel")
             assert pub.wait_matched(10.0), "the planner's cmd_vel subscription never matched"
-            pub.put(0.0, vx=0.1, vy=0.0, yaw_rate=0.1)                     # valid
-            pub.put(0.0, vx=0.9, vy=0.0, yaw_rate=0.0)                     # beyond max_vx = 0.5
+            pub.put(0.0, vx=0.1, vy=0.0, yaw_rate=0.1)  # valid
+            pub.put(0.0, vx=0.9, vy=0.0, yaw_rate=0.0)  # beyond max_vx = 0.5
             head = '{"header": {"schema_version": 1, "seq": 99, "stamp_ns": 0, "t": 0, "source": "joystick"}'
-            node.session.put("safewbc/g1/cmd_vel", head + ', "vx": NaN, "vy": 0, "yaw_rate": 0}')   # NaN
-            node.session.put("safewbc/g1/cmd_vel", head.replace("99", "100") + ', "speed": 1}')       # wrong schema
+            node.session.put("safewbc/g1/cmd_vel", head + ', "vx": NaN, "vy": 0, "yaw_rate": 0}')  # NaN
+            node.session.put(
+                "safewbc/g1/cmd_vel", head.replace("99", "100") + ', "speed": 1}'
+            )  # wrong schema
         finally:
             node.close()
 
     cfg = make_config("walk", duration=2.5)
-    launch = Launch(StackConfig.for_run(cfg, "lockstep"), tmp_path, progress=False, wall_timeout_s=120.0, hooks=[(0.5, joystick)])
+    launch = Launch(
+        StackConfig.for_run(cfg, "lockstep"),
+        tmp_path,
+        progress=False,
+        wall_timeout_s=120.0,
+        hooks=[(0.5, joystick)],
+    )
     assert launch.run() == 0
     from safewbc.mcap_log import messages_by_topic
     from schemas import ServiceEvent
-    events = [ServiceEvent.model_validate_json(raw) for _, raw in messages_by_topic(tmp_path / "run.mcap")["safewbc/g1/events"]]
+
+    events = [
+        ServiceEvent.model_validate_json(raw)
+        for _, raw in messages_by_topic(tmp_path / "run.mcap")["safewbc/g1/events"]
+    ]
     stop = next(json.loads(e.detail) for e in events if e.service == "planner" and e.event == "stop")
     assert stop["cmd_vel_accepted"] == 1
     assert stop["cmd_vel_in_force"] == pytest.approx([0.1, 0.0, 0.1])
     assert stop["rejected"].get("out_of_range", 0) == 1
-    assert sum(n for reason, n in stop["rejected"].items() if reason != "out_of_range") >= 2   # NaN and wrong schema
+    assert (
+        sum(n for reason, n in stop["rejected"].items() if reason != "out_of_range") >= 2
+    )  # NaN and wrong schema
 
 
 def test_active_ankle_mode_walks_with_the_zmp_inside_the_stance_sole(tmp_path):
     """passive_ankle=false: the stance ankle keeps a bounded torque and the CoP rows of the stance
     sole; the ZMP check is then enforced and must hold (measured in MuJoCo)."""
-    s = run_scenario(make_config("walk", ["passive_ankle=false"], duration=6.0), tmp_path, plots=False).summary
+    s = run_scenario(
+        make_config("walk", ["passive_ankle=false"], duration=6.0), tmp_path, plots=False
+    ).summary
     assert _failed(s) == []
     names = [name for name, ok, _ in acceptance(s) if ok is True]
     assert "ZMP inside support polygon" in names and s["zmp_margin_min_m"] > 0
@@ -121,5 +145,5 @@ def test_turning_follows_the_yaw_rate_and_the_speed_along_the_heading(tmp_path):
     s = run_scenario(make_config("walk", ["yaw_rate=0.2"], duration=6.0), tmp_path, plots=False).summary
     assert not s["fell"] and s["qp_failures"] == 0
     assert abs(s["yaw_rate_mean_rps"] - 0.2) <= 0.05 and abs(s["speed_mean_mps"] - 0.2) <= 0.03
-    assert s["lateral_drift_m"] is None            # not defined for a turning walk
+    assert s["lateral_drift_m"] is None  # not defined for a turning walk
     assert _failed(s) == []

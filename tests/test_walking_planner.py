@@ -17,8 +17,12 @@ def planner(g1_desc):
 
 def test_bad_velocity_commands_are_rejected_and_the_last_valid_one_kept(planner):
     assert planner.set_velocity(0.1, 0.0, 0.0) is None
-    for bad, why in (((math.nan, 0, 0), "not finite"), ((0.9, 0, 0), "exceeds the limit"),
-                     ((0, -0.5, 0), "vy"), ((0, 0, math.inf), "yaw_rate")):
+    for bad, why in (
+        ((math.nan, 0, 0), "not finite"),
+        ((0.9, 0, 0), "exceeds the limit"),
+        ((0, -0.5, 0), "vy"),
+        ((0, 0, math.inf), "yaw_rate"),
+    ):
         reason = planner.set_velocity(*bad)
         assert reason is not None and why in reason
         assert np.allclose(planner.vel_cmd, [0.1, 0.0, 0.0])

@@ -26,9 +26,9 @@ from ..robot.model import WORLD_ALIGNED, RobotModel
 
 
 class BarrierState(NamedTuple):
-    eta: np.ndarray      # [h, ḣ, ..., h^(r-1)]   (20)
-    F: float             # h^(r) = F + G q̈       (28)
-    G: np.ndarray        # (nv,)
+    eta: np.ndarray  # [h, ḣ, ..., h^(r-1)]   (20)
+    F: float  # h^(r) = F + G q̈       (28)
+    G: np.ndarray  # (nv,)
 
 
 class TheoremOneError(ValueError):
@@ -85,17 +85,22 @@ def check_theorem1(name: str, eta: np.ndarray, poles) -> None:
     """Raise TheoremOneError naming the barrier and the violated bound (eq. 26)."""
     poles = list(map(float, poles))
     if len(poles) != len(eta):
-        raise TheoremOneError(f"barrier {name!r}: relative degree {len(eta)} needs {len(eta)} poles, got {len(poles)}")
+        raise TheoremOneError(
+            f"barrier {name!r}: relative degree {len(eta)} needs {len(eta)} poles, got {len(poles)}"
+        )
     for i, p in enumerate(poles, start=1):
         if not p > 0:
             raise TheoremOneError(f"barrier {name!r}: pole p_{i} = {p} must be > 0 (Theorem 1, eq. 26)")
     if eta[0] < 0:
-        raise TheoremOneError(f"barrier {name!r}: h(x0) = {eta[0]:.6g} < 0, the initial state is outside the safe set")
+        raise TheoremOneError(
+            f"barrier {name!r}: h(x0) = {eta[0]:.6g} < 0, the initial state is outside the safe set"
+        )
     for i, lb in enumerate(theorem1_lower_bounds(eta, poles), start=1):
         if poles[i - 1] < lb:
             raise TheoremOneError(
                 f"barrier {name!r}: pole p_{i} = {poles[i - 1]:.6g} violates Theorem 1 (eq. 26): "
-                f"p_{i} >= -dB_{i - 1}/B_{i - 1} = {lb:.6g} at the activation state")
+                f"p_{i} >= -dB_{i - 1}/B_{i - 1} = {lb:.6g} at the activation state"
+            )
 
 
 def auto_poles(eta: np.ndarray, poles, margin: float = 1e-3) -> list[float]:
@@ -104,13 +109,16 @@ def auto_poles(eta: np.ndarray, poles, margin: float = 1e-3) -> list[float]:
     for i in range(1, len(eta)):
         lb = theorem1_lower_bounds(eta, out)[i - 1]
         if not math.isfinite(lb):
-            raise TheoremOneError(f"no pole satisfies Theorem 1 at this state (B_{i - 1} = 0 with dB_{i - 1} < 0)")
+            raise TheoremOneError(
+                f"no pole satisfies Theorem 1 at this state (B_{i - 1} = 0 with dB_{i - 1} < 0)"
+            )
         if out[i - 1] < lb:
             out[i - 1] = lb + margin
     return out
 
 
 # --- barrier types -------------------------------------------------------------------------
+
 
 class Barrier:
     """Base: a named scalar safe set with relative degree `relative_degree`."""
@@ -205,8 +213,11 @@ class ComHeightBarrier(Barrier):
 
     def evaluate(self, robot: RobotModel) -> BarrierState:
         s = self.sign
-        return BarrierState(np.array([s * (robot.com()[2] - self.limit), s * robot.com_velocity()[2]]),
-                            float(s * robot.com_drift()[2]), s * robot.com_jacobian()[2])
+        return BarrierState(
+            np.array([s * (robot.com()[2] - self.limit), s * robot.com_velocity()[2]]),
+            float(s * robot.com_drift()[2]),
+            s * robot.com_jacobian()[2],
+        )
 
 
 class TiltBarrier(Barrier):
@@ -242,7 +253,9 @@ class JointLimitBarrier(Barrier):
 
     def evaluate(self, robot: RobotModel) -> BarrierState:
         s = self.sign
-        return BarrierState(np.array([s * (robot.q[self.qi] - self.limit), s * robot.v[self.vi]]), 0.0, self.G)
+        return BarrierState(
+            np.array([s * (robot.q[self.qi] - self.limit), s * robot.v[self.vi]]), 0.0, self.G
+        )
 
 
 class AngularMomentumBarrier(Barrier):
@@ -280,7 +293,9 @@ class SphereDistanceBarrier(Barrier):
     A capsule pair is represented by spheres along its axis (several barriers).
     """
 
-    def __init__(self, name: str, frame_a: int, frame_b: int, radius_a: float, radius_b: float, margin: float = 0.0):
+    def __init__(
+        self, name: str, frame_a: int, frame_b: int, radius_a: float, radius_b: float, margin: float = 0.0
+    ):
         super().__init__(name)
         self.fa, self.fb = frame_a, frame_b
         self.clearance = float(radius_a + radius_b + margin)
@@ -293,7 +308,11 @@ class SphereDistanceBarrier(Barrier):
         n = d / dist
         dd = (JA - JB) @ robot.v
         nd = n @ dd
-        F = n @ (robot.frame_drift(self.fa, WORLD_ALIGNED)[:3] - robot.frame_drift(self.fb, WORLD_ALIGNED)[:3]) + (dd @ dd - nd * nd) / dist
+        F = (
+            n
+            @ (robot.frame_drift(self.fa, WORLD_ALIGNED)[:3] - robot.frame_drift(self.fb, WORLD_ALIGNED)[:3])
+            + (dd @ dd - nd * nd) / dist
+        )
         return BarrierState(np.array([dist - self.clearance, nd]), float(F), n @ (JA - JB))
 
 
@@ -313,6 +332,7 @@ class BarrierRow:
 
 # --- from configuration ---------------------------------------------------------------------
 
+
 class BarrierConfigError(ValueError):
     """A barrier spec names something the robot does not have."""
 
@@ -323,7 +343,9 @@ def _frame(robot: RobotModel, spec, name: str | None) -> int | None:
     try:
         return robot.frame_id(name)
     except KeyError:
-        raise BarrierConfigError(f"barrier {spec.name!r}: unknown frame {name!r} on robot {robot.desc.name!r}") from None
+        raise BarrierConfigError(
+            f"barrier {spec.name!r}: unknown frame {name!r} on robot {robot.desc.name!r}"
+        ) from None
 
 
 def build_barriers(specs, robot: RobotModel) -> list[tuple[object, Barrier]]:
@@ -333,12 +355,24 @@ def build_barriers(specs, robot: RobotModel) -> list[tuple[object, Barrier]]:
         t = spec.type
         if t == "frame_position":
             upper = spec.max is not None
-            b = FrameAxisBarrier(spec.name, _frame(robot, spec, spec.frame), _frame(robot, spec, spec.relative_to), spec.axis,
-                                 spec.max if upper else spec.min, upper)
+            b = FrameAxisBarrier(
+                spec.name,
+                _frame(robot, spec, spec.frame),
+                _frame(robot, spec, spec.relative_to),
+                spec.axis,
+                spec.max if upper else spec.min,
+                upper,
+            )
             out.append((spec, b))
         elif t == "frame_distance":
-            b = FrameAxisBarrier(spec.name, _frame(robot, spec, spec.frame), _frame(robot, spec, spec.from_frame), spec.axis,
-                                 spec.side * spec.min, upper=spec.side < 0)
+            b = FrameAxisBarrier(
+                spec.name,
+                _frame(robot, spec, spec.frame),
+                _frame(robot, spec, spec.from_frame),
+                spec.axis,
+                spec.side * spec.min,
+                upper=spec.side < 0,
+            )
             out.append((spec, b))
         elif t == "swing_clearance":
             left, right = (robot.frame_id(c.name) for c in robot.desc.contacts[:2])
@@ -347,12 +381,21 @@ def build_barriers(specs, robot: RobotModel) -> list[tuple[object, Barrier]]:
             upper = spec.max is not None
             out.append((spec, ComHeightBarrier(spec.name, spec.max if upper else spec.min, upper)))
         elif t == "torso_tilt":
-            out.append((spec, TiltBarrier(spec.name, _frame(robot, spec, spec.frame or robot.desc.torso_frame), spec.max_tilt)))
+            out.append(
+                (
+                    spec,
+                    TiltBarrier(
+                        spec.name, _frame(robot, spec, spec.frame or robot.desc.torso_frame), spec.max_tilt
+                    ),
+                )
+            )
         elif t == "joint_limits":
             joints = robot.desc.actuated_joints if spec.joints == "all" else spec.joints
             for j in joints:
                 if not robot.model.existJointName(j):
-                    raise BarrierConfigError(f"barrier {spec.name!r}: unknown joint {j!r} on robot {robot.desc.name!r}")
+                    raise BarrierConfigError(
+                        f"barrier {spec.name!r}: unknown joint {j!r} on robot {robot.desc.name!r}"
+                    )
                 jid = robot.model.getJointId(j)
                 iq = robot.model.joints[jid].idx_q
                 lo = float(robot.model.lowerPositionLimit[iq]) + spec.margin
@@ -362,8 +405,19 @@ def build_barriers(specs, robot: RobotModel) -> list[tuple[object, Barrier]]:
         elif t == "angular_momentum":
             out.append((spec, AngularMomentumBarrier(spec.name, spec.max_norm)))
         elif t == "self_collision":
-            out.append((spec, SphereDistanceBarrier(spec.name, _frame(robot, spec, spec.frame_a), _frame(robot, spec, spec.frame_b),
-                                                    spec.radius_a, spec.radius_b, spec.margin)))
+            out.append(
+                (
+                    spec,
+                    SphereDistanceBarrier(
+                        spec.name,
+                        _frame(robot, spec, spec.frame_a),
+                        _frame(robot, spec, spec.frame_b),
+                        spec.radius_a,
+                        spec.radius_b,
+                        spec.margin,
+                    ),
+                )
+            )
         else:  # pragma: no cover - the discriminated union rejects unknown types first
             raise BarrierConfigError(f"unknown barrier type {t!r}")
     return out

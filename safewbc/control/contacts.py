@@ -25,19 +25,22 @@ def contact_wrench_rows(friction: Friction, sole: Sole) -> tuple[np.ndarray, np.
     """
     mu = friction.mu / math.sqrt(2.0)
     g = friction.gamma
-    R = np.array([
-        [1, 0, -mu, 0, 0, 0],
-        [-1, 0, -mu, 0, 0, 0],
-        [0, 1, -mu, 0, 0, 0],
-        [0, -1, -mu, 0, 0, 0],
-        [0, 0, -1, 0, 0, 0],
-        [0, 0, -g, 0, 0, 1],
-        [0, 0, -g, 0, 0, -1],
-        [0, 0, -sole.x_max, 0, -1, 0],   # -my <= x_max fz
-        [0, 0, sole.x_min, 0, 1, 0],     # -my >= x_min fz
-        [0, 0, -sole.y_max, 1, 0, 0],    # mx <= y_max fz
-        [0, 0, sole.y_min, -1, 0, 0],    # mx >= y_min fz
-    ], dtype=float)
+    R = np.array(
+        [
+            [1, 0, -mu, 0, 0, 0],
+            [-1, 0, -mu, 0, 0, 0],
+            [0, 1, -mu, 0, 0, 0],
+            [0, -1, -mu, 0, 0, 0],
+            [0, 0, -1, 0, 0, 0],
+            [0, 0, -g, 0, 0, 1],
+            [0, 0, -g, 0, 0, -1],
+            [0, 0, -sole.x_max, 0, -1, 0],  # -my <= x_max fz
+            [0, 0, sole.x_min, 0, 1, 0],  # -my >= x_min fz
+            [0, 0, -sole.y_max, 1, 0, 0],  # mx <= y_max fz
+            [0, 0, sole.y_min, -1, 0, 0],  # mx >= y_min fz
+        ],
+        dtype=float,
+    )
     b = np.zeros(11)
     b[4] = -friction.fz_min
     return R, b
@@ -88,8 +91,9 @@ def signed_distance_inside(polygon: np.ndarray, point: np.ndarray) -> float:
     return float(np.min(b - A @ point))
 
 
-def world_wrench_map(sole_poses: list[tuple[np.ndarray, np.ndarray]], origin: np.ndarray,
-                     out: np.ndarray | None = None) -> np.ndarray:
+def world_wrench_map(
+    sole_poses: list[tuple[np.ndarray, np.ndarray]], origin: np.ndarray, out: np.ndarray | None = None
+) -> np.ndarray:
     """A(q) of eq. (8): [f_w; m_w(origin)] = sum_c Ad^T lambda_c, a 6 x 6N matrix.
 
     Contact c's block [[R, 0], [[p - origin]x R, R]] is the dual action matrix of the sole pose
@@ -97,7 +101,7 @@ def world_wrench_map(sole_poses: list[tuple[np.ndarray, np.ndarray]], origin: np
     if out is None:
         out = np.zeros((6, 6 * len(sole_poses)))
     for k, (R, p) in enumerate(sole_poses):
-        out[:, 6 * k:6 * k + 6] = pin.SE3(R, p - origin).toDualActionMatrix()
+        out[:, 6 * k : 6 * k + 6] = pin.SE3(R, p - origin).toDualActionMatrix()
     return out
 
 

@@ -17,8 +17,15 @@ import numpy as np
 
 from ..robot.description import RobotDescription
 from ..robot.model import LOCAL, RobotModel
-from .barriers import (Barrier, BarrierState, TheoremOneError, auto_poles, build_barriers, check_theorem1,
-                       ecbf_gains)
+from .barriers import (
+    Barrier,
+    BarrierState,
+    TheoremOneError,
+    auto_poles,
+    build_barriers,
+    check_theorem1,
+    ecbf_gains,
+)
 from .contacts import contact_wrench_rows, support_polygon, world_wrench_map, zmp_from_wrench, zmp_rows
 from .qp import INF, QPSolution, make_qp
 from .tasks import ComTask, EulerZYXTask, FramePoseTask, JointTask, Task
@@ -39,9 +46,13 @@ class References:
     com: TaskReference
     torso: TaskReference
     arms: TaskReference | None = None
-    swing_foot: dict[str, tuple[TaskReference, np.ndarray]] = field(default_factory=dict)  # frame -> (pos ref, rotation)
-    com_axes: tuple[bool, bool, bool] = (True, True, True)   # walking: only the height is a task
-    contact_force_max: dict[str, float] = field(default_factory=dict)  # N; blends (un)loading at contact switches
+    swing_foot: dict[str, tuple[TaskReference, np.ndarray]] = field(
+        default_factory=dict
+    )  # frame -> (pos ref, rotation)
+    com_axes: tuple[bool, bool, bool] = (True, True, True)  # walking: only the height is a task
+    contact_force_max: dict[str, float] = field(
+        default_factory=dict
+    )  # N; blends (un)loading at contact switches
     # joint -> share of its motor limit this tick (else 1); 0 = passive, the paper's stance ankle for ALIP
     torque_fraction: dict[str, float] = field(default_factory=dict)
 
@@ -59,8 +70,8 @@ class ControlOutput:
     dynamics_residual: float
     timings_us: dict
     task_errors: dict
-    barriers: dict = field(default_factory=dict)   # name -> {"h", "hdot", "margin", "slack"}
-    binding: list = field(default_factory=list)     # barriers that made a failed solve infeasible
+    barriers: dict = field(default_factory=dict)  # name -> {"h", "hdot", "margin", "slack"}
+    binding: list = field(default_factory=list)  # barriers that made a failed solve infeasible
 
 
 @dataclass
@@ -86,8 +97,14 @@ def domain_label(contacts: tuple[str, ...]) -> str:
 class _Domain:
     """One contact configuration: its QP (fixed shape) and constant wrench-cone rows."""
 
-    def __init__(self, robot: RobotModel, desc: RobotDescription, contacts: tuple[str, ...], formulation: str,
-                 barriers: list[BarrierInstance]):
+    def __init__(
+        self,
+        robot: RobotModel,
+        desc: RobotDescription,
+        contacts: tuple[str, ...],
+        formulation: str,
+        barriers: list[BarrierInstance],
+    ):
         self.contacts = contacts
         self.label = domain_label(contacts)
         self.barriers = [b for b in barriers if b.spec.enforce and self.label in b.spec.domains]
@@ -98,7 +115,7 @@ class _Domain:
         self.soles = [desc.contact(c).sole for c in contacts]
         nc = len(contacts)
         self.loops = robot.loops
-        self.n_contact = 6 * nc                      # contact wrenches first, then 3 per loop closure
+        self.n_contact = 6 * nc  # contact wrenches first, then 3 per loop closure
         self.n_lambda = 6 * nc + 3 * len(self.loops)
         self.n_zmp = 4 * nc  # a convex hull of nc rectangles has at most 4 nc edges
         blocks = [contact_wrench_rows(desc.friction, s) for s in self.soles]
@@ -111,11 +128,11 @@ class _Domain:
         self.bounds = np.zeros(self.n_cone + self.n_zmp)
         r = 0
         for k, (R, b) in enumerate(blocks):
-            self.rows[r:r + len(b), 6 * k:6 * k + 6] = R
-            self.bounds[r:r + len(b)] = b
+            self.rows[r : r + len(b), 6 * k : 6 * k + 6] = R
+            self.bounds[r : r + len(b)] = b
             r += len(b)
-        self.row_fz_min = [sum(len(b) for _, b in blocks[:k]) + 4 for k in range(nc)]   # -fz <= -fz_min
-        self.row_fz_max = [sum(len(b) for _, b in blocks[:k + 1]) - 1 for k in range(nc)]
+        self.row_fz_min = [sum(len(b) for _, b in blocks[:k]) + 4 for k in range(nc)]  # -fz <= -fz_min
+        self.row_fz_max = [sum(len(b) for _, b in blocks[: k + 1]) - 1 for k in range(nc)]
         self.J = np.zeros((self.n_lambda, robot.nv))
         self.drift = np.zeros(self.n_lambda)
         self.wrench_map = np.zeros((6, self.n_lambda))  # loop-force columns stay zero (internal forces)
@@ -126,23 +143,44 @@ class _Domain:
         self.formulation = formulation
         soft = [b.spec.mode == "soft" for b in self.barriers]
         weights = [b.spec.slack_weight for b in self.barriers if b.spec.mode == "soft"]
-        self.qp = make_qp(formulation, robot.nv, robot.nu, self.n_lambda, len(self.bounds), nb, robot.B,
-                          robot.torque_limit, self.gamma, soft=soft, slack_weight=max(weights, default=1e4))
+        self.qp = make_qp(
+            formulation,
+            robot.nv,
+            robot.nu,
+            self.n_lambda,
+            len(self.bounds),
+            nb,
+            robot.B,
+            robot.torque_limit,
+            self.gamma,
+            soft=soft,
+            slack_weight=max(weights, default=1e4),
+        )
         self._diagnostic_qp = None
-        self.torque_fraction: dict[str, float] = {}   # what the QP's torque limits were set for
-        self._force_limits = (INF,) * nc   # the bounds set above
+        self.torque_fraction: dict[str, float] = {}  # what the QP's torque limits were set for
+        self._force_limits = (INF,) * nc  # the bounds set above
 
     def diagnostic_qp(self, robot: RobotModel):
         """The same problem with every barrier soft: its slacks name the barriers that bind."""
         if self._diagnostic_qp is None:
-            self._diagnostic_qp = make_qp(self.formulation, robot.nv, robot.nu, self.n_lambda, len(self.bounds), len(self.barriers),
-                                          robot.B, robot.torque_limit, self.gamma, soft=[True] * len(self.barriers))
+            self._diagnostic_qp = make_qp(
+                self.formulation,
+                robot.nv,
+                robot.nu,
+                self.n_lambda,
+                len(self.bounds),
+                len(self.barriers),
+                robot.B,
+                robot.torque_limit,
+                self.gamma,
+                soft=[True] * len(self.barriers),
+            )
         return self._diagnostic_qp
 
     def set_force_limits(self, limits: dict[str, float]) -> None:
         """Upper bounds on the contacts' normal forces (lower bound min(fz_min, fz_max))."""
         key = tuple(limits.get(c, INF) for c in self.contacts)
-        if key == self._force_limits:   # the usual case: unchanged since the last tick
+        if key == self._force_limits:  # the usual case: unchanged since the last tick
             return
         self._force_limits = key
         for k, c in enumerate(self.contacts):
@@ -154,8 +192,8 @@ class _Domain:
         """Contact Jacobians/drifts (eq. 3) and the ZMP rows (eqs. 8-10) at the current state."""
         poses = []
         for k, fid in enumerate(self.frame_ids):
-            self.J[6 * k:6 * k + 6] = robot.frame_jacobian(fid, LOCAL)
-            self.drift[6 * k:6 * k + 6] = robot.frame_drift(fid, LOCAL)
+            self.J[6 * k : 6 * k + 6] = robot.frame_jacobian(fid, LOCAL)
+            self.drift[6 * k : 6 * k + 6] = robot.frame_drift(fid, LOCAL)
             oMf = robot.placement(fid)
             poses.append((oMf.rotation, oMf.translation))
         # The support polygon is the real convex hull of all active soles; it and the ZMP rows on
@@ -167,54 +205,79 @@ class _Domain:
             self.polygon = support_polygon(poses, self.soles)
             self.origin = np.mean([p for _, p in poses], axis=0)
             Z = zmp_rows(self.polygon, self.origin)
-            self.zmp_world_rows = np.vstack([Z, np.repeat(Z[-1:], self.n_zmp - len(Z), axis=0)])  # fixed shape
+            self.zmp_world_rows = np.vstack(
+                [Z, np.repeat(Z[-1:], self.n_zmp - len(Z), axis=0)]
+            )  # fixed shape
         for i, loop in enumerate(self.loops):  # closed chains, eq. (2)
             r0 = self.n_contact + 3 * i
-            self.J[r0:r0 + 3], self.drift[r0:r0 + 3] = loop.compute(robot.model, robot.data)
-        world_wrench_map(poses, self.origin, out=self.wrench_map[:, :self.n_contact])
-        np.matmul(self.zmp_world_rows, self.wrench_map, out=self.rows[self.n_cone:])
+            self.J[r0 : r0 + 3], self.drift[r0 : r0 + 3] = loop.compute(robot.model, robot.data)
+        world_wrench_map(poses, self.origin, out=self.wrench_map[:, : self.n_contact])
+        np.matmul(self.zmp_world_rows, self.wrench_map, out=self.rows[self.n_cone :])
 
 
 class WholeBodyController:
     """The paper's task-space inverse-dynamics controller (Section III-A)."""
 
-    def __init__(self, desc: RobotDescription, robot: RobotModel | None = None, formulation: str = "reduced",
-                 barriers=()):
+    def __init__(
+        self,
+        desc: RobotDescription,
+        robot: RobotModel | None = None,
+        formulation: str = "reduced",
+        barriers=(),
+    ):
         self.desc = desc
         self.formulation = formulation
         self.robot = robot or RobotModel(desc)
-        self.barriers = [BarrierInstance(spec, b, spec.default_poles(), ecbf_gains(spec.default_poles()))
-                         for spec, b in build_barriers(barriers, self.robot)]
+        self.barriers = [
+            BarrierInstance(spec, b, spec.default_poles(), ecbf_gains(spec.default_poles()))
+            for spec, b in build_barriers(barriers, self.robot)
+        ]
         self.barrier_log: list[str] = []  # activation events (poles used, Theorem-1 adjustments)
         self._ticks = 0
         g = desc.gains
         r = self.robot
         self.com_task = ComTask(g.com.kp, g.com.kd, g.com.weight)
         self.torso_task = EulerZYXTask(r.frame_id(desc.torso_frame), g.torso.kp, g.torso.kd, g.torso.weight)
-        self.arm_task = JointTask(r, desc.arm_joints, g.arms.kp, g.arms.kd, g.arms.weight, "arms") if desc.arm_joints else None
-        self.waist_task = JointTask(r, desc.waist_joints, g.waist.kp, g.waist.kd, g.waist.weight, "waist") if desc.waist_joints else None
-        posture_joints = [j for j in desc.actuated_joints if j not in desc.arm_joints and j not in desc.waist_joints]
-        self.posture_task = JointTask(r, posture_joints, g.posture.kp, g.posture.kd, g.posture.weight, "posture")
+        self.arm_task = (
+            JointTask(r, desc.arm_joints, g.arms.kp, g.arms.kd, g.arms.weight, "arms")
+            if desc.arm_joints
+            else None
+        )
+        self.waist_task = (
+            JointTask(r, desc.waist_joints, g.waist.kp, g.waist.kd, g.waist.weight, "waist")
+            if desc.waist_joints
+            else None
+        )
+        posture_joints = [
+            j for j in desc.actuated_joints if j not in desc.arm_joints and j not in desc.waist_joints
+        ]
+        self.posture_task = JointTask(
+            r, posture_joints, g.posture.kp, g.posture.kd, g.posture.weight, "posture"
+        )
         q0 = r.standing_configuration()
         self.posture_task.set_reference(q0[self.posture_task.q_idx])
         if self.arm_task:
             self.arm_task.set_reference(q0[self.arm_task.q_idx])
         if self.waist_task:
             self.waist_task.set_reference(q0[self.waist_task.q_idx])
-        self.swing_tasks = {c.name: FramePoseTask(r.frame_id(c.name), g.swing_foot.kp, g.swing_foot.kd, g.swing_foot.weight)
-                            for c in desc.contacts}
+        self.swing_tasks = {
+            c.name: FramePoseTask(r.frame_id(c.name), g.swing_foot.kp, g.swing_foot.kd, g.swing_foot.weight)
+            for c in desc.contacts
+        }
         self._domains: dict[tuple[str, ...], _Domain] = {}
         self.damping = desc.damping_gain
         self.failures = 0
         self._neg_torque_limit = -r.torque_limit
-        self._torque_tolerance = r.torque_limit * (1 + 1e-6) + 1e-6   # accepted |u| of a solution
+        self._torque_tolerance = r.torque_limit * (1 + 1e-6) + 1e-6  # accepted |u| of a solution
 
     def domain(self, contacts: tuple[str, ...]) -> _Domain:
         d = self._domains.get(contacts)
         if d is None:
             for c in contacts:
                 self.desc.contact(c)  # raises a clear KeyError for an unknown contact
-            d = self._domains[contacts] = _Domain(self.robot, self.desc, contacts, self.formulation, self.barriers)
+            d = self._domains[contacts] = _Domain(
+                self.robot, self.desc, contacts, self.formulation, self.barriers
+            )
         return d
 
     def safe_command(self, v: np.ndarray) -> np.ndarray:
@@ -235,10 +298,24 @@ class WholeBodyController:
         self.failures += 1
         vv = np.where(np.isfinite(v), v, 0.0)
         nan = np.full(2, np.nan)
-        return ControlOutput(torque=self.safe_command(vv), ok=False, status=status, fallback=True, qdd=np.zeros(self.robot.nv),
-                             wrenches=np.zeros(0), zmp=nan, iterations=0, dynamics_residual=float("inf"),
-                             timings_us={"model": 0.0, "assembly": 0.0, "solve": 0.0, "total": (time.perf_counter() - t0) * 1e6},
-                             task_errors={})
+        return ControlOutput(
+            torque=self.safe_command(vv),
+            ok=False,
+            status=status,
+            fallback=True,
+            qdd=np.zeros(self.robot.nv),
+            wrenches=np.zeros(0),
+            zmp=nan,
+            iterations=0,
+            dynamics_residual=float("inf"),
+            timings_us={
+                "model": 0.0,
+                "assembly": 0.0,
+                "solve": 0.0,
+                "total": (time.perf_counter() - t0) * 1e6,
+            },
+            task_errors={},
+        )
 
     def compute(self, q: np.ndarray, v: np.ndarray, refs: References) -> ControlOutput:
         t0 = time.perf_counter()
@@ -279,31 +356,53 @@ class WholeBodyController:
             self._ticks += 1
             return self._fallback(v, f"BARRIER_ACTIVATION: {e}", t0)
         t2 = time.perf_counter()
-        sol: QPSolution = dom.qp.solve(r.M, r.h, dom.J, dom.drift, terms, dom.rows, dom.bounds, dom.G, dom.lower)
+        sol: QPSolution = dom.qp.solve(
+            r.M, r.h, dom.J, dom.drift, terms, dom.rows, dom.bounds, dom.G, dom.lower
+        )
         ok = sol.ok and sol.dynamics_residual < 1e-4 and bool((np.abs(sol.u) <= self._torque_tolerance).all())
         binding = [] if ok else self._binding_barriers(dom, terms)
         status = sol.status if not binding else f"{sol.status}; binding barriers: {', '.join(binding)}"
         if ok:
-            torque = np.minimum(np.maximum(sol.u, self._neg_torque_limit), r.torque_limit)   # clip
+            torque = np.minimum(np.maximum(sol.u, self._neg_torque_limit), r.torque_limit)  # clip
             w = dom.wrench_map @ sol.lam
             zmp = zmp_from_wrench(w, dom.origin) if w[2] > 1e-6 else np.full(2, np.nan)
         else:
             self.failures += 1
             torque = self.safe_command(v)
             zmp = np.full(2, np.nan)
-        timings = {"model": (t1 - t0) * 1e6, "assembly": (t2 - t1 + sol.assembly_s) * 1e6, "solve": sol.solve_s * 1e6,
-                   "total": (time.perf_counter() - t0) * 1e6}
-        errors = {t.name: t.error for t in tasks}   # fresh arrays every tick (see Task)
+        timings = {
+            "model": (t1 - t0) * 1e6,
+            "assembly": (t2 - t1 + sol.assembly_s) * 1e6,
+            "solve": sol.solve_s * 1e6,
+            "total": (time.perf_counter() - t0) * 1e6,
+        }
+        errors = {t.name: t.error for t in tasks}  # fresh arrays every tick (see Task)
         diag = {}
         for i, b in enumerate(dom.barriers):
             st = b.state
             margin = float(dom.G[i] @ sol.qdd - dom.lower[i]) if ok else float("nan")  # (30): >= 0 when held
-            diag[b.name] = {"h": float(st.eta[0]), "hdot": float(st.eta[1]) if len(st.eta) > 1 else float(st.F + st.G @ sol.qdd),
-                            "margin": margin, "slack": float(sol.slack[i])}
+            diag[b.name] = {
+                "h": float(st.eta[0]),
+                "hdot": float(st.eta[1]) if len(st.eta) > 1 else float(st.F + st.G @ sol.qdd),
+                "margin": margin,
+                "slack": float(sol.slack[i]),
+            }
         self._ticks += 1
-        return ControlOutput(torque=torque, ok=ok, status=status, fallback=not ok, qdd=sol.qdd, wrenches=sol.lam,
-                             zmp=zmp, iterations=sol.iterations, dynamics_residual=sol.dynamics_residual,
-                             timings_us=timings, task_errors=errors, barriers=diag, binding=binding)
+        return ControlOutput(
+            torque=torque,
+            ok=ok,
+            status=status,
+            fallback=not ok,
+            qdd=sol.qdd,
+            wrenches=sol.lam,
+            zmp=zmp,
+            iterations=sol.iterations,
+            dynamics_residual=sol.dynamics_residual,
+            timings_us=timings,
+            task_errors=errors,
+            barriers=diag,
+            binding=binding,
+        )
 
     def _update_barriers(self, dom: _Domain) -> None:
         """Evaluate the domain's barriers; check Theorem 1 for those becoming active (eq. 26)."""
@@ -316,7 +415,7 @@ class WholeBodyController:
                 self._activate(b, st)
             b.state = st
             dom.G[i] = st.G
-            dom.lower[i] = -b.gains @ st.eta - st.F     # (30): G q̈ >= -K_α η - F
+            dom.lower[i] = -b.gains @ st.eta - st.F  # (30): G q̈ >= -K_α η - F
             active.add(id(b))
         for b in self.barriers:
             if id(b) not in active:
@@ -330,7 +429,9 @@ class WholeBodyController:
             if not b.spec.auto_poles or st.eta[0] < 0:
                 raise
             fixed = auto_poles(st.eta, poles)
-            self.barrier_log.append(f"barrier {b.name!r}: poles {poles} -> {[round(p, 4) for p in fixed]} (Theorem 1, auto_poles)")
+            self.barrier_log.append(
+                f"barrier {b.name!r}: poles {poles} -> {[round(p, 4) for p in fixed]} (Theorem 1, auto_poles)"
+            )
             poles = fixed
         b.poles, b.gains, b.active = poles, ecbf_gains(poles), True
 
@@ -340,7 +441,9 @@ class WholeBodyController:
         if not hard:
             return []
         r = self.robot
-        sol = dom.diagnostic_qp(r).solve(r.M, r.h, dom.J, dom.drift, terms, dom.rows, dom.bounds, dom.G, dom.lower)
+        sol = dom.diagnostic_qp(r).solve(
+            r.M, r.h, dom.J, dom.drift, terms, dom.rows, dom.bounds, dom.G, dom.lower
+        )
         if not sol.ok:
             return []
         return [dom.barriers[i].name for i in hard if sol.slack[i] > 1e-6]

@@ -47,7 +47,7 @@ FORMULATIONS = ("reduced", "full")
 class QPSolution:
     ok: bool
     status: str
-    x: np.ndarray          # X = [q̈, u, λ] in both formulations
+    x: np.ndarray  # X = [q̈, u, λ] in both formulations
     qdd: np.ndarray
     u: np.ndarray
     lam: np.ndarray
@@ -55,7 +55,7 @@ class QPSolution:
     dynamics_residual: float
     assembly_s: float
     solve_s: float
-    slack: np.ndarray      # per barrier row (0 for hard rows)
+    slack: np.ndarray  # per barrier row (0 for hard rows)
 
 
 def add_task_costs(terms: list[TaskTerm], Hqq: np.ndarray, gq: np.ndarray) -> None:
@@ -89,7 +89,7 @@ class _LeastSquaresCost:
     def __init__(self, n: int, nv: int, n_fixed: int, H: np.ndarray, g: np.ndarray, diagonal: np.ndarray):
         self.n, self.nv, self.n_fixed = n, nv, n_fixed
         self.H, self.g = H, g
-        self.H_diagonal = H.reshape(-1)[::n + 1]        # a view of H's diagonal
+        self.H_diagonal = H.reshape(-1)[:: n + 1]  # a view of H's diagonal
         assert np.shares_memory(self.H_diagonal, H)
         self.base_diagonal = np.asarray(diagonal, dtype=float).copy()
         self.diagonal = np.zeros(n)
@@ -103,7 +103,7 @@ class _LeastSquaresCost:
         self.rows, self.offsets = rows, offsets
         # numpy sends S.T @ S (one buffer) to BLAS syrk, slower here than gemm on a copy of S
         self._rows_copy = np.zeros_like(rows)
-        self.fixed_rows, self.fixed_offsets = rows[:self.n_fixed], offsets[:self.n_fixed]
+        self.fixed_rows, self.fixed_offsets = rows[: self.n_fixed], offsets[: self.n_fixed]
 
     def assemble(self, terms: list[TaskTerm]) -> None:
         """H = S̃ᵀ S̃ + diag(Γ + selection weights), g = S̃ᵀ ẽ + selection gradients (fixed rows set)."""
@@ -120,22 +120,22 @@ class _LeastSquaresCost:
             if n_rows + k > len(self.rows):
                 self._allocate(2 * (n_rows + k), keep=n_rows)
             root_w = math.sqrt(t.weight)
-            np.multiply(t.J, root_w, out=self.rows[n_rows:n_rows + k, :nv])
-            e = self.offsets[n_rows:n_rows + k]
+            np.multiply(t.J, root_w, out=self.rows[n_rows : n_rows + k, :nv])
+            e = self.offsets[n_rows : n_rows + k]
             np.subtract(t.drift, t.target, out=e)
             e *= root_w
             n_rows += k
         S, S_copy = self.rows[:n_rows], self._rows_copy[:n_rows]
         np.copyto(S_copy, S)
-        np.matmul(S.T, S_copy, out=self.H)      # H = S̃ᵀ S̃
+        np.matmul(S.T, S_copy, out=self.H)  # H = S̃ᵀ S̃
         np.matmul(self.offsets[:n_rows], S, out=self.g)
         self.H_diagonal += diagonal
         for t in selections:
             self.g[t.indices] += t.weight * (t.drift - t.target)
 
 
-MAX_ITER = 25      # outer iterations per solve (see _ProxQP)
-MAX_ITER_IN = 20   # inner iterations per outer one
+MAX_ITER = 25  # outer iterations per solve (see _ProxQP)
+MAX_ITER_IN = 20  # inner iterations per outer one
 
 
 class _ProxQP:
@@ -199,7 +199,7 @@ class _ProxQP:
     def _result(self) -> tuple[bool, str, np.ndarray, int]:
         results = self.qp.results
         info, x = results.info, results.x
-        status = info.status                     # a Python Enum member: compared by identity
+        status = info.status  # a Python Enum member: compared by identity
         ok = status is _SOLVED and bool(np.isfinite(x).all())
         return ok, status.name, x, int(info.iter)
 
@@ -211,16 +211,28 @@ class _ProxQP:
 
 
 class InverseDynamicsQPBase:
-    """Common interface of both formulations. Inequality rows: `n_lambda_rows` rows on λ given per tick (upper bounds,
-    `lambda_rows @ λ <= lambda_bounds`), the `nu` torque limits, and `n_qdd_rows` one-sided rows
+    """Common interface of both formulations. Inequality rows: `n_lambda_rows` rows on λ given per
+    tick (upper bounds, `lambda_rows @ λ <= lambda_bounds`), the `nu` torque limits, and `n_qdd_rows` one-sided rows
     `qdd_rows @ q̈ >= qdd_lower` (barriers, eq. 30).
 
     Soft barrier rows (`soft[i]` True) get a slack s_i >= 0, `qdd_rows[i] @ q̈ + s_i >= qdd_lower[i]`,
     with the cost `slack_weight * s_i²`; the slacks are the last variables and are reported."""
 
-    def __init__(self, nv: int, nu: int, n_lambda: int, n_lambda_rows: int, n_qdd_rows: int,
-                 B: np.ndarray, torque_limit: np.ndarray, gamma: tuple[float, float, float],
-                 eps_abs: float = 1e-7, max_iter: int = MAX_ITER, soft=None, slack_weight: float = 1e4):
+    def __init__(
+        self,
+        nv: int,
+        nu: int,
+        n_lambda: int,
+        n_lambda_rows: int,
+        n_qdd_rows: int,
+        B: np.ndarray,
+        torque_limit: np.ndarray,
+        gamma: tuple[float, float, float],
+        eps_abs: float = 1e-7,
+        max_iter: int = MAX_ITER,
+        soft=None,
+        slack_weight: float = 1e4,
+    ):
         self.nv, self.nu, self.nl = nv, nu, n_lambda
         self.n_lrows, self.n_qrows = n_lambda_rows, n_qdd_rows
         self.torque_limit = np.asarray(torque_limit, dtype=float).copy()
@@ -266,7 +278,9 @@ class InverseDynamicsQPBase:
             b.C_bar_qdd[...] = qdd_rows
             b.l_bar[...] = qdd_lower
 
-    def solve(self, M, h, J, drift, terms, lambda_rows, lambda_bounds, qdd_rows=None, qdd_lower=None) -> QPSolution:
+    def solve(
+        self, M, h, J, drift, terms, lambda_rows, lambda_bounds, qdd_rows=None, qdd_lower=None
+    ) -> QPSolution:
         raise NotImplementedError
 
     @property
@@ -283,20 +297,46 @@ class _QPBlocks:
     """Named views of the blocks of H, A, b, C, l, u that are written every tick (no copies)."""
 
     def __init__(self, p: _ProxQP, qp: InverseDynamicsQPBase, cols_lam: slice):
-        self.C_lam_lam = p.C[qp._r_lam, cols_lam]    # wrench rows on λ      (4-10)
+        self.C_lam_lam = p.C[qp._r_lam, cols_lam]  # wrench rows on λ      (4-10)
         self.u_lam = p.u[qp._r_lam]
-        self.C_tau = p.C[qp._r_tau]                   # torque-limit rows
+        self.C_tau = p.C[qp._r_tau]  # torque-limit rows
         self.l_tau, self.u_tau = p.l[qp._r_tau], p.u[qp._r_tau]
-        self.C_bar_qdd = p.C[qp._r_bar, :qp.nv]      # barrier rows on q̈    (30)
+        self.C_bar_qdd = p.C[qp._r_bar, : qp.nv]  # barrier rows on q̈    (30)
         self.l_bar = p.l[qp._r_bar]
 
 
 class FullInverseDynamicsQP(InverseDynamicsQPBase):
     """Eq. (16) over X = [q̈, u, λ] exactly as in the paper."""
 
-    def __init__(self, nv, nu, n_lambda, n_lambda_rows, n_qdd_rows, B, torque_limit, gamma, eps_abs=1e-7, max_iter=MAX_ITER,
-                 soft=None, slack_weight=1e4):
-        super().__init__(nv, nu, n_lambda, n_lambda_rows, n_qdd_rows, B, torque_limit, gamma, eps_abs, max_iter, soft, slack_weight)
+    def __init__(
+        self,
+        nv,
+        nu,
+        n_lambda,
+        n_lambda_rows,
+        n_qdd_rows,
+        B,
+        torque_limit,
+        gamma,
+        eps_abs=1e-7,
+        max_iter=MAX_ITER,
+        soft=None,
+        slack_weight=1e4,
+    ):
+        super().__init__(
+            nv,
+            nu,
+            n_lambda,
+            n_lambda_rows,
+            n_qdd_rows,
+            B,
+            torque_limit,
+            gamma,
+            eps_abs,
+            max_iter,
+            soft,
+            slack_weight,
+        )
         nx = nv + nu + n_lambda
         n = nx + self.n_slack
         self.iq, self.iu, self.il = slice(0, nv), slice(nv, nv + nu), slice(nv + nu, nx)
@@ -305,11 +345,17 @@ class FullInverseDynamicsQP(InverseDynamicsQPBase):
         self._setup_slack(p, nx)
         p.A[:nv, self.iu] = -B
         r0 = n_lambda_rows
-        p.C[r0:r0 + nu, self.iu] = np.eye(nu)
-        p.l[r0:r0 + nu] = -self.torque_limit
-        p.u[r0:r0 + nu] = self.torque_limit
-        self.gamma_diag = np.concatenate([np.full(nv, gamma[0]), np.full(nu, gamma[1]), np.full(n_lambda, gamma[2]),
-                                          np.full(self.n_slack, self.slack_weight)])
+        p.C[r0 : r0 + nu, self.iu] = np.eye(nu)
+        p.l[r0 : r0 + nu] = -self.torque_limit
+        p.u[r0 : r0 + nu] = self.torque_limit
+        self.gamma_diag = np.concatenate(
+            [
+                np.full(nv, gamma[0]),
+                np.full(nu, gamma[1]),
+                np.full(n_lambda, gamma[2]),
+                np.full(self.n_slack, self.slack_weight),
+            ]
+        )
         self._cost = _LeastSquaresCost(n, nv, 0, p.H, p.g, self.gamma_diag)
         self._blocks = _QPBlocks(p, self, self.il)
         # equality blocks: (13) on the first nv rows, (14) after
@@ -319,17 +365,19 @@ class FullInverseDynamicsQP(InverseDynamicsQPBase):
     def set_torque_limit(self, limit: np.ndarray) -> None:
         super().set_torque_limit(limit)
         r0 = self.n_lrows
-        self._p.l[r0:r0 + self.nu] = -self.torque_limit
-        self._p.u[r0:r0 + self.nu] = self.torque_limit
+        self._p.l[r0 : r0 + self.nu] = -self.torque_limit
+        self._p.u[r0 : r0 + self.nu] = self.torque_limit
 
-    def solve(self, M, h, J, drift, terms, lambda_rows, lambda_bounds, qdd_rows=None, qdd_lower=None) -> QPSolution:
+    def solve(
+        self, M, h, J, drift, terms, lambda_rows, lambda_bounds, qdd_rows=None, qdd_lower=None
+    ) -> QPSolution:
         t0 = time.perf_counter()
         nv, nu, p = self.nv, self.nu, self._p
-        self._cost.assemble(terms)             # cost of (16)
-        self._A_dyn_qdd[...] = M               # (13)
+        self._cost.assemble(terms)  # cost of (16)
+        self._A_dyn_qdd[...] = M  # (13)
         np.negative(J.T, out=self._A_dyn_lam)
         np.negative(h, out=self._b_dyn)
-        self._A_con_qdd[...] = J               # (14)
+        self._A_con_qdd[...] = J  # (14)
         np.negative(drift, out=self._b_con)
         self._write_lambda_and_barrier_rows(lambda_rows, lambda_bounds, qdd_rows, qdd_lower)
         t1 = time.perf_counter()
@@ -338,8 +386,19 @@ class FullInverseDynamicsQP(InverseDynamicsQPBase):
         resid = p.equality_residual(x) if ok else float("inf")
         nx = self.il.stop
         X = x[:nx].copy()
-        return QPSolution(ok, status, X, X[:nv], X[nv:nv + nu], X[nv + nu:], it, resid, t1 - t0, t2 - t1,
-                          self._slack_values(x))
+        return QPSolution(
+            ok,
+            status,
+            X,
+            X[:nv],
+            X[nv : nv + nu],
+            X[nv + nu :],
+            it,
+            resid,
+            t1 - t0,
+            t2 - t1,
+            self._slack_values(x),
+        )
 
 
 class ReducedInverseDynamicsQP(InverseDynamicsQPBase):
@@ -349,23 +408,54 @@ class ReducedInverseDynamicsQP(InverseDynamicsQPBase):
     actuated rows form the identity after row selection), which holds for joint motors.
     """
 
-    def __init__(self, nv, nu, n_lambda, n_lambda_rows, n_qdd_rows, B, torque_limit, gamma, eps_abs=1e-7, max_iter=MAX_ITER,
-                 soft=None, slack_weight=1e4):
-        super().__init__(nv, nu, n_lambda, n_lambda_rows, n_qdd_rows, B, torque_limit, gamma, eps_abs, max_iter, soft, slack_weight)
+    def __init__(
+        self,
+        nv,
+        nu,
+        n_lambda,
+        n_lambda_rows,
+        n_qdd_rows,
+        B,
+        torque_limit,
+        gamma,
+        eps_abs=1e-7,
+        max_iter=MAX_ITER,
+        soft=None,
+        slack_weight=1e4,
+    ):
+        super().__init__(
+            nv,
+            nu,
+            n_lambda,
+            n_lambda_rows,
+            n_qdd_rows,
+            B,
+            torque_limit,
+            gamma,
+            eps_abs,
+            max_iter,
+            soft,
+            slack_weight,
+        )
         rows, cols = np.nonzero(B)
         if len(rows) != nu or sorted(cols) != list(range(nu)) or not np.allclose(B[rows, cols], 1.0):
-            raise ValueError("the reduced formulation needs one unit-gain motor per actuated coordinate; use formulation='full'")
+            raise ValueError(
+                "the reduced formulation needs one unit-gain motor per actuated coordinate; "
+                "use formulation='full'"
+            )
         order = np.argsort(cols)
-        self.act = rows[order]                                   # row of M driven by motor k
-        self.pas = np.setdiff1d(np.arange(nv), self.act)         # floating base and passive joints
-        self._act, self._pas = as_index(self.act), as_index(self.pas)   # slices when contiguous
+        self.act = rows[order]  # row of M driven by motor k
+        self.pas = np.setdiff1d(np.arange(nv), self.act)  # floating base and passive joints
+        self._act, self._pas = as_index(self.act), as_index(self.pas)  # slices when contiguous
         nxi = nv + n_lambda
         n = nxi + self.n_slack
         self.n_pas = len(self.pas)
         n_in = n_lambda_rows + nu + n_qdd_rows + self.n_slack
         p = self._p = _ProxQP(n, self.n_pas + n_lambda, n_in, eps_abs, max_iter)
         self._setup_slack(p, nxi)
-        self.gamma_diag = np.concatenate([np.full(nv, gamma[0]), np.full(n_lambda, gamma[2]), np.full(self.n_slack, self.slack_weight)])
+        self.gamma_diag = np.concatenate(
+            [np.full(nv, gamma[0]), np.full(n_lambda, gamma[2]), np.full(self.n_slack, self.slack_weight)]
+        )
         self._blocks = _QPBlocks(p, self, slice(nv, nxi))
         # u = D ξ + h_a: D = [M_a, -J_aᵀ, 0] lives in the torque-limit rows of C (slack columns 0)
         self.D = self._blocks.C_tau
@@ -378,7 +468,9 @@ class ReducedInverseDynamicsQP(InverseDynamicsQPBase):
         self._A_dyn_qdd, self._A_dyn_lam, self._b_dyn = p.A[:npas, :nv], p.A[:npas, nv:nxi], p.b[:npas]
         self._A_con_qdd, self._b_con = p.A[npas:, :nv], p.b[npas:]
 
-    def solve(self, M, h, J, drift, terms, lambda_rows, lambda_bounds, qdd_rows=None, qdd_lower=None) -> QPSolution:
+    def solve(
+        self, M, h, J, drift, terms, lambda_rows, lambda_bounds, qdd_rows=None, qdd_lower=None
+    ) -> QPSolution:
         t0 = time.perf_counter()
         nv, nu, p, act, pas = self.nv, self.nu, self._p, self._act, self._pas
         nxi = nv + self.nl
@@ -405,12 +497,23 @@ class ReducedInverseDynamicsQP(InverseDynamicsQPBase):
         t1 = time.perf_counter()
         ok, status, xi, it = p.solve()
         t2 = time.perf_counter()
-        u = self.D @ xi                        # X = [q̈, u, λ] rebuilt from ξ
+        u = self.D @ xi  # X = [q̈, u, λ] rebuilt from ξ
         u += h_a
         x = np.concatenate((xi[:nv], u, xi[nv:nxi]))
         resid = p.equality_residual(xi) if ok else float("inf")
-        return QPSolution(ok, status, x, x[:nv], x[nv:nv + nu], x[nv + nu:], it, resid, t1 - t0, t2 - t1,
-                          self._slack_values(xi))
+        return QPSolution(
+            ok,
+            status,
+            x,
+            x[:nv],
+            x[nv : nv + nu],
+            x[nv + nu :],
+            it,
+            resid,
+            t1 - t0,
+            t2 - t1,
+            self._slack_values(xi),
+        )
 
 
 # The paper's formulation under its plain name.

@@ -14,21 +14,25 @@ import numpy as np
 
 def euler_zyx(R: np.ndarray) -> np.ndarray:
     """(yaw, pitch, roll) of a rotation matrix."""
-    return np.array([
-        math.atan2(R[1, 0], R[0, 0]),
-        math.atan2(-R[2, 0], math.hypot(R[2, 1], R[2, 2])),
-        math.atan2(R[2, 1], R[2, 2]),
-    ])
+    return np.array(
+        [
+            math.atan2(R[1, 0], R[0, 0]),
+            math.atan2(-R[2, 0], math.hypot(R[2, 1], R[2, 2])),
+            math.atan2(R[2, 1], R[2, 2]),
+        ]
+    )
 
 
 def matrix_from_euler_zyx(theta) -> np.ndarray:
     y, p, r = theta
     cy, sy, cp, sp, cr, sr = math.cos(y), math.sin(y), math.cos(p), math.sin(p), math.cos(r), math.sin(r)
-    return np.array([
-        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-        [-sp, cp * sr, cp * cr],
-    ])
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
 
 
 def euler_rate_matrix(theta) -> np.ndarray:
@@ -50,11 +54,13 @@ def euler_rate_matrix_dot(theta, theta_dot) -> np.ndarray:
     y, p, _ = theta
     yd, pd, _ = theta_dot
     cy, sy, cp, sp = math.cos(y), math.sin(y), math.cos(p), math.sin(p)
-    return np.array([
-        [0.0, -cy * yd, -sy * yd * cp - cy * sp * pd],
-        [0.0, -sy * yd, cy * yd * cp - sy * sp * pd],
-        [0.0, 0.0, -cp * pd],
-    ])
+    return np.array(
+        [
+            [0.0, -cy * yd, -sy * yd * cp - cy * sp * pd],
+            [0.0, -sy * yd, cy * yd * cp - sy * sp * pd],
+            [0.0, 0.0, -cp * pd],
+        ]
+    )
 
 
 def wrap_angle(a):
@@ -85,7 +91,7 @@ def euler_zyx_kinematics(R, omega, omega_dot_drift):
     c0 = ax - (-cy * yaw_dot * pitch_dot + (-sy * yaw_dot * cp - cy * sp * pitch_dot) * roll_dot)
     c1 = ay - (-sy * yaw_dot * pitch_dot + (cy * yaw_dot * cp - sy * sp * pitch_dot) * roll_dot)
     c2 = az + cp * pitch_dot * roll_dot
-    drift = (e00 * c0 + e01 * c1 + c2, -sy * c0 + cy * c1, e20 * c0 + e21 * c1)   # E^-1 c
+    drift = (e00 * c0 + e01 * c1 + c2, -sy * c0 + cy * c1, e20 * c0 + e21 * c1)  # E^-1 c
     E_inv = [[e00, e01, 1.0], [-sy, cy, 0.0], [e20, e21, 0.0]]
     return (yaw, pitch, roll), (yaw_dot, pitch_dot, roll_dot), drift, E_inv
 

@@ -48,10 +48,12 @@ class Task:
 
     def __init__(self, kp: float, kd: float, weight: float):
         if kp <= 0 or kd < 0 or weight <= 0:
-            raise ValueError(f"task {self.name!r}: need kp > 0, kd >= 0, weight > 0 (got {kp}, {kd}, {weight})")
+            raise ValueError(
+                f"task {self.name!r}: need kp > 0, kd >= 0, weight > 0 (got {kp}, {kd}, {weight})"
+            )
         self.kp, self.kd, self.weight = kp, kd, weight
         self._zeros = np.zeros(self.dim)
-        self._zeros.flags.writeable = False   # shared default for omitted vel/acc references
+        self._zeros.flags.writeable = False  # shared default for omitted vel/acc references
         self.pos_ref = np.zeros(self.dim)
         self.vel_ref = self._zeros
         self.acc_ref = self._zeros
@@ -114,7 +116,9 @@ class EulerZYXTask(Task):
         # y = wrap(theta - theta_d), ẏ = theta_dot - theta_dot_d, y* of eq. (15), per component
         kp, kd = self.kp, self.kd
         y, yd, target = [], [], []
-        for a, a_dot, ref, vel, acc in zip(theta, theta_dot, self.pos_ref.tolist(), self.vel_ref.tolist(), self.acc_ref.tolist()):
+        for a, a_dot, ref, vel, acc in zip(
+            theta, theta_dot, self.pos_ref.tolist(), self.vel_ref.tolist(), self.acc_ref.tolist()
+        ):
             e, e_dot = wrap_angle_float(a - ref), a_dot - vel
             y.append(e)
             yd.append(e_dot)
@@ -157,9 +161,11 @@ class FramePoseTask(Task):
 
     def set_pose_reference(self, position, rotation, vel=None, acc=None) -> None:
         """Position, rotation matrix, and linear (3) or spatial (6) velocity/acceleration."""
+
         def six(x):
             x = np.zeros(6) if x is None else np.asarray(x, float)
             return np.concatenate([x, np.zeros(3)]) if x.shape == (3,) else x
+
         self.set_reference(np.concatenate([np.asarray(position, float), np.zeros(3)]), six(vel), six(acc))
         self.rot_ref = np.asarray(rotation, dtype=float)
 
@@ -168,4 +174,6 @@ class FramePoseTask(Task):
         J = robot.frame_jacobian(self.frame_id, WORLD_ALIGNED)
         y = np.concatenate([oMf.translation - self.pos_ref[:3], pin.log3(oMf.rotation @ self.rot_ref.T)])
         yd = J @ robot.v - self.vel_ref
-        return TaskTerm(J, None, robot.frame_drift(self.frame_id, WORLD_ALIGNED), self._target(y, yd), self.weight)
+        return TaskTerm(
+            J, None, robot.frame_drift(self.frame_id, WORLD_ALIGNED), self._target(y, yd), self.weight
+        )

@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pinocchio as pin
 
-if TYPE_CHECKING:   # only loop_closures_from_mujoco needs MuJoCo (the controller does not load it)
+if TYPE_CHECKING:  # only loop_closures_from_mujoco needs MuJoCo (the controller does not load it)
     import mujoco
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -67,7 +67,9 @@ class LoopClosure:
     def _add_anchor(model: pin.Model, frame_name: str, parent: int, anchor: np.ndarray) -> int:
         body_frame = model.frames[parent]
         placement = body_frame.placement * pin.SE3(np.eye(3), anchor)  # anchor w.r.t. the parent joint
-        return model.addFrame(pin.Frame(frame_name, body_frame.parentJoint, parent, placement, pin.FrameType.OP_FRAME))
+        return model.addFrame(
+            pin.Frame(frame_name, body_frame.parentJoint, parent, placement, pin.FrameType.OP_FRAME)
+        )
 
     def compute(self, model: pin.Model, data: pin.Data) -> tuple[np.ndarray, np.ndarray]:
         """J_chain (3 x nv) and J̇_chain q̇ (3,) of eq. (2), both in world axes.
@@ -80,10 +82,14 @@ class LoopClosure:
         that forwardKinematics call. The drift is the classical (not spatial) acceleration of
         anchor a minus that of anchor b at q̈ = 0.
         """
-        J = (pin.getFrameJacobian(model, data, self.frame_a, _LWA)[:3]
-             - pin.getFrameJacobian(model, data, self.frame_b, _LWA)[:3])
-        drift = (pin.getFrameClassicalAcceleration(model, data, self.frame_a, _LWA).linear
-                 - pin.getFrameClassicalAcceleration(model, data, self.frame_b, _LWA).linear)
+        J = (
+            pin.getFrameJacobian(model, data, self.frame_a, _LWA)[:3]
+            - pin.getFrameJacobian(model, data, self.frame_b, _LWA)[:3]
+        )
+        drift = (
+            pin.getFrameClassicalAcceleration(model, data, self.frame_a, _LWA).linear
+            - pin.getFrameClassicalAcceleration(model, data, self.frame_b, _LWA).linear
+        )
         return J, drift
 
     def error(self, data: pin.Data) -> np.ndarray:
@@ -91,11 +97,13 @@ class LoopClosure:
         return data.oMf[self.frame_a].translation - data.oMf[self.frame_b].translation
 
 
-def _world_point_and_body(mj_model: mujoco.MjModel, mj_data: mujoco.MjData, eq: int,
-                          side: int) -> tuple[int, np.ndarray | None]:
+def _world_point_and_body(
+    mj_model: mujoco.MjModel, mj_data: mujoco.MjData, eq: int, side: int
+) -> tuple[int, np.ndarray | None]:
     """Body id of one side (0, 1) of a connect equality and, for a site-defined connect, the
     site's world position (None for a body-defined one)."""
     import mujoco
+
     obj = int(mj_model.eq_obj1id[eq] if side == 0 else mj_model.eq_obj2id[eq])
     if mj_model.eq_objtype[eq] == mujoco.mjtObj.mjOBJ_SITE:
         return int(mj_model.site_bodyid[obj]), mj_data.site_xpos[obj].copy()
@@ -104,6 +112,7 @@ def _world_point_and_body(mj_model: mujoco.MjModel, mj_data: mujoco.MjData, eq: 
 
 def _body_name(mj_model: mujoco.MjModel, body: int, eq: int) -> str:
     import mujoco
+
     name = _MJ_WORLD if body == 0 else mujoco.mj_id2name(mj_model, mujoco.mjtObj.mjOBJ_BODY, body)
     if not name:
         raise ValueError(f"connect equality {eq}: body {body} has no name to match in the Pinocchio model")
@@ -122,6 +131,7 @@ def loop_closures_from_mujoco(mj_model: mujoco.MjModel, pin_model: pin.Model) ->
     before `pin_model.createData()`; raises ValueError if a body is missing from `pin_model`.
     """
     import mujoco
+
     d = mujoco.MjData(mj_model)
     d.qpos[:] = mj_model.qpos0
     mujoco.mj_kinematics(mj_model, d)  # the body and site poses of mj_forward, nothing more needed
@@ -133,8 +143,9 @@ def loop_closures_from_mujoco(mj_model: mujoco.MjModel, pin_model: pin.Model) ->
         n1, n2 = _body_name(mj_model, b1, eq), _body_name(mj_model, b2, eq)
         for n in (n1, n2):
             if n != _MJ_WORLD and not pin_model.existFrame(n, pin.FrameType.BODY):
-                raise ValueError(f"connect equality {eq}: body {n!r} is in the MuJoCo model but not in the "
-                                 "Pinocchio model")
+                raise ValueError(
+                    f"connect equality {eq}: body {n!r} is in the MuJoCo model but not in the Pinocchio model"
+                )
         R1, x1 = d.xmat[b1].reshape(3, 3), d.xpos[b1]
         R2, x2 = d.xmat[b2].reshape(3, 3), d.xpos[b2]
         if p1 is None:  # body-defined connect: anchor on body1, body2's point coincides at qpos0

@@ -27,7 +27,10 @@ class StateMap:
 
     def __init__(self, pin_model: pin.Model, mj_model: mujoco.MjModel, actuated_joints: list[str]):
         if pin_model.nv != mj_model.nv or pin_model.nq != mj_model.nq:
-            raise ValueError(f"models disagree on sizes: pinocchio nq/nv {pin_model.nq}/{pin_model.nv}, mujoco {mj_model.nq}/{mj_model.nv}")
+            raise ValueError(
+                f"models disagree on sizes: pinocchio nq/nv {pin_model.nq}/{pin_model.nv}, "
+                f"mujoco {mj_model.nq}/{mj_model.nv}"
+            )
         if mj_model.jnt_type[0] != mujoco.mjtJoint.mjJNT_FREE:
             raise ValueError("MuJoCo model must start with a free joint")
         n_hinge = pin_model.njoints - 2  # universe and root joint
@@ -45,8 +48,12 @@ class StateMap:
             self.mj_qpos_of_pin[i] = mj_model.jnt_qposadr[mj_jid]
             self.mj_qvel_of_pin[i] = mj_model.jnt_dofadr[mj_jid]
         # actuated joint k (description order) -> index into Pinocchio v and MuJoCo ctrl
-        self.v_index_of_actuator = np.array([pin_model.joints[pin_model.getJointId(j)].idx_v for j in actuated_joints])
-        self.q_index_of_actuator = np.array([pin_model.joints[pin_model.getJointId(j)].idx_q for j in actuated_joints])
+        self.v_index_of_actuator = np.array(
+            [pin_model.joints[pin_model.getJointId(j)].idx_v for j in actuated_joints]
+        )
+        self.q_index_of_actuator = np.array(
+            [pin_model.joints[pin_model.getJointId(j)].idx_q for j in actuated_joints]
+        )
         ctrl = np.empty(len(actuated_joints), dtype=int)
         for k, j in enumerate(actuated_joints):
             a = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_ACTUATOR, j)
@@ -76,11 +83,13 @@ class StateMap:
     def base_rotation(q: np.ndarray) -> np.ndarray:
         """Base rotation matrix from a Pinocchio configuration (quaternion x, y, z, w)."""
         x, y, z, w = q[3:7] / np.linalg.norm(q[3:7])
-        return np.array([
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ])
+        return np.array(
+            [
+                [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+            ]
+        )
 
     # --- velocity ------------------------------------------------------------------------
     def v_from_qvel(self, q: np.ndarray, qvel: np.ndarray) -> np.ndarray:

@@ -42,12 +42,19 @@ class Sole(_Strict):
     @model_validator(mode="after")
     def _ordered(self) -> "Sole":
         if not (self.x_min < 0 < self.x_max and self.y_min < 0 < self.y_max):
-            raise ValueError("sole rectangle must contain the contact frame origin (x_min < 0 < x_max, y_min < 0 < y_max)")
+            raise ValueError(
+                "sole rectangle must contain the contact frame origin (x_min < 0 < x_max, y_min < 0 < y_max)"
+            )
         return self
 
     def corners(self) -> list[tuple[float, float]]:
         """Counter-clockwise corners in the contact frame."""
-        return [(self.x_max, self.y_min), (self.x_max, self.y_max), (self.x_min, self.y_max), (self.x_min, self.y_min)]
+        return [
+            (self.x_max, self.y_min),
+            (self.x_max, self.y_max),
+            (self.x_min, self.y_max),
+            (self.x_min, self.y_min),
+        ]
 
 
 class ContactFrame(_Strict):
@@ -96,7 +103,9 @@ class Regularization(_Strict):
 
 
 class Friction(_Strict):
-    mu: float = Field(0.7, gt=0, description="Coulomb friction coefficient (pyramid uses mu/sqrt(2), eqs. 4-5)")
+    mu: float = Field(
+        0.7, gt=0, description="Coulomb friction coefficient (pyramid uses mu/sqrt(2), eqs. 4-5)"
+    )
     gamma: float = Field(0.02, ge=0, description="torsional friction coefficient in metres (eq. 7)")
     fz_min: float = Field(1.0, ge=0, description="minimum normal force per contact, N (eq. 6)")
 
@@ -108,17 +117,32 @@ class RobotDescription(_Strict):
     actuated_joints: list[str] = Field(min_length=1)
     contacts: list[ContactFrame] = Field(min_length=1)
     torso_frame: str
-    hand_frames: dict[str, str] = Field(default_factory=dict, description="side -> frame, e.g. left: left_rubber_hand")
+    hand_frames: dict[str, str] = Field(
+        default_factory=dict, description="side -> frame, e.g. left: left_rubber_hand"
+    )
     arm_joints: list[str] = Field(default_factory=list)
-    waist_joints: list[str] = Field(default_factory=list, description="held at the nominal posture by the waist task (G1: yaw and roll, "
-                                    "so the pelvis cannot swing under an upright torso)")
-    nominal_posture: dict[str, float] = Field(default_factory=dict, description="joint -> angle (rad); others 0")
+    waist_joints: list[str] = Field(
+        default_factory=list,
+        description="held at the nominal posture by the waist task (G1: yaw and roll, "
+        "so the pelvis cannot swing under an upright torso)",
+    )
+    nominal_posture: dict[str, float] = Field(
+        default_factory=dict, description="joint -> angle (rad); others 0"
+    )
     friction: Friction = Friction()
     gains: Gains = Gains()
     regularization: Regularization = Regularization()
     damping_gain: float = Field(2.0, gt=0, description="N m s/rad of the safe fallback command tau = -D qdot")
-    loop_closures: list[LoopClosureSpec] = Field(default_factory=list, description="closed kinematic chains (rows of J, eq. 2)")
-    collision_groups: list[list[str]] = Field(default_factory=list, description="link groups whose geoms collide with the other groups in MuJoCo (e.g. left leg, right leg); at most 2")
+    loop_closures: list[LoopClosureSpec] = Field(
+        default_factory=list, description="closed kinematic chains (rows of J, eq. 2)"
+    )
+    collision_groups: list[list[str]] = Field(
+        default_factory=list,
+        description=(
+            "link groups whose geoms collide with the other groups in MuJoCo (e.g. left leg, right leg); "
+            "at most 2"
+        ),
+    )
 
     @field_validator("collision_groups")
     @classmethod
@@ -154,7 +178,9 @@ class RobotDescription(_Strict):
         for c in self.contacts:
             if c.name == name:
                 return c
-        raise KeyError(f"robot {self.name!r} has no contact {name!r}; known: {[c.name for c in self.contacts]}")
+        raise KeyError(
+            f"robot {self.name!r} has no contact {name!r}; known: {[c.name for c in self.contacts]}"
+        )
 
 
 def _format_validation(err: ValidationError, source: str) -> str:
@@ -175,7 +201,9 @@ def load_description(name_or_path: str | Path) -> RobotDescription:
     if path.suffix not in (".yaml", ".yml"):
         path = DESCRIPTION_DIR / f"{name_or_path}.yaml"
         if not path.exists():
-            raise DescriptionError(f"unknown robot {str(name_or_path)!r}; available: {available_robots()} (or pass a YAML path)")
+            raise DescriptionError(
+                f"unknown robot {str(name_or_path)!r}; available: {available_robots()} (or pass a YAML path)"
+            )
     if not path.exists():
         raise DescriptionError(f"robot description file not found: {path}")
     try:

@@ -12,7 +12,6 @@ import functools
 import sysconfig
 from dataclasses import dataclass
 from pathlib import Path
-
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -20,7 +19,7 @@ import pinocchio as pin
 
 from .description import DescriptionError, RobotDescription
 
-if TYPE_CHECKING:   # the controller (wbc) never loads the simulator; only the MuJoCo builders import it
+if TYPE_CHECKING:  # the controller (wbc) never loads the simulator; only the MuJoCo builders import it
     import mujoco
 
 FLOOR_GEOM = "floor"
@@ -67,14 +66,28 @@ def build_pinocchio(desc: RobotDescription) -> PinocchioRobot:
     ids = []
     for c in desc.contacts:
         if not model.existFrame(c.parent_link):
-            raise DescriptionError(f"robot {desc.name!r}: contact {c.name!r} parent_link {c.parent_link!r} is not in the URDF")
+            raise DescriptionError(
+                f"robot {desc.name!r}: contact {c.name!r} parent_link {c.parent_link!r} is not in the URDF"
+            )
         parent = model.frames[model.getFrameId(c.parent_link)]
         placement = parent.placement * pin.SE3(np.eye(3), np.asarray(c.offset, dtype=float))
-        ids.append(model.addFrame(pin.Frame(c.name, parent.parentJoint, model.getFrameId(c.parent_link), placement, pin.FrameType.OP_FRAME)))
+        ids.append(
+            model.addFrame(
+                pin.Frame(
+                    c.name,
+                    parent.parentJoint,
+                    model.getFrameId(c.parent_link),
+                    placement,
+                    pin.FrameType.OP_FRAME,
+                )
+            )
+        )
     return PinocchioRobot(model=model, contact_frame_ids=tuple(ids))
 
 
-def build_mujoco_spec(desc: RobotDescription, timestep: float = 1e-3, floor_friction: float = 1.0) -> mujoco.MjSpec:
+def build_mujoco_spec(
+    desc: RobotDescription, timestep: float = 1e-3, floor_friction: float = 1.0
+) -> mujoco.MjSpec:
     """MuJoCo spec generated from the URDF: free joint, floor, torque motors, sole sites.
 
     Collisions: every robot geom collides with the floor (contype 0 / conaffinity 1 on the robot,
@@ -82,8 +95,12 @@ def build_mujoco_spec(desc: RobotDescription, timestep: float = 1e-3, floor_fric
     (the legs) also collide with the other group (contype 2 | 4).
     """
     import mujoco
+
     text = _urdf_text_absolute(urdf_path(desc))
-    ext = '<mujoco><compiler fusestatic="false" strippath="false" discardvisual="true" balanceinertia="false"/></mujoco>'
+    ext = (
+        '<mujoco><compiler fusestatic="false" strippath="false" discardvisual="true" '
+        'balanceinertia="false"/></mujoco>'
+    )
     text = text.replace("</robot>", ext + "</robot>", 1)
     spec = mujoco.MjSpec.from_string(text)
     spec.option.timestep = timestep
@@ -95,8 +112,10 @@ def build_mujoco_spec(desc: RobotDescription, timestep: float = 1e-3, floor_fric
     for g in spec.geoms:
         g.contype, g.conaffinity = 0, 1
     # two collision groups (e.g. the legs) also collide with each other, never within a group
-    for bit, other, links in ((2, 4, desc.collision_groups[0] if desc.collision_groups else []),
-                              (4, 2, desc.collision_groups[1] if desc.collision_groups else [])):
+    for bit, other, links in (
+        (2, 4, desc.collision_groups[0] if desc.collision_groups else []),
+        (4, 2, desc.collision_groups[1] if desc.collision_groups else []),
+    ):
         for link in links:
             body = spec.body(link)
             if body is None:
@@ -104,8 +123,12 @@ def build_mujoco_spec(desc: RobotDescription, timestep: float = 1e-3, floor_fric
             for g in body.geoms:
                 g.contype, g.conaffinity = bit, 1 | other
     spec.worldbody.add_geom(
-        name=FLOOR_GEOM, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05],
-        friction=[floor_friction, 0.005, 0.0001], contype=1, conaffinity=0,
+        name=FLOOR_GEOM,
+        type=mujoco.mjtGeom.mjGEOM_PLANE,
+        size=[0, 0, 0.05],
+        friction=[floor_friction, 0.005, 0.0001],
+        contype=1,
+        conaffinity=0,
     )
     for j in desc.actuated_joints:
         spec.add_actuator(name=j, target=j, trntype=mujoco.mjtTrn.mjTRN_JOINT, gear=[1, 0, 0, 0, 0, 0])
@@ -117,15 +140,27 @@ def build_mujoco_spec(desc: RobotDescription, timestep: float = 1e-3, floor_fric
         # MuJoCo would compute the second anchor from qpos0, not from the description)
         for b, anchor, tag in ((lc.body_a, lc.anchor_a, "a"), (lc.body_b, lc.anchor_b, "b")):
             if spec.body(b) is None:
-                raise DescriptionError(f"robot {desc.name!r}: loop closure {lc.name!r} names unknown body {b!r}")
+                raise DescriptionError(
+                    f"robot {desc.name!r}: loop closure {lc.name!r} names unknown body {b!r}"
+                )
             spec.body(b).add_site(name=f"{lc.name}_{tag}", pos=list(anchor), size=[0.005, 0, 0])
-        spec.add_equality(type=mujoco.mjtEq.mjEQ_CONNECT, name=lc.name, name1=f"{lc.name}_a", name2=f"{lc.name}_b",
-                          objtype=mujoco.mjtObj.mjOBJ_SITE, solref=[0.002, 1.0], solimp=[0.99, 0.9999, 0.001, 0.5, 2])
+        spec.add_equality(
+            type=mujoco.mjtEq.mjEQ_CONNECT,
+            name=lc.name,
+            name1=f"{lc.name}_a",
+            name2=f"{lc.name}_b",
+            objtype=mujoco.mjtObj.mjOBJ_SITE,
+            solref=[0.002, 1.0],
+            solimp=[0.99, 0.9999, 0.001, 0.5, 2],
+        )
     return spec
 
 
-def build_mujoco(desc: RobotDescription, timestep: float = 1e-3, floor_friction: float = 1.0) -> mujoco.MjModel:
+def build_mujoco(
+    desc: RobotDescription, timestep: float = 1e-3, floor_friction: float = 1.0
+) -> mujoco.MjModel:
     import mujoco
+
     spec = build_mujoco_spec(desc, timestep, floor_friction)
     model = spec.compile()
     # Torque limits from the URDF efforts (jnt_actfrcrange) become the motors' control ranges.

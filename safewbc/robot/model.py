@@ -25,14 +25,19 @@ class RobotModel:
         built = build_pinocchio(desc)
         self.model: pin.Model = built.model
         from .closed_chain import LoopClosure
+
         # loop closures add their anchor frames to the model, so they come before createData
-        self.loops = [LoopClosure(self.model, lc.name, lc.body_a, lc.anchor_a, lc.body_b, lc.anchor_b)
-                      for lc in desc.loop_closures]
+        self.loops = [
+            LoopClosure(self.model, lc.name, lc.body_a, lc.anchor_a, lc.body_b, lc.anchor_b)
+            for lc in desc.loop_closures
+        ]
         self.data: pin.Data = self.model.createData()
         self.nq, self.nv = self.model.nq, self.model.nv
         self.nu = len(desc.actuated_joints)
         self.contact_frame_ids = {c.name: fid for c, fid in zip(desc.contacts, built.contact_frame_ids)}
-        self.actuated_v_index = np.array([self.model.joints[self.model.getJointId(j)].idx_v for j in desc.actuated_joints])
+        self.actuated_v_index = np.array(
+            [self.model.joints[self.model.getJointId(j)].idx_v for j in desc.actuated_joints]
+        )
         self.torque_limit = np.asarray(self.model.effortLimit)[self.actuated_v_index].copy()
         self.mass = float(sum(i.mass for i in self.model.inertias))
         # B maps motor torques (description order) to generalized forces (paper eq. 1)
@@ -43,7 +48,12 @@ class RobotModel:
         self.v = np.zeros(self.nv)
         self._cache: dict = {}
         # Pinocchio's std::vector members, bound once (each `data.oMf` access builds a wrapper)
-        self._oMf, self._com, self._vcom, self._acom = self.data.oMf, self.data.com, self.data.vcom, self.data.acom
+        self._oMf, self._com, self._vcom, self._acom = (
+            self.data.oMf,
+            self.data.com,
+            self.data.vcom,
+            self.data.acom,
+        )
         # Two properties of the installed Pinocchio, checked once at a random state: whether crba
         # fills the whole mass matrix, and whether computeAllTerms leaves the accelerations at
         # q̈ = 0 in data.a (Pinocchio 4.1 does: then `update` needs no extra forwardKinematics).
@@ -53,13 +63,14 @@ class RobotModel:
         self._symmetric_M = bool(np.allclose(self.data.M, self.data.M.T))
         reference = self.model.createData()
         pin.forwardKinematics(self.model, reference, q_rand, v_rand, self._zero_v)
-        self._drift_from_all_terms = all(np.allclose(a.vector, b.vector, rtol=0.0, atol=1e-12)
-                                         for a, b in zip(self.data.a, reference.a))
+        self._drift_from_all_terms = all(
+            np.allclose(a.vector, b.vector, rtol=0.0, atol=1e-12) for a, b in zip(self.data.a, reference.a)
+        )
         # M: with a full (symmetric) crba result, a view of Pinocchio's own matrix (no copy per
         # tick); like a copy filled in place, its values are those of the last `update`.
         self._M_is_view = self._symmetric_M and np.shares_memory(self.data.M, self.data.M)
         self.M = self.data.M if self._M_is_view else np.zeros((self.nv, self.nv))
-        self.h = self.data.nle   # a view of Pinocchio's buffer: C q̇ + G after every `update`
+        self.h = self.data.nle  # a view of Pinocchio's buffer: C q̇ + G after every `update`
 
     # --- indices and frames ---------------------------------------------------------------
     def frame_id(self, name: str) -> int:
@@ -103,8 +114,8 @@ class RobotModel:
         """Run the full pipeline once: M, h = C q̇ + G, joint Jacobians, CoM, drift accelerations."""
         m, d = self.model, self.data
         self.q, self.v = q, v
-        pin.computeAllTerms(m, d, q, v)          # M, nle, joint Jacobians, com, vcom, Jcom
-        if not self._drift_from_all_terms:      # accelerations at q̈ = 0 -> drift terms
+        pin.computeAllTerms(m, d, q, v)  # M, nle, joint Jacobians, com, vcom, Jcom
+        if not self._drift_from_all_terms:  # accelerations at q̈ = 0 -> drift terms
             pin.forwardKinematics(m, d, q, v, self._zero_v)
         pin.centerOfMass(m, d, pin.KinematicLevel.ACCELERATION, False)  # acom = J̇_com q̇ from d.a
         pin.updateFramePlacements(m, d)
@@ -155,4 +166,3 @@ class RobotModel:
                 a = pin.getFrameClassicalAcceleration(self.model, self.data, fid, ref).vector
             self._cache[key] = a
         return a
-

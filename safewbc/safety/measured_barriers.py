@@ -22,10 +22,24 @@ class MeasuredBarriers:
     @classmethod
     def for_description(cls, model: mujoco.MjModel, specs, desc) -> "MeasuredBarriers":
         """The usual construction: frames and joints named by a RobotDescription."""
-        return cls(model, specs, desc.torso_frame, desc.base_link, desc.actuated_joints, [c.name for c in desc.contacts])
+        return cls(
+            model,
+            specs,
+            desc.torso_frame,
+            desc.base_link,
+            desc.actuated_joints,
+            [c.name for c in desc.contacts],
+        )
 
-    def __init__(self, model: mujoco.MjModel, specs, torso_frame: str, root_body: str, actuated_joints: list[str],
-                 contact_frames: list[str] | None = None):
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        specs,
+        torso_frame: str,
+        root_body: str,
+        actuated_joints: list[str],
+        contact_frames: list[str] | None = None,
+    ):
         self.model = model
         self.specs = list(specs)
         self.torso = torso_frame
@@ -37,15 +51,24 @@ class MeasuredBarriers:
         self._sources: dict[str, tuple[str, int]] = {}
         names = list(self.contact_frames[:2]) + [torso_frame]
         for s in self.specs:
-            names += [getattr(s, a, None) for a in ("frame", "relative_to", "from_frame", "frame_a", "frame_b")]
+            names += [
+                getattr(s, a, None) for a in ("frame", "relative_to", "from_frame", "frame_a", "frame_b")
+            ]
         for name in names:
             if name is not None and name not in self._sources:
                 self._sources[name] = self._find(name)
         self._joint_ranges = {}
         for s in self.specs:
             if s.type == "joint_limits":
-                ids = [self._id(mujoco.mjtObj.mjOBJ_JOINT, j, "joint") for j in (actuated_joints if s.joints == "all" else s.joints)]
-                self._joint_ranges[s.name] = (model.jnt_qposadr[ids], model.jnt_range[ids, 0], model.jnt_range[ids, 1])
+                ids = [
+                    self._id(mujoco.mjtObj.mjOBJ_JOINT, j, "joint")
+                    for j in (actuated_joints if s.joints == "all" else s.joints)
+                ]
+                self._joint_ranges[s.name] = (
+                    model.jnt_qposadr[ids],
+                    model.jnt_range[ids, 0],
+                    model.jnt_range[ids, 1],
+                )
 
     def _id(self, kind, name: str, what: str) -> int:
         i = mujoco.mj_name2id(self.model, kind, name)

@@ -22,7 +22,11 @@ def smoothstep5(x: float) -> tuple[float, float, float]:
         return 0.0, 0.0, 0.0
     if x >= 1:
         return 1.0, 0.0, 0.0
-    return (10 * x**3 - 15 * x**4 + 6 * x**5, 30 * x**2 - 60 * x**3 + 30 * x**4, 60 * x - 180 * x**2 + 120 * x**3)
+    return (
+        10 * x**3 - 15 * x**4 + 6 * x**5,
+        30 * x**2 - 60 * x**3 + 30 * x**4,
+        60 * x - 180 * x**2 + 120 * x**3,
+    )
 
 
 class ScenarioPlanner:
@@ -60,8 +64,12 @@ class ScenarioPlanner:
 
     def references(self, t: float, q=None, v=None, wrenches=None) -> References:
         """References at time t; reactive planners (walking) also use the measured state."""
-        return References(contacts=self.contacts, com=self.com_reference(t), torso=self.torso_reference(t),
-                          arms=self.arms_reference(t))
+        return References(
+            contacts=self.contacts,
+            com=self.com_reference(t),
+            torso=self.torso_reference(t),
+            arms=self.arms_reference(t),
+        )
 
 
 class SquatPlanner(ScenarioPlanner):
@@ -140,7 +148,9 @@ class ArmsPlanner(ScenarioPlanner):
         tau = max(0.0, t - self.cfg.settle_s)
         w = 2 * math.pi / self.cfg.period
         s, c = math.sin(w * tau), math.cos(w * tau)
-        return TaskReference(self.arms0 + self.amplitude * s, self.amplitude * w * c, -self.amplitude * w * w * s)
+        return TaskReference(
+            self.arms0 + self.amplitude * s, self.amplitude * w * c, -self.amplitude * w * w * s
+        )
 
 
 PLANNERS = {"squat": SquatPlanner, "bow": BowPlanner, "squat_com_floor": SquatPlanner, "arms": ArmsPlanner}
@@ -149,5 +159,6 @@ PLANNERS = {"squat": SquatPlanner, "bow": BowPlanner, "squat_com_floor": SquatPl
 def make_planner(cfg: RunConfig, robot: RobotModel) -> ScenarioPlanner:
     if cfg.scenario in ("walk", "push"):
         from .walking import WalkPlanner
+
         return WalkPlanner(cfg, robot)
     return PLANNERS[cfg.scenario](cfg, robot)

@@ -70,11 +70,11 @@ class WalkPlanner(ScenarioPlanner):
         self.last_t = 0.0
         self._dt = 0.0
         self.touchdowns: list[tuple[float, str, str]] = []  # (t, foot, "contact"|"time")
-        self.path_y = None                  # lateral position of the commanded path (heading frame)
+        self.path_y = None  # lateral position of the commanded path (heading frame)
         self._schedule = sorted(cfg.velocity_changes, key=lambda c: c.t)
         # step-to-step integral action (see `_correct_from_steps`)
         self.bias_vx = self.bias_vy = self.bias_width = 0.0
-        self._integral_hold = 0   # touchdowns to wait before integrating again (after a new command)
+        self._integral_hold = 0  # touchdowns to wait before integrating again (after a new command)
         self._touchdown_com: list[tuple[float, np.ndarray]] = []
 
     # --- commands --------------------------------------------------------------------------
@@ -82,7 +82,11 @@ class WalkPlanner(ScenarioPlanner):
         """Apply a velocity command; returns None, or the reason it was rejected (the last valid
         command stays in force)."""
         cfg = self.cfg
-        for name, val, lim in (("vx", vx, cfg.max_vx), ("vy", vy, cfg.max_vy), ("yaw_rate", yaw_rate, cfg.max_yaw_rate)):
+        for name, val, lim in (
+            ("vx", vx, cfg.max_vx),
+            ("vy", vy, cfg.max_vy),
+            ("yaw_rate", yaw_rate, cfg.max_yaw_rate),
+        ):
             if not math.isfinite(val):
                 return f"{name} is not finite"
             if abs(val) > lim:
@@ -166,7 +170,9 @@ class WalkPlanner(ScenarioPlanner):
         lateral = float(np.clip(lateral, cfg.min_step_width, cfg.max_step_width))
         rel[1] = sign * lateral
         pivot = self.stance_pos + _rz(self.yaw) @ np.array([rel[0], rel[1], 0.0])
-        world = pivot + _rz(self.yaw) @ np.array([*self.sole_offset, 0.0])   # the swing task's frame is the sole
+        world = pivot + _rz(self.yaw) @ np.array(
+            [*self.sole_offset, 0.0]
+        )  # the swing task's frame is the sole
         world[2] = self.ground_z
         return world
 
@@ -186,11 +192,16 @@ class WalkPlanner(ScenarioPlanner):
             self.set_velocity(c.vx, c.vy, c.yaw_rate)
         if self.phase != "start":
             self.yaw += self.vel_cmd[2] * dt
-        loads = {n: (float(wrenches[n][2]) if wrenches is not None and n in wrenches else None) for n in self.fid}
+        loads = {
+            n: (float(wrenches[n][2]) if wrenches is not None and n in wrenches else None) for n in self.fid
+        }
         self._advance(t, loads)
         R_heading = _rz(self.yaw)
-        torso = TaskReference(np.array([self.yaw, 0.0, 0.0]), np.array([self.vel_cmd[2] if self.phase != "start" else 0.0, 0, 0]),
-                              np.zeros(3))
+        torso = TaskReference(
+            np.array([self.yaw, 0.0, 0.0]),
+            np.array([self.vel_cmd[2] if self.phase != "start" else 0.0, 0, 0]),
+            np.zeros(3),
+        )
         com_z = self.ground_z + self.H
         if self.phase == "start":
             return self._start_refs(t, torso, com_z)
@@ -203,7 +214,10 @@ class WalkPlanner(ScenarioPlanner):
             # the blend reaches 1 on the last double-support tick, so the old foot is already
             # unloaded (in the QP) when single support drops its contact: no torque step
             a = min(1.0, (t - self.phase_t0 + 1.0 / cfg.control_hz) / cfg.ds_period)
-            limits = {self.stance: max(a, 0.05) * 2 * self.weight, self.previous_stance: max(1 - a, 0.0) * 2 * self.weight}
+            limits = {
+                self.stance: max(a, 0.05) * 2 * self.weight,
+                self.previous_stance: max(1 - a, 0.0) * 2 * self.weight,
+            }
             com, com_axes = self._ds_com_reference(a, com_z), (True, True, True)
         else:
             tau = t - self.phase_t0
@@ -215,9 +229,19 @@ class WalkPlanner(ScenarioPlanner):
             # stance sole plus a bounded share of the ankle's motor limits
             side = "left" if self.stance == self.left else "right"
             share = 0.0 if cfg.passive_ankle else cfg.active_ankle_torque_fraction
-            fraction = {j: share for j in self.robot.desc.actuated_joints if j.startswith(side) and "ankle" in j}
-        return References(contacts=contacts, com=com, torso=torso, arms=self.arms_reference(t), swing_foot=swing_refs,
-                          com_axes=com_axes, contact_force_max=limits, torque_fraction=fraction)
+            fraction = {
+                j: share for j in self.robot.desc.actuated_joints if j.startswith(side) and "ankle" in j
+            }
+        return References(
+            contacts=contacts,
+            com=com,
+            torso=torso,
+            arms=self.arms_reference(t),
+            swing_foot=swing_refs,
+            com_axes=com_axes,
+            contact_force_max=limits,
+            torque_fraction=fraction,
+        )
 
     def _ds_com_reference(self, a: float, com_z: float) -> TaskReference:
         """Double support: the centre of pressure moves with the load from the old pivot to the
@@ -239,16 +263,23 @@ class WalkPlanner(ScenarioPlanner):
         s, ds, dds = smoothstep5(t / T) if T > 0 else (1.0, 0.0, 0.0)
         r_st = self.pivot(self.stance)
         x_pivots = 0.5 * (self.pivot(self.left)[0] + self.pivot(self.right)[0])
-        goal = np.array([x_pivots, self.support_center[1] + cfg.start_shift * (r_st[1] - self.support_center[1]), com_z])
+        goal = np.array(
+            [x_pivots, self.support_center[1] + cfg.start_shift * (r_st[1] - self.support_center[1]), com_z]
+        )
         d = goal - self.com_start
         com = TaskReference(self.com_start + s * d, ds / T * d, dds / T**2 * d)
         limits = {}
         t_blend = T - cfg.ds_period
-        if cfg.ds_period > 0 and t >= t_blend:   # unload the first swing foot before it lifts off
+        if cfg.ds_period > 0 and t >= t_blend:  # unload the first swing foot before it lifts off
             a = min(1.0, (t - t_blend + 1.0 / cfg.control_hz) / cfg.ds_period)
             limits = {self.swing(): (1 - a) * 2 * self.weight}
-        return References(contacts=(self.left, self.right), com=com, torso=torso, arms=self.arms_reference(t),
-                          contact_force_max=limits)
+        return References(
+            contacts=(self.left, self.right),
+            com=com,
+            torso=torso,
+            arms=self.arms_reference(t),
+            contact_force_max=limits,
+        )
 
     def _swing_ref(self, tau: float) -> TaskReference:
         """Eq. (35): p = p(τ0) + s (u - p(τ0)) horizontally toward the moving target u, a height bump
@@ -272,8 +303,12 @@ class WalkPlanner(ScenarioPlanner):
         vt = cfg.touchdown_speed
         if tau < T:  # bump plus a term that reaches the ground at T moving down at `touchdown_speed`
             a = cfg.swing_apex
-            b, bd, bdd = x**3 * (1 - x) ** 3, 3 * x**2 * (1 - x) ** 2 * (1 - 2 * x), 6 * x * (1 - x) * (1 - 5 * x + 5 * x * x)
-            g, gd, gdd = x**4 - x**3, 4 * x**3 - 3 * x**2, 12 * x**2 - 6 * x   # g(1) = 0, g'(1) = 1
+            b, bd, bdd = (
+                x**3 * (1 - x) ** 3,
+                3 * x**2 * (1 - x) ** 2 * (1 - 2 * x),
+                6 * x * (1 - x) * (1 - 5 * x + 5 * x * x),
+            )
+            g, gd, gdd = x**4 - x**3, 4 * x**3 - 3 * x**2, 12 * x**2 - 6 * x  # g(1) = 0, g'(1) = 1
             z = 64 * a * b - vt * T * g
             zd = (64 * a * bd - vt * T * gd) / T
             zdd = (64 * a * bdd - vt * T * gdd) / T**2
@@ -295,7 +330,11 @@ class WalkPlanner(ScenarioPlanner):
         tau = t - self.phase_t0
         sw = self.swing()
         load = loads.get(sw)
-        by_contact = load is not None and tau > 0.5 * cfg.step_period and load > cfg.touchdown_force_ratio * self.weight
+        by_contact = (
+            load is not None
+            and tau > 0.5 * cfg.step_period
+            and load > cfg.touchdown_force_ratio * self.weight
+        )
         by_time = tau > cfg.step_period + cfg.touchdown_timeout
         if by_contact or by_time:
             self._correct_from_steps(t, sw)
@@ -313,7 +352,9 @@ class WalkPlanner(ScenarioPlanner):
         and 0.31 m for commands 0.2 m/s and 0.22 m). Gains are per step; outputs are bounded."""
         cfg = self.cfg
         R = _rz(self.yaw).T
-        self._touchdown_com.append((t, self.robot.com().copy()))   # world: the heading turns between touchdowns
+        self._touchdown_com.append(
+            (t, self.robot.com().copy())
+        )  # world: the heading turns between touchdowns
         self._touchdown_com = self._touchdown_com[-3:]
         width = abs((R @ (self.pivot(landed) - self.stance_pos))[1])
         k = cfg.step_integral_gain
@@ -322,7 +363,7 @@ class WalkPlanner(ScenarioPlanner):
             self._integral_hold -= 1
         elif len(self._touchdown_com) == 3 and self.phase_t0 > cfg.start_shift_s:
             (t0, c0), (t2, c2) = self._touchdown_com[0], self._touchdown_com[2]
-            v = R @ (c2 - c0) / max(t2 - t0, 1e-6)      # mean velocity over the cycle, heading frame
+            v = R @ (c2 - c0) / max(t2 - t0, 1e-6)  # mean velocity over the cycle, heading frame
             self.bias_vx = float(np.clip(self.bias_vx + k * (self.vel_cmd[0] - v[0]), -0.2, 0.2))
             self.bias_vy = float(np.clip(self.bias_vy + k * (self.vel_cmd[1] - v[1]), -0.1, 0.1))
 

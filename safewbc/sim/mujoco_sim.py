@@ -17,7 +17,6 @@ from ..robot.description import RobotDescription
 from ..robot.loader import FLOOR_GEOM, build_mujoco
 
 
-
 def sync_kinematics(model: mujoco.MjModel, data: mujoco.MjData) -> None:
     """Positions, CoM and velocities of every body for the current qpos/qvel (no dynamics)."""
     mujoco.mj_kinematics(model, data)
@@ -31,8 +30,15 @@ def load_state(model: mujoco.MjModel, data: mujoco.MjData, smap, q: np.ndarray, 
     data.qvel[:] = smap.qvel_from_v(q, v)
     sync_kinematics(model, data)
 
+
 class MujocoSimulator:
-    def __init__(self, desc: RobotDescription, pin_model: pin.Model, timestep: float = 1e-3, floor_friction: float = 1.0):
+    def __init__(
+        self,
+        desc: RobotDescription,
+        pin_model: pin.Model,
+        timestep: float = 1e-3,
+        floor_friction: float = 1.0,
+    ):
         self.desc = desc
         self.model = build_mujoco(desc, timestep, floor_friction)
         self.data = mujoco.MjData(self.model)
@@ -40,12 +46,18 @@ class MujocoSimulator:
         self.timestep = timestep
         m = self.model
         self.floor_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, FLOOR_GEOM)
-        self.foot_body = {c.name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, c.parent_link) for c in desc.contacts}
+        self.foot_body = {
+            c.name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, c.parent_link) for c in desc.contacts
+        }
         self.site_id = {c.name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, c.name) for c in desc.contacts}
         self.base_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, desc.base_link)
         self.ctrl_low, self.ctrl_high = m.actuator_ctrlrange[:, 0].copy(), m.actuator_ctrlrange[:, 1].copy()
         groups = desc.collision_groups or [[], []]
-        group_of_body = {mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, link): i for i, g in enumerate(groups) for link in g}
+        group_of_body = {
+            mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, link): i
+            for i, g in enumerate(groups)
+            for link in g
+        }
         self._group_of_geom = np.array([group_of_body.get(int(b), -1) for b in m.geom_bodyid])  # -1: no group
 
     # --- state -------------------------------------------------------------------------
@@ -116,7 +128,7 @@ class MujocoSimulator:
         if n == 0:
             return wrenches, 0
         con = d.contact
-        g1, g2 = con.geom1, con.geom2   # MuJoCo's contact list has ncon rows
+        g1, g2 = con.geom1, con.geom2  # MuJoCo's contact list has ncon rows
         on_floor = (g1 == self.floor_id) | (g2 == self.floor_id)
         if not on_floor.any():
             return wrenches, 0
@@ -124,10 +136,12 @@ class MujocoSimulator:
         f6 = np.empty((idx.size, 6))
         for row, i in enumerate(idx):
             mujoco.mj_contactForce(m, d, int(i), f6[row])
-        sign = np.where(g1[idx] == self.floor_id, 1.0, -1.0)      # force on the robot
+        sign = np.where(g1[idx] == self.floor_id, 1.0, -1.0)  # force on the robot
         robot_geom = np.where(g1[idx] == self.floor_id, g2[idx], g1[idx])
         frames = con.frame[idx].reshape(-1, 3, 3)
-        f_world = sign[:, None] * np.einsum("kij,ki->kj", frames, f6[:, :3])   # frame rows are the contact axes
+        f_world = sign[:, None] * np.einsum(
+            "kij,ki->kj", frames, f6[:, :3]
+        )  # frame rows are the contact axes
         body = m.geom_bodyid[robot_geom]
         pos = con.pos[idx]
         others = idx.size
@@ -137,9 +151,13 @@ class MujocoSimulator:
                 continue
             others -= int(np.count_nonzero(mine))
             f, r = f_world[mine], pos[mine] - d.site_xpos[self.site_id[name]]
-            moment = np.column_stack((r[:, 1] * f[:, 2] - r[:, 2] * f[:, 1],
-                                      r[:, 2] * f[:, 0] - r[:, 0] * f[:, 2],
-                                      r[:, 0] * f[:, 1] - r[:, 1] * f[:, 0]))
+            moment = np.column_stack(
+                (
+                    r[:, 1] * f[:, 2] - r[:, 2] * f[:, 1],
+                    r[:, 2] * f[:, 0] - r[:, 0] * f[:, 2],
+                    r[:, 0] * f[:, 1] - r[:, 1] * f[:, 0],
+                )
+            )
             wrenches[name][:3] = f.sum(axis=0)
             wrenches[name][3:] = moment.sum(axis=0)
         return wrenches, others

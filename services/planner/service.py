@@ -23,8 +23,11 @@ log = logging.getLogger("safewbc.planner")
 
 def _task_ref(r) -> dict:
     z = np.zeros_like(np.asarray(r.pos, float))
-    return {"pos": np.asarray(r.pos, float).tolist(), "vel": (z if r.vel is None else np.asarray(r.vel)).tolist(),
-            "acc": (z if r.acc is None else np.asarray(r.acc)).tolist()}
+    return {
+        "pos": np.asarray(r.pos, float).tolist(),
+        "vel": (z if r.vel is None else np.asarray(r.vel)).tolist(),
+        "acc": (z if r.acc is None else np.asarray(r.acc)).tolist(),
+    }
 
 
 class PlannerService:
@@ -62,17 +65,31 @@ class PlannerService:
                 while not self.states.empty():
                     msg = self.states.get_nowait()
             n_td = len(getattr(self.planner, "touchdowns", ()))
-            refs = self.planner.references(msg.header.t, np.asarray(msg.q), np.asarray(msg.v),
-                                           {k: np.asarray(w) for k, w in msg.wrenches.items()})
+            refs = self.planner.references(
+                msg.header.t,
+                np.asarray(msg.q),
+                np.asarray(msg.v),
+                {k: np.asarray(w) for k, w in msg.wrenches.items()},
+            )
             tds = getattr(self.planner, "touchdowns", ())
             touchdown = tds[-1][2] if len(tds) > n_td else None
-            swing = [{"frame": f, "ref": _task_ref(r), "rotation": np.asarray(rot).ravel().tolist()} for f, (r, rot) in refs.swing_foot.items()]
-            self.p_refs.put(msg.header.t, tick=msg.tick, contacts=list(refs.contacts), com=_task_ref(refs.com),
-                            torso=_task_ref(refs.torso), arms=_task_ref(refs.arms) if refs.arms is not None else None,
-                            swing_feet=swing, com_axes=list(refs.com_axes),
-                            contact_force_max={k: float(f) for k, f in refs.contact_force_max.items()},
-                            touchdown=touchdown,
-                            torque_fraction={k: float(f) for k, f in refs.torque_fraction.items()})
+            swing = [
+                {"frame": f, "ref": _task_ref(r), "rotation": np.asarray(rot).ravel().tolist()}
+                for f, (r, rot) in refs.swing_foot.items()
+            ]
+            self.p_refs.put(
+                msg.header.t,
+                tick=msg.tick,
+                contacts=list(refs.contacts),
+                com=_task_ref(refs.com),
+                torso=_task_ref(refs.torso),
+                arms=_task_ref(refs.arms) if refs.arms is not None else None,
+                swing_feet=swing,
+                com_axes=list(refs.com_axes),
+                contact_force_max={k: float(f) for k, f in refs.contact_force_max.items()},
+                touchdown=touchdown,
+                torque_fraction={k: float(f) for k, f in refs.torque_fraction.items()},
+            )
         return 0
 
 

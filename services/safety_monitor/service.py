@@ -54,15 +54,25 @@ class SafetyChecker:
         self.map = StateMap(robot.model, self.model, self.desc.actuated_joints)
         self.specs = cfg.effective_barriers(float(robot.standing_com()[2]))
         self.measured = MeasuredBarriers.for_description(self.model, self.specs, self.desc)
-        self.site = {c.name: mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, c.name) for c in self.desc.contacts}
+        self.site = {
+            c.name: mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, c.name)
+            for c in self.desc.contacts
+        }
         self.weight = 9.81 * float(np.sum(self.model.body_mass))
         self.limit = np.abs(self.model.actuator_ctrlrange[:, 1])  # actuator order
         self.ctrl_index = self.map.ctrl_index_of_actuator
-        self.limit_ctrl = self.limit[self.ctrl_index]   # torque limits in command order
+        self.limit_ctrl = self.limit[self.ctrl_index]  # torque limits in command order
         self.passive_ankle = bool(getattr(cfg, "passive_ankle", False))
         self.violation_since: float | None = None
-        self.status: dict = {"ok": True, "violations": [], "barriers": {}, "zmp_margin": None, "cop_margins": {},
-                             "friction_margin": None, "torque_ratio": None}
+        self.status: dict = {
+            "ok": True,
+            "violations": [],
+            "barriers": {},
+            "zmp_margin": None,
+            "cop_margins": {},
+            "friction_margin": None,
+            "torque_ratio": None,
+        }
         self.last_state_wall: float | None = None
         self.checks = 0
         self._polygons: dict[tuple[str, ...], tuple[np.ndarray, np.ndarray]] = {}
@@ -95,7 +105,12 @@ class SafetyChecker:
         hs = self.measured.evaluate(d, tuple(loaded))
         domain = "double" if len(loaded) >= 2 else "single"
         for s in self.specs:
-            if s.enforce and domain in s.domains and s.name in hs and hs[s.name] < -self.mon.barrier_tolerance:
+            if (
+                s.enforce
+                and domain in s.domains
+                and s.name in hs
+                and hs[s.name] < -self.mon.barrier_tolerance
+            ):
                 violations.append(f"barrier {s.name}: h = {hs[s.name]:.4f}")
         zmp_margin, cop_margins, fric = None, {}, None
         if loaded:
@@ -118,8 +133,14 @@ class SafetyChecker:
         tr = self.status.get("torque_ratio")
         if tr is not None and tr > 1.0 + 1e-6:
             violations.append(f"torque command beyond limits ({tr:.3f} x limit)")
-        self.status.update(ok=not violations, violations=violations, barriers=hs, zmp_margin=zmp_margin,
-                           cop_margins=cop_margins, friction_margin=fric)
+        self.status.update(
+            ok=not violations,
+            violations=violations,
+            barriers=hs,
+            zmp_margin=zmp_margin,
+            cop_margins=cop_margins,
+            friction_margin=fric,
+        )
         t = msg.header.t
         if violations:
             if self.violation_since is None:
@@ -153,8 +174,12 @@ class MonitorService:
         self.inbox = node.inbox(key(stack.robot, "**"), stack.monitor.inbox_capacity)
         node.watch_liveliness(self._on_liveliness)
         # the run configuration goes into the log first, so `safewbc report` needs nothing else
-        node.publisher("config").put(0.0, scenario=stack.scenario, mode=stack.mode, config=stack.model_dump(mode="json"))
-        self.p_events.put(0.0, service="safety_monitor", event="ready", detail=f"logging to {stack.mcap_path}")
+        node.publisher("config").put(
+            0.0, scenario=stack.scenario, mode=stack.mode, config=stack.model_dump(mode="json")
+        )
+        self.p_events.put(
+            0.0, service="safety_monitor", event="ready", detail=f"logging to {stack.mcap_path}"
+        )
         node.announce()
 
     def _on_liveliness(self, service: str, alive: bool) -> None:
@@ -204,20 +229,37 @@ class MonitorService:
         last = self.last_logged_seq.get(k)
         if last is not None and h.seq > last + 1:
             if self.missing == 0:
-                log.warning("samples missing from the log: %s from %s seq %d after %d", key_expr, h.source, h.seq, last)
+                log.warning(
+                    "samples missing from the log: %s from %s seq %d after %d",
+                    key_expr,
+                    h.source,
+                    h.seq,
+                    last,
+                )
             self.missing += h.seq - last - 1
         self.last_logged_seq[k] = h.seq
         self.logger.write(key_expr, raw, h.stamp_ns, h.seq)
 
     def _publish_status(self) -> None:
-        st = self.checker.status   # the loop is single-threaded: nothing changes it meanwhile
-        age = None if self.checker.last_state_wall is None else (time.monotonic() - self.checker.last_state_wall) * 1e3
-        self.p_status.put(self.t, ok=st["ok"], violations=st["violations"],
-                          barriers={k: v for k, v in st["barriers"].items() if math.isfinite(v)},
-                          zmp_margin=_finite_or_none(st["zmp_margin"]), zmp_enforced=not self.checker.passive_ankle,
-                          cop_margins={k: v for k, v in st["cop_margins"].items() if math.isfinite(v)},
-                          friction_margin=_finite_or_none(st["friction_margin"]), torque_ratio=_finite_or_none(st["torque_ratio"]),
-                          last_state_age_ms=age, rejected=dict(self.node.rejected))
+        st = self.checker.status  # the loop is single-threaded: nothing changes it meanwhile
+        age = (
+            None
+            if self.checker.last_state_wall is None
+            else (time.monotonic() - self.checker.last_state_wall) * 1e3
+        )
+        self.p_status.put(
+            self.t,
+            ok=st["ok"],
+            violations=st["violations"],
+            barriers={k: v for k, v in st["barriers"].items() if math.isfinite(v)},
+            zmp_margin=_finite_or_none(st["zmp_margin"]),
+            zmp_enforced=not self.checker.passive_ankle,
+            cop_margins={k: v for k, v in st["cop_margins"].items() if math.isfinite(v)},
+            friction_margin=_finite_or_none(st["friction_margin"]),
+            torque_ratio=_finite_or_none(st["torque_ratio"]),
+            last_state_age_ms=age,
+            rejected=dict(self.node.rejected),
+        )
 
     def _drain(self) -> None:
         for key_expr, raw in self.inbox.drain():
@@ -236,13 +278,23 @@ class MonitorService:
                     self._publish_status()
                     next_status = max(next_status + status_period, t0)
                 self.stop.wait(max(0.0, drain_period - (time.monotonic() - t0)))
-            self._drain()   # what arrived before the stop
+            self._drain()  # what arrived before the stop
             # the monitor's own account, into the log it is about to close (the stop event that
             # service_main publishes after this can no longer be logged)
-            self.p_events.put(self.t, service="safety_monitor", event="stop", detail=json.dumps(
-                {"states_checked": self.checker.checks, "missing_from_log": self.missing, "rejected": dict(self.node.rejected),
-                 "cpu_s": round(time.process_time(), 3)}))
-            self._drain()   # Zenoh delivers a session's own samples to its subscribers synchronously
+            self.p_events.put(
+                self.t,
+                service="safety_monitor",
+                event="stop",
+                detail=json.dumps(
+                    {
+                        "states_checked": self.checker.checks,
+                        "missing_from_log": self.missing,
+                        "rejected": dict(self.node.rejected),
+                        "cpu_s": round(time.process_time(), 3),
+                    }
+                ),
+            )
+            self._drain()  # Zenoh delivers a session's own samples to its subscribers synchronously
         finally:
             self.logger.close()
         log.info("log closed: %s (%d channels written)", self.stack.mcap_path, len(self.logger.counts))

@@ -36,7 +36,7 @@ from safewbc.transport import Node
 
 log = logging.getLogger("safewbc.sim")
 PEERS = ("wbc", "planner", "safety_monitor")
-MAX_LATE_TICKS_LISTED = 2000   # the `done` event names the late ticks, up to this many
+MAX_LATE_TICKS_LISTED = 2000  # the `done` event names the late ticks, up to this many
 
 
 class DampingRamp:
@@ -67,7 +67,7 @@ class Gateway:
         self.sim.reset(self.q0)
         self.limit = self.robot.torque_limit
         self.period = 1.0 / self.cfg.control_hz
-        self.stale_s = stack.stale_command_periods * self.period   # realtime watchdog
+        self.stale_s = stack.stale_command_periods * self.period  # realtime watchdog
         self.mode = "torque"
         self.reason = "start"
         self.ramp = DampingRamp(self.desc.damping_gain, stack.damping_ramp_s, self.limit)
@@ -79,12 +79,12 @@ class Gateway:
         self.estop_reason: str | None = None
         self.rearm_requested = False
         self.late = 0
-        self.realtime_ticks = 0   # ticks run on the wall clock (after the lockstep warm-up)
+        self.realtime_ticks = 0  # ticks run on the wall clock (after the lockstep warm-up)
         self.applied = 0
         self.pushes = PushInjector(self.cfg.pushes)
         self.leg_contacts = 0
         self.latency_s: list[float] = []
-        self.command_transit_s: list[float] = []   # command stamp (wbc) -> here; one host's clock
+        self.command_transit_s: list[float] = []  # command stamp (wbc) -> here; one host's clock
         self.late_ticks: list[int] = []
         self.state_sent_at: dict[int, float] = {}
         self.p_state = node.publisher("state")
@@ -100,17 +100,21 @@ class Gateway:
     def _on_command(self, msg, _raw) -> None:
         torque = np.asarray(msg.torque)
         if torque.shape != (self.robot.nu,):
-            self.node.drop("command", "wrong_schema", f"torque has {torque.size} entries, expected {self.robot.nu}")
+            self.node.drop(
+                "command", "wrong_schema", f"torque has {torque.size} entries, expected {self.robot.nu}"
+            )
             return
-        torque = np.clip(torque, -self.limit, self.limit)   # applied as is from here on
+        torque = np.clip(torque, -self.limit, self.limit)  # applied as is from here on
         now, now_ns = time.perf_counter(), time.time_ns()
         with self.cond:
             sent = self.state_sent_at.pop(msg.tick, None)
-            if sent is not None and (self.stack.mode == "lockstep" or msg.tick >= self.stack.realtime_warmup_ticks):
-                self.latency_s.append(now - sent)   # realtime: the wall-clock ticks only (not the warm-up)
+            if sent is not None and (
+                self.stack.mode == "lockstep" or msg.tick >= self.stack.realtime_warmup_ticks
+            ):
+                self.latency_s.append(now - sent)  # realtime: the wall-clock ticks only (not the warm-up)
                 self.command_transit_s.append((now_ns - msg.header.stamp_ns) * 1e-9)
             for old in [k for k in self.state_sent_at if k < msg.tick]:
-                del self.state_sent_at[old]   # states whose command never came (realtime skips)
+                del self.state_sent_at[old]  # states whose command never came (realtime skips)
             self.commands[msg.tick] = (torque, now)
             self.latest_cmd = (msg.tick, torque, now)
             self.cond.notify_all()
@@ -168,7 +172,9 @@ class Gateway:
             refused = "wbc not alive"
         elif self.estop_reason is not None:
             refused = f"e-stop latched ({self.estop_reason})"
-        elif self.stack.mode == "realtime" and (self.latest_cmd is None or time.perf_counter() - self.latest_cmd[2] > self.stale_s):
+        elif self.stack.mode == "realtime" and (
+            self.latest_cmd is None or time.perf_counter() - self.latest_cmd[2] > self.stale_s
+        ):
             refused = "no fresh command from the wbc"
         if refused:
             self.reason = f"re-arm refused: {refused}"
@@ -179,8 +185,14 @@ class Gateway:
         self._publish_status()
 
     def _publish_status(self) -> None:
-        self.p_status.put(self.sim.time, mode=self.mode, reason=self.reason, late_commands=self.late,
-                          commands_applied=self.applied, rejected=dict(self.node.rejected))
+        self.p_status.put(
+            self.sim.time,
+            mode=self.mode,
+            reason=self.reason,
+            late_commands=self.late,
+            commands_applied=self.applied,
+            rejected=dict(self.node.rejected),
+        )
 
     # --- loop ------------------------------------------------------------------------------
     def wait_for_peers(self) -> bool:
@@ -199,9 +211,16 @@ class Gateway:
         wrenches, others = self.sim.foot_contacts()
         with self.cond:
             self.state_sent_at[tick] = time.perf_counter()
-        self.p_state.put(self.sim.time, tick=tick, q=q.tolist(), v=v.tolist(),
-                         wrenches={k: w.tolist() for k, w in wrenches.items()}, other_contacts=others,
-                         leg_contacts=self.leg_contacts, mode=self.mode)
+        self.p_state.put(
+            self.sim.time,
+            tick=tick,
+            q=q.tolist(),
+            v=v.tolist(),
+            wrenches={k: w.tolist() for k, w in wrenches.items()},
+            other_contacts=others,
+            leg_contacts=self.leg_contacts,
+            mode=self.mode,
+        )
         return others, q
 
     def _wait_command_lockstep(self, tick: int) -> np.ndarray | None:
@@ -308,14 +327,26 @@ class Gateway:
 
     def timing_stats(self, n_ticks: int) -> dict:
         lat = np.array(self.latency_s) * 1e6
-        out = {"mode": self.stack.mode, "ticks": n_ticks, "commands_applied": self.applied, "late_commands": self.late,
-               "realtime_ticks": self.realtime_ticks,
-               "late_share": self.late / self.realtime_ticks if self.realtime_ticks else None,
-               "rejected": dict(self.node.rejected)}
+        out = {
+            "mode": self.stack.mode,
+            "ticks": n_ticks,
+            "commands_applied": self.applied,
+            "late_commands": self.late,
+            "realtime_ticks": self.realtime_ticks,
+            "late_share": self.late / self.realtime_ticks if self.realtime_ticks else None,
+            "rejected": dict(self.node.rejected),
+        }
         if lat.size:
-            out["state_to_command_us"] = {"median": float(np.median(lat)), "p99": float(np.percentile(lat, 99)), "max": float(lat.max())}
+            out["state_to_command_us"] = {
+                "median": float(np.median(lat)),
+                "p99": float(np.percentile(lat, 99)),
+                "max": float(lat.max()),
+            }
             transit = np.array(self.command_transit_s) * 1e6
-            out["command_transit_us"] = {"median": float(np.median(transit)), "p99": float(np.percentile(transit, 99))}
+            out["command_transit_us"] = {
+                "median": float(np.median(transit)),
+                "p99": float(np.percentile(transit, 99)),
+            }
         out["late_ticks"] = self.late_ticks
         return out
 

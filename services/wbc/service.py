@@ -59,7 +59,7 @@ class WbcService:
             log.warning("wbc_wait=spin needs 2 CPUs, this process may use 1: waiting by blocking instead")
             self.spin = False
         node.stats["wait"] = ("spin" if self.spin else "block") if stack.mode == "realtime" else "lockstep"
-        if self.spin:   # no Zenoh callback takes the GIL from the QP: the loop polls both
+        if self.spin:  # no Zenoh callback takes the GIL from the QP: the loop polls both
             self.state_poller, self.refs_poller = node.poller("state"), node.poller("references")
         else:
             node.subscribe("state", self._on_state)
@@ -69,7 +69,11 @@ class WbcService:
 
     def _sized(self, msg) -> bool:
         if len(msg.q) != self.robot.nq or len(msg.v) != self.robot.nv:
-            self.node.drop("state", "wrong_schema", f"q/v sizes {len(msg.q)}/{len(msg.v)} != {self.robot.nq}/{self.robot.nv}")
+            self.node.drop(
+                "state",
+                "wrong_schema",
+                f"q/v sizes {len(msg.q)}/{len(msg.v)} != {self.robot.nq}/{self.robot.nv}",
+            )
             return False
         return True
 
@@ -133,11 +137,23 @@ class WbcService:
             if sf.frame not in self.contacts or len(sf.ref.pos) != 3:
                 return self.node.drop("references", "wrong_schema", f"bad swing foot reference {sf.frame!r}")
             swing[sf.frame] = (_ref(sf.ref), np.asarray(sf.rotation).reshape(3, 3))
-        if any(not (f >= 0) for f in msg.contact_force_max.values()) or set(msg.contact_force_max) - self.contacts:
-            return self.node.drop("references", "wrong_schema", "contact_force_max must be >= 0 on known contacts")
-        return References(contacts=tuple(msg.contacts), com=_ref(msg.com), torso=_ref(msg.torso), arms=arms, swing_foot=swing,
-                          com_axes=tuple(msg.com_axes), contact_force_max=dict(msg.contact_force_max),
-                          torque_fraction=dict(msg.torque_fraction))
+        if (
+            any(not (f >= 0) for f in msg.contact_force_max.values())
+            or set(msg.contact_force_max) - self.contacts
+        ):
+            return self.node.drop(
+                "references", "wrong_schema", "contact_force_max must be >= 0 on known contacts"
+            )
+        return References(
+            contacts=tuple(msg.contacts),
+            com=_ref(msg.com),
+            torso=_ref(msg.torso),
+            arms=arms,
+            swing_foot=swing,
+            com_axes=tuple(msg.com_axes),
+            contact_force_max=dict(msg.contact_force_max),
+            torque_fraction=dict(msg.torque_fraction),
+        )
 
     def _fresh_refs(self, tick: int) -> References | None:
         """Realtime: the newest references if fresh, else None (the planner is stuck or gone; no
@@ -145,7 +161,9 @@ class WbcService:
         fresh ones (the state and its references leave the sim and the planner at about the same
         time); during the sim's lockstep warm-up, up to command_timeout_s (the planner's first
         answers can be slow, and the sim waits for each of these ticks)."""
-        wait_s = self.stack.command_timeout_s if tick < self.stack.realtime_warmup_ticks else self.max_ref_age_s
+        wait_s = (
+            self.stack.command_timeout_s if tick < self.stack.realtime_warmup_ticks else self.max_ref_age_s
+        )
         deadline = time.monotonic() + wait_s
         while True:
             if self.spin:
@@ -187,16 +205,30 @@ class WbcService:
             out = self.ctrl.compute(np.asarray(msg.q), np.asarray(msg.v), refs)
             t = msg.header.t
             self.p_cmd.put(t, tick=msg.tick, torque=out.torque.tolist(), ok=out.ok, fallback=out.fallback)
-            self.p_diag.put(t, tick=msg.tick, status=out.status, ok=out.ok, fallback=out.fallback, iterations=out.iterations,
-                            dynamics_residual=out.dynamics_residual if math.isfinite(out.dynamics_residual) else None,
-                            timings_us=out.timings_us,
-                            pipeline_us={"state_transit": (received_ns - msg.header.stamp_ns) / 1e3,
-                                         "hand_off": (picked_ns - received_ns) / 1e3,
-                                         "references": (start_ns - picked_ns) / 1e3},
-                            barriers={k: {kk: (vv if math.isfinite(vv) else None) for kk, vv in d.items()} for k, d in out.barriers.items()},
-                            binding=out.binding, wrenches=out.wrenches.tolist(),
-                            zmp=out.zmp.tolist() if np.all(np.isfinite(out.zmp)) else [],
-                            task_errors={k: v.tolist() for k, v in out.task_errors.items()}, rejected=dict(self.node.rejected))
+            self.p_diag.put(
+                t,
+                tick=msg.tick,
+                status=out.status,
+                ok=out.ok,
+                fallback=out.fallback,
+                iterations=out.iterations,
+                dynamics_residual=out.dynamics_residual if math.isfinite(out.dynamics_residual) else None,
+                timings_us=out.timings_us,
+                pipeline_us={
+                    "state_transit": (received_ns - msg.header.stamp_ns) / 1e3,
+                    "hand_off": (picked_ns - received_ns) / 1e3,
+                    "references": (start_ns - picked_ns) / 1e3,
+                },
+                barriers={
+                    k: {kk: (vv if math.isfinite(vv) else None) for kk, vv in d.items()}
+                    for k, d in out.barriers.items()
+                },
+                binding=out.binding,
+                wrenches=out.wrenches.tolist(),
+                zmp=out.zmp.tolist() if np.all(np.isfinite(out.zmp)) else [],
+                task_errors={k: v.tolist() for k, v in out.task_errors.items()},
+                rejected=dict(self.node.rejected),
+            )
         return 0
 
 
