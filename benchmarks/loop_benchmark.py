@@ -25,11 +25,11 @@ from pathlib import Path
 
 import numpy as np
 
-from safewbc.launch import Launch
-from safewbc.mcap_log import messages_by_topic
-from safewbc.report import build_report
+from safewbc.evaluation.report import build_report
+from safewbc.runtime.launch import Launch
+from safewbc.runtime.mcap_log import messages_by_topic
+from safewbc.runtime.stack import StackConfig
 from safewbc.scenarios.config import make_config
-from safewbc.stack import StackConfig
 from schemas.topics import key
 
 

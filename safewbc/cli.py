@@ -216,7 +216,7 @@ def _print_summary(s: dict) -> bool:
 
 
 def cmd_run(args) -> int:
-    from .runner import run_scenario
+    from .evaluation.runner import run_scenario
 
     fields = {} if args.duration is None else {"duration": args.duration}
     cfg = make_config(args.scenario, args.set, **fields)
@@ -230,16 +230,16 @@ def cmd_run(args) -> int:
 
 def _suite_run(name: str, cfg, mode: str, root: Path, local: bool) -> tuple[dict | None, int]:
     """One suite entry: (summary, launch exit code); summary None when nothing was logged."""
-    from .runner import run_scenario
+    from .evaluation.runner import run_scenario
 
     out = root / name
     if local:
         summary = run_scenario(cfg, out, progress=_progress(name)).summary
         sys.stderr.write("\n")
         return summary, 0
-    from .launch import Launch
-    from .report import build_report
-    from .stack import StackConfig
+    from .evaluation.report import build_report
+    from .runtime.launch import Launch
+    from .runtime.stack import StackConfig
 
     rc = Launch(StackConfig.for_run(cfg, mode), out, progress=True).run()
     if not (out / "run.mcap").exists():
@@ -356,7 +356,7 @@ def _push_experiment(root: Path, local: bool, record, results: dict) -> bool:
 
 
 def cmd_launch(args) -> int:
-    from .launch import Launch
+    from .runtime.launch import Launch
 
     stack = _stack_from_args(args)
     out = Path(args.out or f"out/launch-{args.scenario}")
@@ -365,7 +365,7 @@ def cmd_launch(args) -> int:
     if not mcap.exists():
         print(f"safewbc: error: no log written ({mcap})", file=sys.stderr)
         return rc or 1
-    from .report import build_report
+    from .evaluation.report import build_report
 
     summary = build_report(mcap, out)
     ok = _print_summary(summary)
@@ -375,7 +375,7 @@ def cmd_launch(args) -> int:
 
 
 def _stack_from_args(args):
-    from .stack import StackConfig, apply_overrides
+    from .runtime.stack import StackConfig, apply_overrides
 
     fields = {} if args.duration is None else {"duration": args.duration}
     cfg = make_config(args.scenario, args.set, **fields)
@@ -386,7 +386,7 @@ def _stack_from_args(args):
 
 
 def cmd_stack(args) -> int:
-    from .stack import write_stack
+    from .runtime.stack import write_stack
 
     stack = _stack_from_args(args)
     if args.mcap:
@@ -397,7 +397,7 @@ def cmd_stack(args) -> int:
 
 
 def cmd_report(args) -> int:
-    from .report import ReportError, build_report
+    from .evaluation.report import ReportError, build_report
 
     out = Path(args.out or Path(args.mcap).parent)
     try:
@@ -411,7 +411,7 @@ def cmd_report(args) -> int:
 
 
 def cmd_recover(args) -> int:
-    from .mcap_log import recover
+    from .runtime.mcap_log import recover
 
     stats = recover(args.src, args.dst)
     print(f"recovered {stats['messages']} messages on {stats['channels']} channels -> {args.dst}")
@@ -423,7 +423,7 @@ def cmd_router(args) -> int:
 
     import zenoh
 
-    from .transport import zenoh_config
+    from .runtime.transport import zenoh_config
 
     cfg = zenoh_config("router", listen=args.listen or ["tcp/0.0.0.0:7447"], connect=args.connect)
     session = zenoh.open(cfg)

@@ -6,7 +6,7 @@ import pinocchio as pin
 from safewbc.barrier_specs import ComHeightSpec
 from safewbc.control.barriers import ecbf_gains
 from safewbc.control.controller import References, TaskReference, WholeBodyController
-from safewbc.runner import run_scenario
+from safewbc.evaluation.runner import run_scenario
 from safewbc.safety.measured_barriers import MeasuredBarriers
 from safewbc.scenarios.config import make_config
 from safewbc.sim.mujoco_sim import MujocoSimulator

@@ -50,7 +50,8 @@ SPECS = [
 def trajectory(g1_desc):
     """A MuJoCo trajectory of G1 in free flight (no floor contact) under smooth random torques,
     stepped at 10 µs (light wrist links make accelerations change fast), with a smooth external
-    wrench on the pelvis (so momentum changes): states q, v and Pinocchio accelerations a = v̇ at every step."""
+    wrench on the pelvis (so momentum changes): states q, v and Pinocchio accelerations a = v̇ at
+    every step."""
     robot = RobotModel(g1_desc)
     mj = build_mujoco(g1_desc, timestep=1e-5)
     mj.opt.gravity[:] = [0, 0, -9.81]

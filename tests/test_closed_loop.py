@@ -5,7 +5,7 @@ import json
 import pytest
 
 from safewbc.cli import acceptance
-from safewbc.runner import run_scenario
+from safewbc.evaluation.runner import run_scenario
 from safewbc.scenarios.config import make_config
 
 

@@ -75,7 +75,7 @@ def test_cli_reports_errors_with_exit_code_2(capsys):
 
 
 def test_stack_overrides_set_watchdog_priorities_and_monitor():
-    from safewbc.stack import StackConfig, apply_overrides
+    from safewbc.runtime.stack import StackConfig, apply_overrides
 
     stack = StackConfig.for_run(make_config("squat"), "realtime")
     out = apply_overrides(
@@ -100,7 +100,7 @@ def test_stack_overrides_set_watchdog_priorities_and_monitor():
     ],
 )
 def test_bad_stack_overrides_are_named(item, words):
-    from safewbc.stack import StackConfig, apply_overrides
+    from safewbc.runtime.stack import StackConfig, apply_overrides
 
     with pytest.raises(ConfigError) as e:
         apply_overrides(StackConfig.for_run(make_config("squat")), [item])

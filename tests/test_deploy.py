@@ -118,8 +118,8 @@ def test_service_command_runs_its_module_with_stack_and_client_config(compose, n
 
 @pytest.mark.parametrize("name", SERVICES)
 def test_service_entry_point_parses_the_compose_arguments(compose, name, monkeypatch):
-    """The real argument parser of safewbc.service gets the stack and Zenoh config file."""
-    import safewbc.service as service
+    """The real argument parser of safewbc.runtime.service gets the stack and Zenoh config file."""
+    import safewbc.runtime.service as service
 
     seen = {}
 
@@ -199,7 +199,7 @@ def test_sim_is_never_restarted_automatically(compose):
 def test_realtime_services_may_use_their_fifo_priority(compose):
     """The services that ask for SCHED_FIFO in realtime get an RLIMIT_RTPRIO that allows it
     (the image runs as non-root)."""
-    from safewbc.stack import StackConfig
+    from safewbc.runtime.stack import StackConfig
 
     prio = StackConfig(scenario="squat", run={}).realtime_priority
     assert set(prio) == {"sim", "wbc"}
@@ -249,7 +249,7 @@ def test_remote_client_config_is_a_client_of_another_host(compose):
 
 def test_client_config_routes_through_a_safewbc_router():
     """client.json5, pointed at a local router as `safewbc router` builds it, delivers a sample."""
-    from safewbc.transport import zenoh_config
+    from safewbc.runtime.transport import zenoh_config
 
     ep = f"tcp/127.0.0.1:{_free_port()}"
     router = zenoh.open(zenoh_config("router", listen=[ep]))
@@ -337,7 +337,7 @@ def test_dockerfile_runs_as_non_root_with_a_default_command():
 
 def test_stack_command_writes_a_run_json_for_the_containers(tmp_path, capsys):
     from safewbc.cli import main
-    from safewbc.stack import load_stack
+    from safewbc.runtime.stack import load_stack
 
     out = tmp_path / "run.json"
     assert main(["stack", "squat", "--mode", "realtime", "--mcap", "/logs/run.mcap", "--out", str(out)]) == 0
@@ -367,7 +367,7 @@ def test_the_wbc_does_not_load_the_simulator():
 import sys, threading
 import services.wbc.service as w
 from safewbc.scenarios.config import make_config
-from safewbc.stack import StackConfig
+from safewbc.runtime.stack import StackConfig
 class FakeNode:
     rejected = {}
     def __init__(self): self.stats = {}

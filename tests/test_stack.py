@@ -15,12 +15,12 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from safewbc.launch import Launch
-from safewbc.mcap_log import messages_by_topic, recover
-from safewbc.report import build_report
-from safewbc.runner import run_scenario
+from safewbc.evaluation.report import build_report
+from safewbc.evaluation.runner import run_scenario
+from safewbc.runtime.launch import Launch
+from safewbc.runtime.mcap_log import messages_by_topic, recover
+from safewbc.runtime.stack import StackConfig
 from safewbc.scenarios.config import make_config
-from safewbc.stack import StackConfig
 from schemas import TOPICS
 
 

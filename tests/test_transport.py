@@ -4,8 +4,8 @@ and gives the newest good message. Two Zenoh sessions on a free loopback port.""
 
 import time
 
-from safewbc.launch import free_ports
-from safewbc.transport import Node, zenoh_config
+from safewbc.runtime.launch import free_ports
+from safewbc.runtime.transport import Node, zenoh_config
 
 
 def _state_fields(tick):

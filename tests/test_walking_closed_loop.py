@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 from safewbc.cli import acceptance
-from safewbc.launch import Launch
-from safewbc.report import build_report
-from safewbc.runner import run_scenario
+from safewbc.evaluation.report import build_report
+from safewbc.evaluation.runner import run_scenario
+from safewbc.runtime.launch import Launch
+from safewbc.runtime.stack import StackConfig
 from safewbc.scenarios.config import make_config
-from safewbc.stack import StackConfig
 
 
 def _failed(summary):
@@ -113,7 +113,7 @@ def test_velocity_commands_over_zenoh_are_validated_and_the_last_valid_one_kept(
         hooks=[(0.5, joystick)],
     )
     assert launch.run() == 0
-    from safewbc.mcap_log import messages_by_topic
+    from safewbc.runtime.mcap_log import messages_by_topic
     from schemas import ServiceEvent
 
     events = [

@@ -212,8 +212,8 @@ class _ProxQP:
 
 class InverseDynamicsQPBase:
     """Common interface of both formulations. Inequality rows: `n_lambda_rows` rows on λ given per
-    tick (upper bounds, `lambda_rows @ λ <= lambda_bounds`), the `nu` torque limits, and `n_qdd_rows` one-sided rows
-    `qdd_rows @ q̈ >= qdd_lower` (barriers, eq. 30).
+    tick (upper bounds, `lambda_rows @ λ <= lambda_bounds`), the `nu` torque limits, and
+    `n_qdd_rows` one-sided rows `qdd_rows @ q̈ >= qdd_lower` (barriers, eq. 30).
 
     Soft barrier rows (`soft[i]` True) get a slack s_i >= 0, `qdd_rows[i] @ q̈ + s_i >= qdd_lower[i]`,
     with the cost `slack_weight * s_i²`; the slacks are the last variables and are reported."""

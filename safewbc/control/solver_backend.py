@@ -4,10 +4,9 @@ ProxSuite ships three builds (AVX-512, AVX2, plain) and picks the widest the CPU
 import. The vectorized builds give results that depend on memory addresses in the last bits
 (seen here: the same QP solved by two solver objects differed by up to 3e-11 N m), so two
 processes fed the same inputs drift apart and a lockstep distributed run could not reproduce the
-single-process run bit for bit. The plain build is bit-reproducible; on this machine its solve
-was 13-25 % slower in the side-by-side runs made here (e.g. 198 vs 159 µs median in the tick
-benchmark on a noisy minute) (compare `benchmarks/tick_benchmark.py` with and without SAFEWBC_PROXSUITE_SIMD=1).
-`SAFEWBC_PROXSUITE_SIMD=1` opts into the vectorized builds.
+single-process run bit for bit. The plain build is bit-reproducible and somewhat slower
+(`benchmarks/tick_benchmark.py` with and without `SAFEWBC_PROXSUITE_SIMD=1` measures the
+difference). `SAFEWBC_PROXSUITE_SIMD=1` opts into the vectorized builds.
 
 This module must be imported before anything imports `proxsuite` (safewbc.control does it).
 """

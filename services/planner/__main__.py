@@ -1,6 +1,6 @@
 """`python -m services.planner --stack run.json [zenoh options]` (see safewbc/service.py)."""
 
-from safewbc.service import run_as_main
+from safewbc.runtime.service import run_as_main
 
 from .service import build
 

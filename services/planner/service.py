@@ -14,9 +14,9 @@ import numpy as np
 
 from safewbc.robot.description import load_description
 from safewbc.robot.model import RobotModel
+from safewbc.runtime.stack import StackConfig
+from safewbc.runtime.transport import Node
 from safewbc.scenarios.references import make_planner
-from safewbc.stack import StackConfig
-from safewbc.transport import Node
 
 log = logging.getLogger("safewbc.planner")
 

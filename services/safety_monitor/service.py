@@ -26,16 +26,16 @@ import mujoco
 import numpy as np
 
 from safewbc.control.contacts import halfplanes, support_polygon
-from safewbc.mcap_log import McapLogger
-from safewbc.metrics import measured_cop
+from safewbc.evaluation.metrics import measured_cop
 from safewbc.robot.conventions import StateMap
 from safewbc.robot.description import load_description
 from safewbc.robot.loader import build_mujoco
 from safewbc.robot.model import RobotModel
+from safewbc.runtime.mcap_log import McapLogger
+from safewbc.runtime.stack import StackConfig
+from safewbc.runtime.transport import Node
 from safewbc.safety.measured_barriers import MeasuredBarriers
 from safewbc.sim.mujoco_sim import load_state
-from safewbc.stack import StackConfig
-from safewbc.transport import Node
 from schemas.topics import key, topic_of_key
 
 log = logging.getLogger("safewbc.safety_monitor")

@@ -27,12 +27,12 @@ import time
 
 import numpy as np
 
+from safewbc.evaluation.runner import PushInjector
 from safewbc.robot.description import load_description
 from safewbc.robot.model import RobotModel
-from safewbc.runner import PushInjector
+from safewbc.runtime.stack import StackConfig
+from safewbc.runtime.transport import Node
 from safewbc.sim.mujoco_sim import MujocoSimulator
-from safewbc.stack import StackConfig
-from safewbc.transport import Node
 
 log = logging.getLogger("safewbc.sim")
 PEERS = ("wbc", "planner", "safety_monitor")

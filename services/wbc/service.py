@@ -22,8 +22,8 @@ import numpy as np
 from safewbc.control.controller import References, TaskReference, WholeBodyController
 from safewbc.robot.description import load_description
 from safewbc.robot.model import RobotModel
-from safewbc.stack import StackConfig
-from safewbc.transport import Node
+from safewbc.runtime.stack import StackConfig
+from safewbc.runtime.transport import Node
 
 log = logging.getLogger("safewbc.wbc")
 

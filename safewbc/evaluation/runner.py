@@ -13,14 +13,14 @@ from pathlib import Path
 
 import numpy as np
 
-from .control.controller import WholeBodyController
+from ..control.controller import WholeBodyController
+from ..robot.description import load_description
+from ..robot.model import RobotModel
+from ..safety.measured_barriers import MeasuredBarriers
+from ..scenarios.config import RunConfig
+from ..scenarios.references import make_planner
+from ..sim.mujoco_sim import MujocoSimulator
 from .metrics import Recorder, commanded_lateral_path, summarize, walking_summary, write_summary
-from .robot.description import load_description
-from .robot.model import RobotModel
-from .safety.measured_barriers import MeasuredBarriers
-from .scenarios.config import RunConfig
-from .scenarios.references import make_planner
-from .sim.mujoco_sim import MujocoSimulator
 
 
 class PushInjector:

@@ -27,15 +27,15 @@ from schemas import (
 )
 from schemas.topics import PREFIX, key
 
-from .mcap_log import messages_by_topic
+from ..robot.conventions import StateMap
+from ..robot.description import load_description
+from ..robot.loader import build_mujoco
+from ..robot.model import RobotModel
+from ..runtime.mcap_log import messages_by_topic
+from ..runtime.stack import StackConfig
+from ..safety.measured_barriers import MeasuredBarriers
+from ..sim.mujoco_sim import load_state
 from .metrics import Recorder, commanded_lateral_path, summarize, walking_summary, write_summary
-from .robot.conventions import StateMap
-from .robot.description import load_description
-from .robot.loader import build_mujoco
-from .robot.model import RobotModel
-from .safety.measured_barriers import MeasuredBarriers
-from .sim.mujoco_sim import load_state
-from .stack import StackConfig
 
 
 class ReportError(ValueError):

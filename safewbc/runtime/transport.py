@@ -22,7 +22,7 @@ from pydantic import BaseModel, ConfigDict, ValidationError
 
 from schemas import SCHEMA_VERSION, TOPICS, Header, key, liveliness_key
 
-log = logging.getLogger("safewbc.transport")
+log = logging.getLogger("safewbc.runtime.transport")
 
 
 class _Envelope(BaseModel):

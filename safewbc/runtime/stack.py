@@ -12,7 +12,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
-from .scenarios.config import ConfigError, RunConfig, make_config, parse_value
+from ..scenarios.config import ConfigError, RunConfig, make_config, parse_value
 
 SERVICES = ("safety_monitor", "sim", "planner", "wbc")  # the launcher starts them in this order
 

@@ -12,9 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .control.contacts import signed_distance_inside, support_polygon
-from .control.rotations import euler_zyx, wrap_angle
-from .robot.description import RobotDescription
+from ..control.contacts import signed_distance_inside, support_polygon
+from ..control.rotations import euler_zyx, wrap_angle
+from ..robot.description import RobotDescription
 
 
 @dataclass
