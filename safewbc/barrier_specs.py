@@ -44,7 +44,8 @@ class _BarrierBase(BaseModel):
     enforce: bool = Field(True, description="False: only observed (measured and reported), not in the QP")
     domains: list[Domain] = Field(default_factory=lambda: ["double", "single"])
 
-    relative_degree: ClassVar[int] = 2  # overridden by types of another degree
+    # mirrors the built barrier class's r (the source of truth; build_barriers checks), needs no robot
+    relative_degree: ClassVar[int] = 2
 
     def default_poles(self) -> list[float]:
         return self.poles if self.poles is not None else [10.0] * self.relative_degree
@@ -115,7 +116,7 @@ class JointLimitsSpec(_BarrierBase):
 
 class AngularMomentumSpec(_BarrierBase):
     type: Literal["angular_momentum"] = "angular_momentum"
-    relative_degree: ClassVar[int] = 1
+    relative_degree: ClassVar[int] = 1  # = AngularMomentumBarrier.relative_degree
     max_norm: float = Field(gt=0, description="kg m^2/s")
 
 

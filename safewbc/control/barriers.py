@@ -16,7 +16,6 @@ updated for this tick. Gains come from `ecbf_gains` and Theorem 1 is checked by 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -123,6 +122,7 @@ def auto_poles(eta: np.ndarray, poles, margin: float = 1e-3) -> list[float]:
 class Barrier:
     """Base: a named scalar safe set with relative degree `relative_degree`."""
 
+    # source of truth for r (the length of the η that `evaluate` returns); specs must agree (build_barriers)
     relative_degree = 2
 
     def __init__(self, name: str):
@@ -240,12 +240,15 @@ class TiltBarrier(Barrier):
 
 
 class JointLimitBarrier(Barrier):
-    """h = q_max - q_j (upper) or q_j - q_min (lower); h¨ = ∓ q̈_j (F = 0)."""
+    """h = q_max - q_j (upper) or q_j - q_min (lower); h¨ = ∓ q̈_j (F = 0).
+
+    Only for a 1-dof joint (one q and one v coordinate, e.g. revolute or prismatic); q_j and q̇_j
+    are read at the joint's own `idx_q` / `idx_v` in the model."""
 
     def __init__(self, name: str, robot: RobotModel, joint: str, limit: float, upper: bool):
         super().__init__(name)
-        self.vi = int(robot.joint_v_indices([joint])[0])
-        self.qi = self.vi + 1
+        jm = _one_dof_joint(robot, name, joint)
+        self.qi, self.vi = int(jm.idx_q), int(jm.idx_v)
         self.limit = float(limit)
         self.sign = -1.0 if upper else 1.0
         self.G = np.zeros(robot.nv)
@@ -316,25 +319,26 @@ class SphereDistanceBarrier(Barrier):
         return BarrierState(np.array([dist - self.clearance, nd]), float(F), n @ (JA - JB))
 
 
-@dataclass
-class BarrierRow:
-    """One barrier as a QP row: G q̈ >= -K_α η - F (30), with bookkeeping for diagnostics."""
-
-    barrier: Barrier
-    gains: np.ndarray
-    soft: bool
-    state: BarrierState | None = None
-
-    def lower_bound(self) -> float:
-        s = self.state
-        return float(-self.gains @ s.eta - s.F)
-
-
 # --- from configuration ---------------------------------------------------------------------
 
 
 class BarrierConfigError(ValueError):
-    """A barrier spec names something the robot does not have."""
+    """A barrier spec names something the robot does not have (or cannot be built from it)."""
+
+
+def _one_dof_joint(robot: RobotModel, barrier: str, joint: str):
+    """The Pinocchio joint model of `joint`, which must exist and have nq = nv = 1."""
+    m = robot.model
+    jid = m.getJointId(joint) if m.existJointName(joint) else 0
+    if jid == 0:  # 0: not found, or the universe (not a joint of the robot)
+        raise BarrierConfigError(f"barrier {barrier!r}: unknown joint {joint!r} on robot {robot.desc.name!r}")
+    jm = m.joints[jid]
+    if jm.nq != 1 or jm.nv != 1:
+        raise BarrierConfigError(
+            f"barrier {barrier!r}: joint {joint!r} on robot {robot.desc.name!r} is a {jm.shortname()} "
+            f"(nq = {jm.nq}, nv = {jm.nv}); a joint limit needs a 1-dof joint (nq = nv = 1)"
+        )
+    return jm
 
 
 def _frame(robot: RobotModel, spec, name: str | None) -> int | None:
@@ -392,12 +396,7 @@ def build_barriers(specs, robot: RobotModel) -> list[tuple[object, Barrier]]:
         elif t == "joint_limits":
             joints = robot.desc.actuated_joints if spec.joints == "all" else spec.joints
             for j in joints:
-                if not robot.model.existJointName(j):
-                    raise BarrierConfigError(
-                        f"barrier {spec.name!r}: unknown joint {j!r} on robot {robot.desc.name!r}"
-                    )
-                jid = robot.model.getJointId(j)
-                iq = robot.model.joints[jid].idx_q
+                iq = _one_dof_joint(robot, spec.name, j).idx_q
                 lo = float(robot.model.lowerPositionLimit[iq]) + spec.margin
                 hi = float(robot.model.upperPositionLimit[iq]) - spec.margin
                 out.append((spec, JointLimitBarrier(f"{spec.name}/{j}/upper", robot, j, hi, upper=True)))
@@ -420,4 +419,11 @@ def build_barriers(specs, robot: RobotModel) -> list[tuple[object, Barrier]]:
             )
         else:  # pragma: no cover - the discriminated union rejects unknown types first
             raise BarrierConfigError(f"unknown barrier type {t!r}")
+    # the barrier class's r is the math; the spec's (poles, monitor) must agree with it
+    for spec, b in out:
+        if spec.relative_degree != b.relative_degree:
+            raise BarrierConfigError(
+                f"barrier {b.name!r}: spec type {spec.type!r} declares relative degree "
+                f"{spec.relative_degree}, but {type(b).__name__} has relative degree {b.relative_degree}"
+            )
     return out

@@ -59,6 +59,7 @@ class RobotModel:
         # q̈ = 0 in data.a (Pinocchio 4.1 does: then `update` needs no extra forwardKinematics).
         q_rand = pin.randomConfiguration(self.model, -np.ones(self.nq), np.ones(self.nq))
         v_rand = np.linspace(-1.0, 1.0, self.nv)
+        M_held = self.data.M  # taken before the pass: a view of data.M follows it, a copy does not
         pin.computeAllTerms(self.model, self.data, q_rand, v_rand)
         self._symmetric_M = bool(np.allclose(self.data.M, self.data.M.T))
         reference = self.model.createData()
@@ -67,8 +68,14 @@ class RobotModel:
             np.allclose(a.vector, b.vector, rtol=0.0, atol=1e-12) for a, b in zip(self.data.a, reference.a)
         )
         # M: with a full (symmetric) crba result, a view of Pinocchio's own matrix (no copy per
-        # tick); like a copy filled in place, its values are those of the last `update`.
-        self._M_is_view = self._symmetric_M and np.shares_memory(self.data.M, self.data.M)
+        # tick); like a copy filled in place, its values are those of the last `update`. A view
+        # only if the bindings return Pinocchio's buffer itself: the array held across the pass
+        # above shares memory with a fresh `data.M` and shows the pass's result.
+        self._M_is_view = (
+            self._symmetric_M
+            and np.shares_memory(M_held, self.data.M)
+            and np.array_equal(M_held, self.data.M)
+        )
         self.M = self.data.M if self._M_is_view else np.zeros((self.nv, self.nv))
         self.h = self.data.nle  # a view of Pinocchio's buffer: C q̇ + G after every `update`
 
