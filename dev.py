@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Bootstrap and entry point: `python3 dev.py run` (main job) and `python3 dev.py test` (tests).
+"""Bootstrap and entry point: `python3 dev.py run` (main job) and `python3 dev.py test` (lint, tests).
 
 Creates `.venv` at the repository root and installs the project from pyproject.toml when the
 environment is missing or pyproject.toml changed since the last install. Needs only Python 3.11+.
@@ -41,7 +41,12 @@ def main() -> int:
     env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1")
     if cmd == "run":
         return subprocess.call([str(BIN / "safewbc"), "suite", *rest], cwd=ROOT, env=env)
-    if cmd == "test":
+    if cmd == "test":  # lint and format check first (fast), then the tests
+        for check in (["ruff", "check", "."], ["ruff", "format", "--check", "."]):
+            if rc := subprocess.call([str(BIN / check[0]), *check[1:]], cwd=ROOT, env=env):
+                hint = "(.venv/bin/ruff format . fixes formatting)"
+                print(f"dev.py test: '{' '.join(check)}' failed {hint}", file=sys.stderr)
+                return rc
         return subprocess.call([str(BIN / "python"), "-m", "pytest", *rest], cwd=ROOT, env=env)
     if cmd == "safewbc":
         return subprocess.call([str(BIN / "safewbc"), *rest], cwd=ROOT, env=env)

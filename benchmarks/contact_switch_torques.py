@@ -16,10 +16,9 @@ from pathlib import Path
 import numpy as np
 
 from safewbc.control.controller import WholeBodyController
+from safewbc.experiments import make_config, make_planner
 from safewbc.robot.description import load_description
 from safewbc.robot.model import RobotModel
-from safewbc.scenarios.config import make_config
-from safewbc.scenarios.references import make_planner
 from safewbc.sim.mujoco_sim import MujocoSimulator
 
 

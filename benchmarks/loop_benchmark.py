@@ -26,10 +26,10 @@ from pathlib import Path
 import numpy as np
 
 from safewbc.evaluation.report import build_report
+from safewbc.experiments import make_config
 from safewbc.runtime.launch import Launch
 from safewbc.runtime.mcap_log import messages_by_topic
 from safewbc.runtime.stack import StackConfig
-from safewbc.scenarios.config import make_config
 from schemas.topics import key
 
 
@@ -86,19 +86,15 @@ def run(control_hz: float, duration: float, priorities: dict | None = None, **st
         before = cpu_times()
         rc = Launch(stack, Path(d), progress=False, wall_timeout_s=duration * 4 + 60).run()
         used = [b - a for a, b in zip(before, cpu_times())]
-        s = build_report(Path(d) / "run.mcap", None, plots=False)
+        s = build_report(Path(d) / "run.mcap", None, plots=False).model_dump(mode="json")
         by_topic = messages_by_topic(Path(d) / "run.mcap")
         rows = lambda name: [json.loads(raw) for _, raw in by_topic.get(key(stack.robot, name), [])]  # noqa: E731
         wbc_side = wbc_side_us(rows, stack, s.get("loop", {}).get("late_ticks", []))
         damping = [ln for ln in (Path(d) / "logs" / "sim.log").read_text().splitlines() if "DAMPING" in ln]
         monitor_stop = [e for e in s["service_events"] if e.startswith("safety_monitor:stop")]
         n = {t: len(by_topic.get(key(stack.robot, t), [])) for t in ("state", "references", "command")}
-        stops = [
-            (e["service"], json.loads(e["detail"]))
-            for e in rows("events")
-            if e["event"] == "stop" and e["detail"].startswith("{")
-        ]
-        cpu_s = {service: detail["cpu_s"] for service, detail in stops if "cpu_s" in detail}
+        stops = [(e["service"], e["data"]) for e in rows("events") if e["event"] == "stop" and e.get("data")]
+        cpu_s = {service: data["cpu_s"] for service, data in stops}
     loop = s.get("loop", {})
     return {
         "control_hz": control_hz,
@@ -158,15 +154,18 @@ def main() -> None:
         r = run(hz, args.duration, prio, wbc_wait=wait)
         r["wbc_wait"] = wait
         out["runs"].append(r)
+        nan = float("nan")
         lat = r["state_to_command_us"] or {}
-        share = r["late_share"]
+        share = 100 * r["late_share"] if r["late_share"] is not None else nan
+        sched = "FIFO sim/wbc" if prio is None else "default scheduler"
+        damping = r["damping"][0].split("WARNING ")[-1] if r["damping"] else "no damping"
         print(
-            f"control {hz:.0f} Hz, {'FIFO sim/wbc' if prio is None else 'default scheduler'}, wbc {wait}: "
-            f"late {r['late_commands']} of {r['realtime_ticks']} ({100 * share if share is not None else float('nan'):.1f} %), "
-            f"state->command median {lat.get('median', float('nan')):.0f} us p99 {lat.get('p99', float('nan')):.0f} us "
-            f"max {lat.get('max', float('nan')):.0f} us; tick median {r['tick_us']['median']:.0f} us; end {r['end']}; "
-            f"CoM RMSE {r['com_rmse_m']}; largest gaps {r['wbc_side_us'].get('largest_gap_ms')} ms; "
-            f"{r['damping'][0].split('WARNING ')[-1] if r['damping'] else 'no damping'}",
+            f"control {hz:.0f} Hz, {sched}, wbc {wait}: "
+            f"late {r['late_commands']} of {r['realtime_ticks']} ({share:.1f} %), "
+            f"state->command median {lat.get('median', nan):.0f} us p99 {lat.get('p99', nan):.0f} us "
+            f"max {lat.get('max', nan):.0f} us; tick median {r['tick_us']['median']:.0f} us; "
+            f"end {r['end']}; CoM RMSE {r['com_rmse_m']}; "
+            f"largest gaps {r['wbc_side_us'].get('largest_gap_ms')} ms; {damping}",
             flush=True,
         )
     path = Path(__file__).parent / "results" / "loop_benchmark.json"

@@ -178,7 +178,8 @@ def qp_tick_after_idle(ticks: int = 400) -> dict:
     busy spin, or a sleep of 0.1 / 0.3 / 1.5 ms. On this VM a CPU that idles for 0.3 ms or more
     comes back slow (the host runs other work on it; caches go cold): why the realtime wbc spins
     (`StackConfig.wbc_wait`)."""
-    from safewbc.control.controller import References, TaskReference, WholeBodyController
+    from safewbc.control.controller import WholeBodyController
+    from safewbc.control.references import References, TaskReference
     from safewbc.robot.description import load_description
 
     ctrl = WholeBodyController(load_description("g1"))

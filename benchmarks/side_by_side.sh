@@ -3,13 +3,13 @@
 # on one core with one BLAS thread, so the numbers share the machine's state. The machine has 2
 # cores and is shared: CPU picks the core (default 1). Log: benchmarks/results/side_by_side.txt.
 #
-#     benchmarks/side_by_side.sh            # ROUNDS=3 CPU=1 PEERS=/work/shared/peers
+#     PEERS=<dir of the peers' run.sh> benchmarks/side_by_side.sh      # ROUNDS=3 CPU=1
 set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
 root=$(dirname "$here")
 ROUNDS=${ROUNDS:-3}
 CPU=${CPU:-1}
-PEERS=${PEERS:-/work/shared/peers}
+PEERS=${PEERS:?set PEERS to the directory holding the peers' run.sh (TSID and placo, not in this repository)}
 log="$here/results/side_by_side.txt"
 mkdir -p "$here/results"
 export OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1

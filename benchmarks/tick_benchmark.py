@@ -25,8 +25,9 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-import safewbc.control
-from safewbc.control.controller import References, TaskReference, WholeBodyController
+from safewbc.control.controller import WholeBodyController
+from safewbc.control.references import References, TaskReference
+from safewbc.control.solver_backend import BACKEND, proxsuite
 from safewbc.robot.description import load_description
 
 KEYS = ("model", "assembly", "solve", "post", "total")
@@ -98,8 +99,7 @@ def main() -> None:
     p.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "tick_benchmark.json")
     args = p.parse_args()
     forms = ["reduced", "full"] if args.formulation == "both" else [args.formulation]
-    backend = getattr(getattr(safewbc.control, "solver_backend", None), "BACKEND", None)
-    import proxsuite
+    backend = BACKEND
 
     result = {
         "machine": platform.processor() or platform.machine(),

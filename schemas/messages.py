@@ -192,13 +192,84 @@ class Rearm(_Msg):
     reason: str = "operator"
 
 
+class Latency(_Msg):
+    """Percentiles of a latency, µs."""
+
+    median: float
+    p99: float
+    max: float | None = None
+
+
+class PushRecord(_Msg):
+    """A push the simulator applied: when it started, on which body, the force (N, world)."""
+
+    t: float
+    body: str
+    force: list[float] = Field(min_length=3, max_length=3)
+
+
+class ServiceStart(_Msg):
+    """Data of a `start` event: the scheduling class the service obtained."""
+
+    kind: Literal["start"] = "start"
+    scheduling: str
+
+
+class ServiceStop(_Msg):
+    """Data of a service's last `stop` event: exit code, inputs dropped by reason, the scheduling
+    classes of its threads, CPU time, and what the service counted itself (`stats`, e.g. the
+    wbc's wait mode or the planner's accepted velocity commands)."""
+
+    kind: Literal["stop"] = "stop"
+    exit_code: int
+    rejected: dict[str, int] = Field(default_factory=dict)
+    thread_policies: dict[str, int] = Field(default_factory=dict)
+    cpu_s: float
+    stats: dict[str, int | float | str | list[float]] = Field(default_factory=dict)
+
+
+class MonitorAccount(_Msg):
+    """Data of the safety monitor's `stop` event, logged before its log closes."""
+
+    kind: Literal["monitor_account"] = "monitor_account"
+    states_checked: int
+    missing_from_log: int
+    rejected: dict[str, int] = Field(default_factory=dict)
+    cpu_s: float
+
+
+class LoopReport(_Msg):
+    """Data of the sim's `done` event: how the run ended and the loop's timing."""
+
+    kind: Literal["loop"] = "loop"
+    mode: Literal["lockstep", "realtime"]
+    ticks: int
+    commands_applied: int
+    late_commands: int
+    realtime_ticks: int = Field(description="ticks run on the wall clock (after the lockstep warm-up)")
+    late_share: float | None
+    rejected: dict[str, int] = Field(default_factory=dict)
+    state_to_command_us: Latency | None = None
+    command_transit_us: Latency | None = None
+    late_ticks: list[int] = Field(default_factory=list, description="late ticks, the first 2000")
+    end: Literal["duration reached", "fell", "stopped"]
+    fall_reason: str | None = None
+    pushes: list[PushRecord] = Field(default_factory=list)
+    leg_collisions: int = 0
+
+
+EventData = Annotated[ServiceStart | ServiceStop | MonitorAccount | LoopReport, Field(discriminator="kind")]
+
+
 class ServiceEvent(_Msg):
-    """any service -> log: lifecycle (start, ready, stop, error) with a free-form detail."""
+    """any service -> log: lifecycle (start, ready, stop, error, done): a line of text for people
+    (`detail`) and, for start, stop and done, typed data."""
 
     header: Header
     service: str
     event: Literal["start", "ready", "stop", "error", "done"]
-    detail: str = ""
+    detail: str = Field("", max_length=2000)
+    data: EventData | None = None
 
 
 class RunConfigMsg(_Msg):
@@ -234,6 +305,12 @@ __all__ = [
     "GatewayStatus",
     "Rearm",
     "ServiceEvent",
+    "ServiceStart",
+    "ServiceStop",
+    "MonitorAccount",
+    "LoopReport",
+    "Latency",
+    "PushRecord",
     "RunConfigMsg",
     "VelocityCommand",
 ]

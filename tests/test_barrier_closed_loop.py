@@ -5,30 +5,31 @@ import pinocchio as pin
 
 from safewbc.barrier_specs import ComHeightSpec
 from safewbc.control.barriers import ecbf_gains
-from safewbc.control.controller import References, TaskReference, WholeBodyController
+from safewbc.control.controller import WholeBodyController
+from safewbc.control.references import References, TaskReference
 from safewbc.evaluation.runner import run_scenario
+from safewbc.experiments import make_config
 from safewbc.safety.measured_barriers import MeasuredBarriers
-from safewbc.scenarios.config import make_config
 from safewbc.sim.mujoco_sim import MujocoSimulator
 
 
 def test_arms_left_fist_held_right_fist_crosses(tmp_path):
     res = run_scenario(make_config("arms", duration=5.0), tmp_path)
     s = res.summary
-    b = s["barriers"]
-    assert not s["fell"] and s["qp_failures"] == 0
-    assert b["left_fist_height"]["h_min"] >= -0.001  # enforced: held within 1 mm (MuJoCo)
-    assert b["right_fist_height"]["h_min"] <= -0.02  # observed: the reference carries it past
-    assert max(s["tasks"]["com"]["rmse"]) <= 0.005
-    assert max(s["tasks"]["torso"]["rmse"]) <= 0.02
+    b = s.barriers
+    assert not s.fell and s.qp_failures == 0
+    assert b["left_fist_height"].h_min >= -0.001  # enforced: held within 1 mm (MuJoCo)
+    assert b["right_fist_height"].h_min <= -0.02  # observed: the reference carries it past
+    assert max(s.tasks.com.rmse) <= 0.005
+    assert max(s.tasks.torso.rmse) <= 0.02
     assert (tmp_path / "barriers.png").exists()
 
 
 def test_arms_reference_crosses_threshold_by_3cm(g1_desc):
     """The chosen fist limit is such that the reference alone would carry the fist >= 3 cm past it."""
     cfg = make_config("arms")
+    from safewbc.experiments.arms import ArmsPlanner
     from safewbc.robot.model import RobotModel
-    from safewbc.scenarios.references import ArmsPlanner
 
     robot = RobotModel(g1_desc)
     planner = ArmsPlanner(cfg, robot)
@@ -46,14 +47,14 @@ def test_arms_reference_crosses_threshold_by_3cm(g1_desc):
 def test_squat_with_com_floor(tmp_path):
     res = run_scenario(make_config("squat_com_floor", duration=6.0), tmp_path)
     s = res.summary
-    assert not s["fell"] and s["qp_failures"] == 0
-    floor = s["barriers"]["com_floor"]
-    assert floor["h_min"] >= -0.001
+    assert not s.fell and s.qp_failures == 0
+    floor = s.barriers["com_floor"]
+    assert floor.h_min >= -0.001
     # the reference really goes below the floor
     spec_floor = res.recorder.specs[0].min
     assert min(x.com_ref[2] for x in res.recorder.samples) < spec_floor - 0.01
-    away = s["tasks"]["com_away_from_floor"]
-    assert away["samples"] > 100 and max(away["rmse"]) <= 0.005
+    away = s.tasks.com_away_from_floor
+    assert away.samples > 100 and max(away.rmse) <= 0.005
 
 
 def _feet_nullspace(robot, rng):

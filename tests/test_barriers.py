@@ -205,7 +205,8 @@ def test_forward_invariance_chain_of_integrators(r):
 
 
 def _stand(g1_desc, specs):
-    from safewbc.control.controller import References, TaskReference, WholeBodyController
+    from safewbc.control.controller import WholeBodyController
+    from safewbc.control.references import References, TaskReference
 
     ctrl = WholeBodyController(g1_desc, barriers=specs)
     r = ctrl.robot
@@ -258,7 +259,8 @@ def test_soft_barrier_reports_slack_every_tick(g1_desc):
 def test_mid_run_activation_outside_the_set_fails_safe(g1_desc):
     """A barrier that becomes active at a domain switch from outside its set: the tick falls back
     to the safe command with the reason (the first tick raises, as a configuration error)."""
-    from safewbc.control.controller import References, TaskReference, WholeBodyController
+    from safewbc.control.controller import WholeBodyController
+    from safewbc.control.references import References, TaskReference
 
     spec = ComHeightSpec(name="high_floor", min=0.80, domains=["single"])  # CoM is at 0.69 m
     ctrl = WholeBodyController(g1_desc, barriers=[spec])

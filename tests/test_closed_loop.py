@@ -4,9 +4,8 @@ import json
 
 import pytest
 
-from safewbc.cli import acceptance
 from safewbc.evaluation.runner import run_scenario
-from safewbc.scenarios.config import make_config
+from safewbc.experiments import acceptance, make_config
 
 
 @pytest.fixture(scope="module")
@@ -22,20 +21,20 @@ def bow(tmp_path_factory):
 
 
 def _assert_common(s):
-    assert not s["fell"]
-    assert s["non_foot_floor_contacts"] == 0
-    assert s["qp_failures"] == 0 and s["fallback_ticks"] == 0
-    assert s["zmp_margin_min_m"] > 0.0  # measured CoP strictly inside the support polygon
-    assert s["friction_margin_min"] > 0.0  # measured forces inside the friction cone
-    assert s["torque_ratio_max"] <= 1.0
+    assert not s.fell
+    assert s.non_foot_floor_contacts == 0
+    assert s.qp_failures == 0 and s.fallback_ticks == 0
+    assert s.zmp_margin_min_m > 0.0  # measured CoP strictly inside the support polygon
+    assert s.friction_margin_min > 0.0  # measured forces inside the friction cone
+    assert s.torque_ratio_max <= 1.0
 
 
 def test_squat_tracks_com_and_torso(squat):
     res, out = squat
     s = res.summary
     _assert_common(s)
-    assert max(s["tasks"]["com"]["rmse"]) <= 0.005
-    assert max(s["tasks"]["torso"]["rmse"]) <= 0.02
+    assert max(s.tasks.com.rmse) <= 0.005
+    assert max(s.tasks.torso.rmse) <= 0.02
     # the squat really moved: the reference goes down by several centimetres
     zs = [x.com_ref[2] for x in res.recorder.samples]
     assert max(zs) - min(zs) > 0.05
@@ -46,8 +45,8 @@ def test_bow_tracks_torso_pitch(bow):
     res, out = bow
     s = res.summary
     _assert_common(s)
-    assert s["tasks"]["torso"]["rmse"][1] <= 0.03
-    assert max(s["tasks"]["com"]["rmse"][:2]) <= 0.01
+    assert s.tasks.torso.rmse[1] <= 0.03
+    assert max(s.tasks.com.rmse[:2]) <= 0.01
     peak = max(x.torso[1] for x in res.recorder.samples)  # measured in MuJoCo
     assert peak > 0.4
 

@@ -3,8 +3,8 @@
 import pytest
 
 from safewbc.cli import main
+from safewbc.experiments import ConfigError, make_config
 from safewbc.robot.description import DescriptionError, load_description
-from safewbc.scenarios.config import ConfigError, make_config
 
 
 def test_unknown_scenario():

@@ -15,7 +15,8 @@ from safewbc.control.contacts import (
     zmp_from_wrench,
     zmp_rows,
 )
-from safewbc.control.controller import References, TaskReference, WholeBodyController
+from safewbc.control.controller import WholeBodyController
+from safewbc.control.references import References, TaskReference
 from safewbc.robot.description import Friction, Sole
 
 SOLE = Sole(x_min=-0.08, x_max=0.1, y_min=-0.03, y_max=0.025)

@@ -366,7 +366,7 @@ def test_the_wbc_does_not_load_the_simulator():
     code = """
 import sys, threading
 import services.wbc.service as w
-from safewbc.scenarios.config import make_config
+from safewbc.experiments import make_config
 from safewbc.runtime.stack import StackConfig
 class FakeNode:
     rejected = {}

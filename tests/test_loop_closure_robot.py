@@ -10,10 +10,10 @@ import pinocchio as pin
 import yaml
 
 from safewbc.control.controller import WholeBodyController
+from safewbc.experiments import make_config
+from safewbc.experiments.squat import SquatPlanner
 from safewbc.robot.description import load_description
 from safewbc.robot.model import RobotModel
-from safewbc.scenarios.config import make_config
-from safewbc.scenarios.references import SquatPlanner
 from safewbc.sim.mujoco_sim import MujocoSimulator
 
 

@@ -17,11 +17,11 @@ from mcap.reader import make_reader
 
 from safewbc.evaluation.report import build_report
 from safewbc.evaluation.runner import run_scenario
+from safewbc.experiments import make_config
 from safewbc.runtime.launch import Launch
 from safewbc.runtime.mcap_log import messages_by_topic, recover
 from safewbc.runtime.stack import StackConfig
-from safewbc.scenarios.config import make_config
-from schemas import TOPICS
+from schemas import TOPICS, ServiceStop
 
 
 def _stack(scenario, duration, mode="lockstep", **kw):
@@ -62,12 +62,12 @@ def test_lockstep_reproduces_the_single_process_run(lockstep_squat, tmp_path):
         assert np.array_equal(sa.com, sb.com)
         assert np.array_equal(sa.torso, sb.torso)
         assert sa.zmp_margin == sb.zmp_margin
-    assert dist["duration_s"] == pytest.approx(local.summary["duration_s"])
+    assert dist.duration_s == pytest.approx(local.summary.duration_s)
     for key in ("com", "torso", "arms"):
-        assert dist["tasks"][key] == local.summary["tasks"][key]
-    assert dist["zmp_margin_min_m"] == local.summary["zmp_margin_min_m"]
-    assert dist["friction_margin_min"] == local.summary["friction_margin_min"]
-    assert dist["fell"] is False and dist["qp_failures"] == 0
+        assert getattr(dist.tasks, key) == getattr(local.summary.tasks, key)
+    assert dist.zmp_margin_min_m == local.summary.zmp_margin_min_m
+    assert dist.friction_margin_min == local.summary.friction_margin_min
+    assert dist.fell is False and dist.qp_failures == 0
 
 
 def test_log_has_every_topic_with_schemas_foxglove_reads(lockstep_squat):
@@ -106,8 +106,8 @@ def test_log_has_every_topic_with_schemas_foxglove_reads(lockstep_squat):
     # the monitor's own account, logged before it closed the file: it checked every state it
     # logged (in batches from its ring buffer) and lost none
     s = build_report(out / "run.mcap", None, plots=False)
-    assert s["safety"]["monitor_states_checked"] == n["state"]
-    assert s["safety"]["missing_from_log"] == 0
+    assert s.safety.monitor_states_checked == n["state"]
+    assert s.safety.missing_from_log == 0
 
 
 def test_killing_the_wbc_makes_the_gateway_damp(tmp_path):
@@ -161,8 +161,8 @@ def test_garbage_on_every_topic_is_counted_and_survived(tmp_path):
     rc, launch = _launch(_stack("squat", 2.0), tmp_path, hooks=[(0.6, inject)])
     assert rc == 0, "a service died on bad input"
     s = build_report(tmp_path / "run.mcap", tmp_path)
-    assert not s["fell"] and s["qp_failures"] == 0
-    assert s["safety"]["gateway_modes"] == ["torque"]
+    assert not s.fell and s.qp_failures == 0
+    assert s.safety.gateway_modes == ["torque"]
     rejected_logged = len(messages_by_topic(tmp_path / "run.mcap").get("safewbc/g1/_rejected", []))
     # the logger validates in full what the monitor consumes (state, command, events); other topics
     # are logged after a header check, so the payload with a valid header but a wrong body lands on
@@ -172,15 +172,11 @@ def test_garbage_on_every_topic_is_counted_and_survived(tmp_path):
     n_consumed = len(MonitorService.CONSUMED)
     expected = 3 * (n_consumed * len(payloads) + (len(TOPICS) - n_consumed) * (len(payloads) - 1))
     assert rejected_logged == expected and sent["n"] == 3 * len(TOPICS) * len(payloads)
-    stops = {
-        m.service: json.loads(m.detail)
-        for _, m in _parse(tmp_path, "events")
-        if m.event == "stop" and m.detail.startswith("{")
-    }
+    stops = {m.service: m.data for _, m in _parse(tmp_path, "events") if m.event == "stop" and m.data}
     # every service subscribed to a topic counted what it dropped on it, by reason
     for svc in ("sim", "planner", "wbc"):
-        assert sum(stops[svc]["rejected"].values()) >= 3 * len(payloads), (svc, stops[svc])
-        assert stops[svc]["rejected"].get("malformed", 0) >= 3
+        assert sum(stops[svc].rejected.values()) >= 3 * len(payloads), (svc, stops[svc])
+        assert stops[svc].rejected.get("malformed", 0) >= 3
 
 
 def test_sigkilled_monitor_log_is_recoverable(tmp_path):
@@ -208,7 +204,7 @@ def test_disabled_barrier_violation_is_caught_by_the_monitor(tmp_path):
     stack = _stack("arms", 4.5, wbc_disabled_barriers=["left_fist_height"])
     rc, launch = _launch(stack, tmp_path)
     s = build_report(tmp_path / "run.mcap", tmp_path)
-    assert s["barriers"]["left_fist_height"]["h_min"] < -0.002  # really violated (measured)
+    assert s.barriers["left_fist_height"].h_min < -0.002  # really violated (measured)
     estops = _parse(tmp_path, "safety/estop")
     assert estops and "left_fist_height" in estops[0][1].reason
     damping = [m for _, m in _parse(tmp_path, "gateway/status") if m.mode == "damping"]
@@ -274,16 +270,16 @@ def test_hung_wbc_trips_the_realtime_watchdog(tmp_path):
     assert status[-1].commands_applied > rearmed[0].commands_applied, "no command applied after the re-arm"
 
     summary = build_report(tmp_path / "run.mcap", None, plots=False)
-    sched = summary["loop"]["scheduling"]
+    sched = summary.loop["scheduling"]
     for service, prio in stack.realtime_priority.items():
         assert sched[service] == f"SCHED_FIFO {prio}" or "refused" in sched[service], sched
     assert sched["planner"] == "default scheduler"
-    stops = [m for _, m in _parse(tmp_path, "events") if m.event == "stop" and m.detail.startswith("{")]
-    assert next(json.loads(m.detail) for m in stops if m.service == "wbc")["wait"] == "block"  # the default
-    assert summary["loop"]["wbc_wait"] == "block"
+    stops = [m for _, m in _parse(tmp_path, "events") if isinstance(m.data, ServiceStop)]
+    assert next(m.data for m in stops if m.service == "wbc").stats["wait"] == "block"  # the default
+    assert summary.loop["wbc_wait"] == "block"
     for m in stops:
         if sched.get(m.service, "").startswith("SCHED_FIFO"):  # every thread inherited the class
-            assert set(json.loads(m.detail)["thread_policies"]) == {"SCHED_FIFO"}, m.detail
+            assert set(m.data.thread_policies) == {"SCHED_FIFO"}, m.data
 
 
 def test_spinning_wbc_answers_every_warm_up_state_and_says_how_it_waited(tmp_path):
@@ -291,7 +287,8 @@ def test_spinning_wbc_answers_every_warm_up_state_and_says_how_it_waited(tmp_pat
     The realtime warm-up is lockstep (the sim waits for each answer), so the first ticks must all
     be answered, in order, whatever the machine's timing; the wbc's stop event names the wait it
     used (block on a machine that gives it one CPU). No timing is asserted: on a shared VM a
-    spinning CPU can be preempted long enough to trip the watchdog (README, Realtime)."""
+    spinning CPU can be preempted long enough to trip the watchdog
+    (benchmarks/results/realtime-history.md)."""
     stack = _stack("squat", 1.0, "realtime", wbc_wait="spin")
     rc, _ = _launch(stack, tmp_path)
     assert rc == 0
@@ -302,14 +299,10 @@ def test_spinning_wbc_answers_every_warm_up_state_and_says_how_it_waited(tmp_pat
     diags = [m for _, m in _parse(tmp_path, "diagnostics")]
     assert all(set(d.pipeline_us) == {"state_transit", "hand_off", "references"} for d in diags)
     summary = build_report(tmp_path / "run.mcap", None, plots=False)
-    assert summary["loop"]["realtime_ticks"] > 0, "the wall clock never started"
-    stops = {
-        m.service: json.loads(m.detail)
-        for _, m in _parse(tmp_path, "events")
-        if m.event == "stop" and m.detail.startswith("{")
-    }
-    assert stops["wbc"]["wait"] == ("spin" if len(os.sched_getaffinity(0)) >= 2 else "block"), stops["wbc"]
-    assert sum(stops["wbc"]["rejected"].values()) == 0
+    assert summary.loop["realtime_ticks"] > 0, "the wall clock never started"
+    stops = {m.service: m.data for _, m in _parse(tmp_path, "events") if isinstance(m.data, ServiceStop)}
+    assert stops["wbc"].stats["wait"] == ("spin" if len(os.sched_getaffinity(0)) >= 2 else "block"), stops
+    assert sum(stops["wbc"].rejected.values()) == 0
 
 
 def test_hung_monitor_neither_stalls_the_loop_nor_loses_the_log(tmp_path):
@@ -339,6 +332,6 @@ def test_hung_monitor_neither_stalls_the_loop_nor_loses_the_log(tmp_path):
     assert frozen["to_t"] - frozen["from_t"] >= 0.1, frozen  # the simulation went on meanwhile
     s = build_report(tmp_path / "run.mcap", None, plots=False)
     n = len(_parse(tmp_path, "state"))
-    assert n == 1500 and s["safety"]["monitor_states_checked"] == n
-    assert s["safety"]["missing_from_log"] == 0
-    assert not s["fell"] and s["safety"]["gateway_modes"] == ["torque"]
+    assert n == 1500 and s.safety.monitor_states_checked == n
+    assert s.safety.missing_from_log == 0
+    assert not s.fell and s.safety.gateway_modes == ["torque"]

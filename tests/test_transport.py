@@ -41,8 +41,13 @@ def test_poller_validates_counts_and_returns_the_newest_good_message():
         tx.session.put("safewbc/g1/state", b'{"header": {"schema_version": 99}}')
         pub.put(0.3, **_state_fields(3))
         tx.session.put("safewbc/g1/state", b'{"header": {"schema_version": 1, "seq": 9}}')
-        time.sleep(0.2)  # Zenoh's receiving thread fills the ring buffer meanwhile
-        newest = poller.newest()
+        # Zenoh's receiving thread fills the ring buffer meanwhile; drain until the last (bad)
+        # sample was seen, keeping the newest good message handed over
+        newest, deadline = None, time.monotonic() + 10.0
+        while rx.rejected.get("wrong_schema", 0) < 1 and time.monotonic() < deadline:
+            newest = poller.newest() or newest
+            time.sleep(0.01)
+        newest = poller.newest() or newest
         assert newest is not None and newest.tick == 3
         assert poller.newest() is None, "a drained message came back"
         assert (

@@ -5,12 +5,11 @@ the README's suite (which walks 20 s and runs the push search), same checks.
 import numpy as np
 import pytest
 
-from safewbc.cli import acceptance
 from safewbc.evaluation.report import build_report
 from safewbc.evaluation.runner import run_scenario
+from safewbc.experiments import acceptance, make_config
 from safewbc.runtime.launch import Launch
 from safewbc.runtime.stack import StackConfig
-from safewbc.scenarios.config import make_config
 
 
 def _failed(summary):
@@ -25,10 +24,10 @@ def walk_6s(tmp_path_factory):
 def test_walks_at_the_commanded_speed_without_falling_or_touching_legs(walk_6s):
     s = walk_6s.summary
     assert _failed(s) == []  # includes speed within 0.03 m/s, drift <= 0.15 m
-    assert s["steps"] >= 10 and s["touchdowns_by_contact"] == s["steps"]
-    assert s["leg_collisions"] == 0 and s["qp_failures"] == 0
-    assert abs(s["speed_mean_mps"] - 0.2) <= 0.03
-    assert s["barriers"]["swing_clearance"]["h_min"] >= -0.001
+    assert s.steps >= 10 and s.touchdowns_by_contact == s.steps
+    assert s.leg_collisions == 0 and s.qp_failures == 0
+    assert abs(s.speed_mean_mps - 0.2) <= 0.03
+    assert s.barriers["swing_clearance"].h_min >= -0.001
 
 
 def test_swing_foot_tracks_its_reference_in_mujoco(walk_6s):
@@ -44,8 +43,8 @@ def test_walking_in_place_and_a_velocity_change_are_followed(tmp_path):
     s = run_scenario(
         make_config("walk", ["velocity_changes=[{t: 4.0, vx: 0.0}]"], duration=8.0), tmp_path, plots=False
     ).summary
-    assert not s["fell"] and s["qp_failures"] == 0
-    assert abs(s["speed_after_last_change_mps"]) <= 0.03  # measured from 2 s after the command to the end
+    assert not s.fell and s.qp_failures == 0
+    assert abs(s.speed_after_last_change_mps) <= 0.03  # measured from 2 s after the command to the end
     assert _failed(s) == []
 
 
@@ -56,12 +55,12 @@ def test_push_barrier_holds_where_the_unconstrained_controller_crosses(tmp_path)
         make_config("push", ["clearance_barrier=false"]), tmp_path / "free", plots=False
     ).summary
     safe = run_scenario(make_config("push"), tmp_path / "safe", plots=False).summary
-    assert free["pushes"] and safe["pushes"] and free["pushes"][0]["force"] == safe["pushes"][0]["force"]
-    assert free["barriers"]["swing_clearance"]["enforced"] is False
-    assert free["barriers"]["swing_clearance"]["h_min"] < -0.01
-    assert safe["barriers"]["swing_clearance"]["h_min"] >= -0.001
-    assert safe["swing_reference_clearance_min_m"] < 0
-    assert safe["leg_collisions"] == 0 and not safe["fell"] and safe["qp_failures"] == 0
+    assert free.pushes and safe.pushes and free.pushes[0]["force"] == safe.pushes[0]["force"]
+    assert free.barriers["swing_clearance"].enforced is False
+    assert free.barriers["swing_clearance"].h_min < -0.01
+    assert safe.barriers["swing_clearance"].h_min >= -0.001
+    assert safe.swing_reference_clearance_min_m < 0
+    assert safe.leg_collisions == 0 and not safe.fell and safe.qp_failures == 0
     assert _failed(safe) == []
 
 
@@ -80,14 +79,13 @@ def test_walking_through_the_stack_reproduces_the_single_process_run(tmp_path):
     assert len(rec.samples) == len(local.recorder.samples)
     for a, b in zip(local.recorder.samples, rec.samples):
         assert np.array_equal(a.com, b.com)
-    assert dist["steps"] == local.summary["steps"] >= 3
-    assert dist["leg_collisions"] == local.summary["leg_collisions"] == 0
+    assert dist.steps == local.summary.steps >= 3
+    assert dist.leg_collisions == local.summary.leg_collisions == 0
 
 
 def test_velocity_commands_over_zenoh_are_validated_and_the_last_valid_one_kept(tmp_path):
     """A joystick on `cmd_vel`: a valid command is applied; NaN, out-of-range and wrong-schema
     commands are dropped with a reason, and the valid command stays in force."""
-    import json
 
     def joystick(launch):
         node = launch.join("joystick")
@@ -120,13 +118,11 @@ def test_velocity_commands_over_zenoh_are_validated_and_the_last_valid_one_kept(
         ServiceEvent.model_validate_json(raw)
         for _, raw in messages_by_topic(tmp_path / "run.mcap")["safewbc/g1/events"]
     ]
-    stop = next(json.loads(e.detail) for e in events if e.service == "planner" and e.event == "stop")
-    assert stop["cmd_vel_accepted"] == 1
-    assert stop["cmd_vel_in_force"] == pytest.approx([0.1, 0.0, 0.1])
-    assert stop["rejected"].get("out_of_range", 0) == 1
-    assert (
-        sum(n for reason, n in stop["rejected"].items() if reason != "out_of_range") >= 2
-    )  # NaN and wrong schema
+    stop = next(e.data for e in events if e.service == "planner" and e.event == "stop")
+    assert stop.stats["cmd_vel_accepted"] == 1
+    assert stop.stats["cmd_vel_in_force"] == pytest.approx([0.1, 0.0, 0.1])
+    assert stop.rejected.get("out_of_range", 0) == 1
+    assert sum(n for reason, n in stop.rejected.items() if reason != "out_of_range") >= 2  # NaN, schema
 
 
 def test_active_ankle_mode_walks_with_the_zmp_inside_the_stance_sole(tmp_path):
@@ -137,13 +133,13 @@ def test_active_ankle_mode_walks_with_the_zmp_inside_the_stance_sole(tmp_path):
     ).summary
     assert _failed(s) == []
     names = [name for name, ok, _ in acceptance(s) if ok is True]
-    assert "ZMP inside support polygon" in names and s["zmp_margin_min_m"] > 0
-    assert not s["fell"] and s["qp_failures"] == 0 and abs(s["speed_mean_mps"] - 0.2) <= 0.03
+    assert "ZMP inside support polygon" in names and s.zmp_margin_min_m > 0
+    assert not s.fell and s.qp_failures == 0 and abs(s.speed_mean_mps - 0.2) <= 0.03
 
 
 def test_turning_follows_the_yaw_rate_and_the_speed_along_the_heading(tmp_path):
     s = run_scenario(make_config("walk", ["yaw_rate=0.2"], duration=6.0), tmp_path, plots=False).summary
-    assert not s["fell"] and s["qp_failures"] == 0
-    assert abs(s["yaw_rate_mean_rps"] - 0.2) <= 0.05 and abs(s["speed_mean_mps"] - 0.2) <= 0.03
-    assert s["lateral_drift_m"] is None  # not defined for a turning walk
+    assert not s.fell and s.qp_failures == 0
+    assert abs(s.yaw_rate_mean_rps - 0.2) <= 0.05 and abs(s.speed_mean_mps - 0.2) <= 0.03
+    assert s.lateral_drift_m is None  # not defined for a turning walk
     assert _failed(s) == []

@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
+from safewbc.experiments import ConfigError, make_config
+from safewbc.experiments.alip import WalkPlanner
 from safewbc.robot.model import RobotModel
-from safewbc.scenarios.config import ConfigError, make_config
-from safewbc.scenarios.walking import WalkPlanner
 
 
 @pytest.fixture(scope="module")

@@ -1,6 +1,5 @@
 """Control math: tasks, contacts, barriers, the QP and the controller.
 
-Importing this package first selects the ProxSuite build (see `solver_backend`).
+`references` is plain data (no solver); `qp` selects the ProxSuite build (`solver_backend`)
+before it imports ProxSuite.
 """
-
-from . import solver_backend  # noqa: F401  (must run before proxsuite is imported)

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..physics import domain_of
 from ..robot.description import RobotDescription
 from ..robot.model import LOCAL, RobotModel
 from .barriers import (
@@ -28,33 +29,8 @@ from .barriers import (
 )
 from .contacts import contact_wrench_rows, support_polygon, world_wrench_map, zmp_from_wrench, zmp_rows
 from .qp import INF, QPSolution, make_qp
+from .references import References
 from .tasks import ComTask, EulerZYXTask, FramePoseTask, JointTask, Task
-
-
-@dataclass
-class TaskReference:
-    pos: np.ndarray
-    vel: np.ndarray | None = None
-    acc: np.ndarray | None = None
-
-
-@dataclass
-class References:
-    """Everything the planner decides for one tick."""
-
-    contacts: tuple[str, ...]
-    com: TaskReference
-    torso: TaskReference
-    arms: TaskReference | None = None
-    swing_foot: dict[str, tuple[TaskReference, np.ndarray]] = field(
-        default_factory=dict
-    )  # frame -> (pos ref, rotation)
-    com_axes: tuple[bool, bool, bool] = (True, True, True)  # walking: only the height is a task
-    contact_force_max: dict[str, float] = field(
-        default_factory=dict
-    )  # N; blends (un)loading at contact switches
-    # joint -> share of its motor limit this tick (else 1); 0 = passive, the paper's stance ankle for ALIP
-    torque_fraction: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass
@@ -90,10 +66,6 @@ class BarrierInstance:
         return self.barrier.name
 
 
-def domain_label(contacts: tuple[str, ...]) -> str:
-    return "double" if len(contacts) >= 2 else "single"
-
-
 class _Domain:
     """One contact configuration: its QP (fixed shape) and constant wrench-cone rows."""
 
@@ -106,7 +78,7 @@ class _Domain:
         barriers: list[BarrierInstance],
     ):
         self.contacts = contacts
-        self.label = domain_label(contacts)
+        self.label = domain_of(contacts)
         self.barriers = [b for b in barriers if b.spec.enforce and self.label in b.spec.domains]
         nb = len(self.barriers)
         self.G = np.zeros((nb, robot.nv))

@@ -34,8 +34,8 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-import proxsuite
 
+from .solver_backend import proxsuite  # the build selected before ProxSuite is first imported
 from .tasks import TaskTerm, as_index
 
 INF = 1e20

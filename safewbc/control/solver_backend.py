@@ -2,13 +2,14 @@
 
 ProxSuite ships three builds (AVX-512, AVX2, plain) and picks the widest the CPU supports at
 import. The vectorized builds give results that depend on memory addresses in the last bits
-(seen here: the same QP solved by two solver objects differed by up to 3e-11 N m), so two
+(the same QP solved by two solver objects can differ in the last bits of the torque), so two
 processes fed the same inputs drift apart and a lockstep distributed run could not reproduce the
 single-process run bit for bit. The plain build is bit-reproducible and somewhat slower
 (`benchmarks/tick_benchmark.py` with and without `SAFEWBC_PROXSUITE_SIMD=1` measures the
 difference). `SAFEWBC_PROXSUITE_SIMD=1` opts into the vectorized builds.
 
-This module must be imported before anything imports `proxsuite` (safewbc.control does it).
+Import ProxSuite through this module (`from .solver_backend import proxsuite`, as `qp.py` does),
+so the selection happens before the first import.
 """
 
 from __future__ import annotations
@@ -39,3 +40,4 @@ def select() -> str:
 
 
 BACKEND = select()
+proxsuite = sys.modules["proxsuite"]

@@ -6,15 +6,15 @@ the ZMP and friction margins use MuJoCo's contact forces — never the controlle
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
 from ..control.contacts import signed_distance_inside, support_polygon
 from ..control.rotations import euler_zyx, wrap_angle
+from ..physics import loaded_feet, weight
 from ..robot.description import RobotDescription
+from .summary import Summary
 
 
 @dataclass
@@ -37,9 +37,9 @@ class Sample:
     tick_us: dict
     barrier_h: dict  # measured in MuJoCo, per barrier spec name
     barrier_ctrl: dict  # the controller's per-tick barrier diagnostics (h, hdot, margin, slack)
-    swing: dict | None = (
-        None  # walking: {"frame", "pos", "ref", "stance", "stance_pos", "stance_rot"} (Figs. 11, 12)
-    )
+    # walking: {"frame", "pos", "ref", "stance", "stance_pos", "stance_rot"} (Figs. 11, 12)
+    swing: dict | None = None
+    com_axes: tuple[bool, bool, bool] = (True, True, True)  # CoM axes that were a task this tick
 
 
 @dataclass
@@ -72,6 +72,7 @@ class Recorder:
         tick_us: dict,
         barrier_ctrl: dict,
         swing_refs: dict | None = None,
+        com_axes: tuple[bool, bool, bool] = (True, True, True),
     ) -> Sample:
         """One sample from a MuJoCo state (`model`, `data` with kinematics computed) and the
         measured per-foot wrenches (world frame, about each sole site) — the same inputs whether
@@ -102,11 +103,9 @@ class Recorder:
             cop, margin = np.full(2, np.nan), -np.inf
         mu = self.desc.friction.mu
         fric = np.inf
-        weight = 9.81 * float(np.sum(model.body_mass))
-        for c in contacts:
+        for c in loaded_feet({c: wrenches[c] for c in contacts}, weight(np.sum(model.body_mass))):
             w = wrenches[c]
-            if w[2] > 0.05 * weight:
-                fric = min(fric, mu - float(np.hypot(w[0], w[1])) / w[2])
+            fric = min(fric, mu - float(np.hypot(w[0], w[1])) / w[2])
         arms = data.qpos[self._arm_qpos].copy()
         s = Sample(
             t=t,
@@ -127,6 +126,7 @@ class Recorder:
             tick_us=dict(tick_us),
             barrier_h=self.measured.evaluate(data, contacts) if self.measured is not None else {},
             barrier_ctrl=barrier_ctrl,
+            com_axes=tuple(bool(a) for a in com_axes),
         )
         if swing_refs and len(contacts) == 1:
             frame, ref = next(iter(swing_refs.items()))
@@ -165,7 +165,7 @@ def measured_cop(wrenches: dict[str, np.ndarray], sites: dict[str, np.ndarray], 
     return np.array([o[0] - my / fz, o[1] + mx / fz])
 
 
-def _num(x, nd=6):
+def num(x, nd=6):
     """A finite float rounded, else None (JSON has no NaN/inf)."""
     x = float(x)
     return round(x, nd) if np.isfinite(x) else None
@@ -174,6 +174,13 @@ def _num(x, nd=6):
 def _err_stats(err: np.ndarray, per_axis: bool) -> dict:
     if len(err) == 0:
         return {"rmse": None, "max": None}
+    if per_axis and np.isnan(err).any():  # axes not controlled on some ticks: each over its own
+        rmse, mx = [], []
+        for column in err.T:
+            e = column[~np.isnan(column)]
+            rmse.append(round(float(np.sqrt(np.mean(e**2))), 6) if e.size else None)
+            mx.append(round(float(np.max(np.abs(e))), 6) if e.size else None)
+        return {"rmse": rmse, "max": mx}
     if per_axis:
         return {
             "rmse": np.sqrt(np.mean(err**2, axis=0)).round(6).tolist(),
@@ -190,9 +197,11 @@ def summarize(
     fell: bool,
     qp_failures: int,
     extra: dict | None = None,
-) -> dict:
+) -> Summary:
+    """The measured summary; CoM errors only on the axes that were a task at each tick (NaN
+    elsewhere, so walking's free horizontal CoM does not count as an error)."""
     S = [s for s in rec.samples if s.t >= rec.settle_s]
-    com = np.array([s.com - s.com_ref for s in S]).reshape(-1, 3)
+    com = np.array([np.where(s.com_axes, s.com - s.com_ref, np.nan) for s in S]).reshape(-1, 3)
     torso = np.array([wrap_angle(s.torso - s.torso_ref) for s in S]).reshape(-1, 3)
     arms = np.array([s.arms - s.arms_ref for s in S])
     ticks = np.array([s.tick_us["total"] for s in rec.samples[5:]] or [np.nan])
@@ -217,15 +226,15 @@ def summarize(
             "torso": _err_stats(torso, True),
             "arms": _err_stats(arms.ravel(), False),
         },
-        "zmp_margin_min_m": _num(min((s.zmp_margin for s in S), default=np.nan)),
-        "friction_margin_min": _num(min((s.friction_margin for s in S), default=np.nan)),
+        "zmp_margin_min_m": num(min((s.zmp_margin for s in S), default=np.nan)),
+        "friction_margin_min": num(min((s.friction_margin for s in S), default=np.nan)),
         "qp_failures": int(qp_failures),
         "fallback_ticks": int(sum(s.fallback for s in rec.samples)),
-        "torque_ratio_max": _num(max((s.torque_ratio for s in rec.samples), default=np.nan)),
+        "torque_ratio_max": num(max((s.torque_ratio for s in rec.samples), default=np.nan)),
         "non_foot_floor_contacts": int(sum(s.other_contacts for s in rec.samples)),
         "tick_us": {
-            "median": _num(np.median(ticks), 1),
-            "p99": _num(np.percentile(ticks, 99), 1),
+            "median": num(np.median(ticks), 1),
+            "p99": num(np.percentile(ticks, 99), 1),
             "split": split,
         },
         "barriers": {},
@@ -238,7 +247,7 @@ def summarize(
         summary["tasks"]["com_away_from_floor"] = away
     if extra:
         summary.update(extra)
-    return summary
+    return Summary.model_validate(summary)
 
 
 def _com_tracking_away_from_floor(rec: Recorder, S: list[Sample], clearance: float = 0.02) -> dict | None:
@@ -269,27 +278,14 @@ def _barrier_summary(rec: Recorder) -> dict:
             "type": spec.type,
             "enforced": spec.enforce,
             "mode": spec.mode,
-            "h_min": _num(h_min),
-            "t_min_s": _num(t_min, 4),
-            "h_final": _num(hs[-1][0]),
-            "slack_max": _num(max(slacks, default=0.0), 9),
+            "h_min": num(h_min),
+            "t_min_s": num(t_min, 4),
+            "h_final": num(hs[-1][0]),
+            "slack_max": num(max(slacks, default=0.0), 9),
             "slack_ticks": int(sum(x > 1e-9 for x in slacks)),
             "measured_in": "mujoco",
         }
     return out
-
-
-def write_summary(summary: dict, out_dir: Path) -> Path:
-    out_dir.mkdir(parents=True, exist_ok=True)
-    path = out_dir / "summary.json"
-    path.write_text(json.dumps(summary, indent=2, allow_nan=False, default=_json_default))
-    return path
-
-
-def _json_default(o):
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    raise TypeError(f"not JSON serializable: {type(o)}")
 
 
 def lateral_from_stance(sw: dict, point: np.ndarray) -> float:
@@ -299,70 +295,12 @@ def lateral_from_stance(sw: dict, point: np.ndarray) -> float:
     return float(sw["side"] * rel[1])
 
 
-def commanded_lateral_path(cfg, T: float) -> float:
-    """Lateral displacement the commands ask for by time T: vy (and the scheduled changes'
-    vy) integrated from the end of the initial double support."""
-    t0 = getattr(cfg, "start_shift_s", 0.0)
-    points = [(t0, getattr(cfg, "vy", 0.0))] + [
-        (max(c.t, t0), c.vy) for c in sorted(getattr(cfg, "velocity_changes", []), key=lambda c: c.t)
-    ]
-    total = 0.0
-    for (ta, vy), (tb, _) in zip(points, points[1:] + [(max(T, t0), 0.0)]):
-        total += vy * max(0.0, min(tb, T) - ta)
-    return total
+@dataclass
+class RunRecord:
+    """A finished run as the experiments' extra metrics see it: the configuration, the recorded
+    samples, the planner's touchdowns (t, foot, "contact" | "time") and the leg-leg contacts."""
 
-
-def walking_summary(
-    rec: Recorder,
-    touchdowns: list | None,
-    leg_collisions: int | None,
-    clearance: float | None = None,
-    velocity_changes: list | None = None,
-    lateral_path_m: float = 0.0,
-) -> dict:
-    """Walking metrics measured in MuJoCo: forward speed over the last 15 s (or the last three
-    quarters of a shorter run), lateral drift (mean lateral CoM position over the last second
-    against the commanded path `lateral_path_m`, so the gait's sway does not count), steps taken (touchdowns), MuJoCo
-    contacts between the legs, and — with the clearance d — the smallest clearance h = y_sw - d
-    of the planner's swing-foot reference (the reference may cross; the measured foot must not)."""
-    if touchdowns is None or len(rec.samples) < 2:
-        return {}
-    t = np.array([s.t for s in rec.samples])
-    com = np.array([s.com for s in rec.samples])
-    T = t[-1]
-    t0 = T - 15.0 if T > 20.0 else T * 0.25
-    i0 = int(np.searchsorted(t, t0))
-    # forward speed along the measured heading (torso yaw), so a turning walk is measured too
-    yaw = np.unwrap(np.array([s.torso[0] for s in rec.samples]))
-    d = np.diff(com[i0:, :2], axis=0)
-    heading = np.stack([np.cos(yaw[i0:-1]), np.sin(yaw[i0:-1])], axis=1)
-    speed = float(np.sum(d * heading)) / max(1e-9, t[-1] - t[i0])
-    last = t >= T - 1.0
-    out = {
-        "speed_mean_mps": _num(speed),
-        "speed_window_s": [_num(t[i0], 3), _num(T, 3)],
-        "yaw_rate_mean_rps": _num((yaw[-1] - yaw[i0]) / max(1e-9, t[-1] - t[i0])),
-        # straight walking only: lateral distance from the commanded path (None when turning)
-        "lateral_drift_m": _num(abs(float(np.mean(com[last, 1])) - com[0, 1] - lateral_path_m))
-        if abs(yaw[-1] - yaw[0]) < 0.1
-        else None,
-        "steps": len(touchdowns),
-        "touchdowns_by_contact": sum(1 for _, _, how in touchdowns if how == "contact"),
-        "leg_collisions": leg_collisions,
-    }
-    if velocity_changes:
-        tc = max(c.t for c in velocity_changes) + 2.0
-        j = int(np.searchsorted(t, tc))
-        if j < len(t) - 1:
-            out["speed_after_last_change_mps"] = _num((com[-1, 0] - com[j, 0]) / max(1e-9, t[-1] - t[j]))
-    if clearance is not None:
-        ref_h = [
-            (s.t, lateral_from_stance(s.swing, s.swing["ref"]) - clearance)
-            for s in rec.samples
-            if s.swing is not None
-        ]
-        if ref_h:
-            tm, hm = min(ref_h, key=lambda x: x[1])
-            out["swing_reference_clearance_min_m"] = _num(hm)
-            out["swing_reference_clearance_t_min_s"] = _num(tm, 3)
-    return out
+    cfg: object
+    recorder: Recorder
+    touchdowns: list = field(default_factory=list)
+    leg_collisions: int | None = None

@@ -93,7 +93,8 @@ def _swing_figures(rec: Recorder, swing: list, out_dir: Path, scenario: str) -> 
         ax.set_ylabel("swing foot lateral\nfrom stance [m]")
         ax.set_xlabel("time [s]")
         ax.set_title(
-            f"{scenario}: swing clearance h = y_sw - d, {'enforced' if spec.enforce else 'observed only'} (Fig. 12)"
+            f"{scenario}: swing clearance h = y_sw - d, "
+            f"{'enforced' if spec.enforce else 'observed only'} (Fig. 12)"
         )
         ax.legend(loc="best", fontsize=8)
         ax.grid(alpha=0.3)

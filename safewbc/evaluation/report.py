@@ -8,7 +8,6 @@ both produce the same summary for the same trajectory.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import mujoco
@@ -17,25 +16,27 @@ import numpy as np
 from schemas import (
     EStop,
     GatewayStatus,
+    MonitorAccount,
     RobotState,
     RunConfigMsg,
     SafetyStatus,
     ServiceEvent,
+    ServiceStart,
+    ServiceStop,
     TaskReferences,
     TorqueCommand,
     WbcDiagnostics,
 )
 from schemas.topics import PREFIX, key
 
+from ..experiments import RunSetup, experiment
 from ..robot.conventions import StateMap
-from ..robot.description import load_description
 from ..robot.loader import build_mujoco
-from ..robot.model import RobotModel
-from ..runtime.mcap_log import messages_by_topic
+from ..runtime.mcap_log import LogError, messages_by_topic
 from ..runtime.stack import StackConfig
 from ..safety.measured_barriers import MeasuredBarriers
 from ..sim.mujoco_sim import load_state
-from .metrics import Recorder, commanded_lateral_path, summarize, walking_summary, write_summary
+from .metrics import Recorder, RunRecord, summarize
 
 
 class ReportError(ValueError):
@@ -52,20 +53,9 @@ def _parse(rows, model):
     return out
 
 
-def _walking(cfg, rec, refs: dict, states: list) -> dict:
-    """Walking metrics from the wire: touchdowns as the planner announced them, leg contacts as
-    the gateway counted them (cumulative in every state)."""
-    if cfg.scenario not in ("walk", "push"):
-        return {}
-    touchdowns = [(r.header.t, None, r.touchdown) for _, r in sorted(refs.items()) if r.touchdown is not None]
-    return walking_summary(
-        rec,
-        touchdowns,
-        states[-1].leg_contacts,
-        getattr(cfg, "clearance", None),
-        getattr(cfg, "velocity_changes", None),
-        commanded_lateral_path(cfg, rec.samples[-1].t - 0.5 if rec.samples else 0.0),
-    )
+def _touchdowns(refs: dict) -> list:
+    """Touchdowns as the planner announced them on the wire: (t, foot unknown, how)."""
+    return [(r.header.t, None, r.touchdown) for _, r in sorted(refs.items()) if r.touchdown is not None]
 
 
 def build_report(
@@ -75,7 +65,10 @@ def build_report(
     mcap_path = Path(mcap_path)
     if not mcap_path.exists():
         raise ReportError(f"no such log: {mcap_path}")
-    by_topic = messages_by_topic(mcap_path)
+    try:
+        by_topic = messages_by_topic(mcap_path)
+    except LogError as e:
+        raise ReportError(str(e)) from e
     robot_name = None
     for t in by_topic:
         if t.startswith(f"{PREFIX}/") and t.endswith("/config"):
@@ -88,10 +81,8 @@ def build_report(
         raise ReportError(f"{mcap_path}: unreadable run configuration")
     stack = StackConfig.model_validate(cfg_msgs[-1].config)
     cfg = stack.run_config()
-    desc = load_description(cfg.robot)
-    robot = RobotModel(desc)
-    standing_z = float(robot.standing_com()[2])
-    specs = cfg.effective_barriers(standing_z)
+    setup = RunSetup.of(cfg)
+    desc, robot, specs = setup.desc, setup.robot, setup.specs
     mj = build_mujoco(desc, cfg.sim_dt)
     data = mujoco.MjData(mj)
     smap = StateMap(robot.model, mj, desc.actuated_joints)
@@ -143,21 +134,23 @@ def build_report(
             tick_us,
             bctrl,
             swing_refs={sf.frame: sf.ref.pos for sf in r.swing_feet},
+            com_axes=tuple(r.com_axes),
         )
 
     done = [e for e in events if e.service == "sim" and e.event == "done"]
-    loop = json.loads(done[-1].detail) if done else {}
-    monitor = {}
+    loop = done[-1].data.model_dump(mode="json", exclude={"kind"}) if done and done[-1].data else {}
+    monitor = None
     for e in events:
-        detail = json.loads(e.detail) if e.detail.startswith("{") else {}
-        if e.event == "start" and detail.get("scheduling"):
-            loop.setdefault("scheduling", {})[e.service] = detail["scheduling"]
-        elif e.event == "stop" and e.service == "safety_monitor" and detail:
-            monitor = detail
-        elif e.event == "stop" and e.service == "wbc" and "wait" in detail:
-            loop["wbc_wait"] = detail["wait"]  # block / spin (realtime) or lockstep
+        if isinstance(e.data, ServiceStart):
+            loop.setdefault("scheduling", {})[e.service] = e.data.scheduling
+        elif isinstance(e.data, MonitorAccount):
+            monitor = e.data
+        elif isinstance(e.data, ServiceStop) and e.service == "wbc" and "wait" in e.data.stats:
+            loop["wbc_wait"] = e.data.stats["wait"]  # block / spin (realtime) or lockstep
     fell = loop.get("end") == "fell"
     duration = done[-1].header.t if done else states[-1].header.t
+    fall = {"t_s": duration, "reason": loop.get("fall_reason") or "fell"} if fell else None
+    record = RunRecord(cfg, rec, _touchdowns(refs), states[-1].leg_contacts)
     summary = summarize(
         rec,
         cfg.scenario,
@@ -166,6 +159,7 @@ def build_report(
         fell,
         failures,
         extra={
+            "fall": fall,
             "control_hz": cfg.control_hz,
             "sim_dt": cfg.sim_dt,
             "formulation": cfg.formulation,
@@ -180,20 +174,20 @@ def build_report(
                 "gateway_modes": sorted({g.mode for g in gateway}),
                 "damping_reasons": sorted({g.reason for g in gateway if g.mode == "damping"}),
                 # the monitor's own account (None if it was killed before it could write it)
-                "monitor_states_checked": monitor.get("states_checked"),
-                "missing_from_log": monitor.get("missing_from_log"),
+                "monitor_states_checked": monitor.states_checked if monitor else None,
+                "missing_from_log": monitor.missing_from_log if monitor else None,
             },
             "service_events": [
                 f"{e.service}:{e.event}" + (f" ({e.detail[:120]})" if e.detail and e.event != "done" else "")
                 for e in events
             ],
             "config": cfg.model_dump(mode="json"),
-            **_walking(cfg, rec, refs, states),
+            **experiment(cfg.scenario).metrics(record),
         },
     )
     if out_dir is not None:
         out = Path(out_dir)
-        write_summary(summary, out)
+        summary.write(out)
         if plots:
             from .plots import write_plots
 

@@ -11,68 +11,32 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
 from ..control.controller import WholeBodyController
-from ..robot.description import load_description
-from ..robot.model import RobotModel
+from ..experiments import RunConfig, RunSetup, experiment
+from ..physics import fall_reason
+from ..runtime.progress import progress
 from ..safety.measured_barriers import MeasuredBarriers
-from ..scenarios.config import RunConfig
-from ..scenarios.references import make_planner
 from ..sim.mujoco_sim import MujocoSimulator
-from .metrics import Recorder, commanded_lateral_path, summarize, walking_summary, write_summary
-
-
-class PushInjector:
-    """Applies the scenario's pushes (see `PushSpec`) to the simulator, one call per physics step."""
-
-    def __init__(self, pushes):
-        self.pushes = list(pushes)
-        self.started: dict[int, tuple[float, np.ndarray]] = {}
-        self.log: list[dict] = []
-
-    def __call__(self, sim: MujocoSimulator, t: float) -> None:
-        total: dict[str, np.ndarray] = {p.body: np.zeros(3) for p in self.pushes}
-        for i, p in enumerate(self.pushes):
-            if i not in self.started and t >= p.t:
-                force = self._resolve(sim, p)
-                if force is not None:
-                    self.started[i] = (t, force)
-                    self.log.append({"t": round(t, 4), "body": p.body, "force": force.round(3).tolist()})
-            if i in self.started:
-                t0, force = self.started[i]
-                if t0 <= t < t0 + p.duration:
-                    total[p.body] += force
-        for body, f in total.items():
-            sim.set_external_force(body, f)
-
-    @staticmethod
-    def _resolve(sim: MujocoSimulator, p) -> np.ndarray | None:
-        if not p.toward_stance:
-            return np.asarray(p.force, float)
-        wrenches, _ = sim.foot_contacts()
-        weight = 9.81 * float(np.sum(sim.model.body_mass))
-        loaded = [c for c, w in wrenches.items() if w[2] > 0.05 * weight]
-        if len(loaded) != 1:
-            return None  # wait for single support
-        stance = loaded[0]
-        swing = next(c for c in wrenches if c != stance)
-        dy = sim.site_pose(stance)[0][1] - sim.site_pose(swing)[0][1]
-        return np.array([0.0, np.sign(dy) * p.magnitude, 0.0])
+from ..sim.pushes import PushInjector
+from .metrics import Recorder, RunRecord, summarize
+from .summary import Summary
 
 
 @dataclass
 class RunResult:
-    summary: dict
+    summary: Summary
     recorder: Recorder
     wall_s: float
 
 
-def run_scenario(cfg: RunConfig, out_dir: Path | None = None, plots: bool = True, progress=None) -> RunResult:
-    desc = load_description(cfg.robot)
-    robot = RobotModel(desc)
-    planner = make_planner(cfg, robot)
-    specs = cfg.effective_barriers(float(robot.standing_com()[2]))
+def run_scenario(
+    cfg: RunConfig, out_dir: Path | None = None, plots: bool = True, progress_label: str | None = None
+) -> RunResult:
+    """Run one scenario in this process; with `progress_label`, a progress bar on stderr."""
+    setup = RunSetup.of(cfg)
+    desc, robot, specs = setup.desc, setup.robot, setup.specs
+    exp = experiment(cfg.scenario)
+    planner = exp.planner(cfg, robot)
     ctrl = WholeBodyController(desc, robot=robot, formulation=cfg.formulation, barriers=specs)
     sim = MujocoSimulator(desc, robot.model, cfg.sim_dt, cfg.floor_friction)
     sim.reset(planner.q0)
@@ -82,8 +46,9 @@ def run_scenario(cfg: RunConfig, out_dir: Path | None = None, plots: bool = True
     base0 = float(planner.q0[2])
     pushes = PushInjector(cfg.pushes)
     legs = 0
-    fell = False
+    fall = None
     wall0 = time.perf_counter()
+    bar = progress(progress_label, cfg.duration) if progress_label else None
     for k in range(n_ticks):
         t = sim.time
         q, v = sim.state()
@@ -108,43 +73,41 @@ def run_scenario(cfg: RunConfig, out_dir: Path | None = None, plots: bool = True
             out.timings_us,
             out.barriers,
             swing_refs={f: r.pos for f, (r, _) in refs.swing_foot.items()},
+            com_axes=refs.com_axes,
         )
-        if s.other_contacts > 0 or s.base_height < 0.5 * base0:
-            fell = True
+        if (why := fall_reason(s.other_contacts, s.base_height, base0)) is not None:
+            fall = {"t_s": round(t, 6), "reason": why}
             break
         for _ in range(cfg.decimation):
             pushes(sim, sim.time)
             sim.step(1)
         legs += sim.leg_contacts()
-        if progress is not None and k % 100 == 0:
-            progress(k / n_ticks)
+        if bar is not None and k % 100 == 0:
+            bar.update(sim.time - bar.n)
+    if bar is not None:
+        bar.close()
+    record = RunRecord(cfg, rec, planner.touchdowns, legs)
     summary = summarize(
         rec,
         cfg.scenario,
         desc.name,
         sim.time,
-        fell,
+        fall is not None,
         ctrl.failures,
         extra={
+            "fall": fall,
             "control_hz": cfg.control_hz,
             "sim_dt": cfg.sim_dt,
             "formulation": cfg.formulation,
             "barrier_events": list(ctrl.barrier_log),
             "pushes": pushes.log,
             "leg_collisions": legs,
-            **walking_summary(
-                rec,
-                getattr(planner, "touchdowns", None),
-                legs,
-                getattr(cfg, "clearance", None),
-                getattr(cfg, "velocity_changes", None),
-                commanded_lateral_path(cfg, rec.samples[-1].t - 0.5 if rec.samples else 0.0),
-            ),
+            **exp.metrics(record),
             "config": cfg.model_dump(mode="json"),
         },
     )
     if out_dir is not None:
-        write_summary(summary, out_dir)
+        summary.write(out_dir)
         if plots:
             from .plots import write_plots
 

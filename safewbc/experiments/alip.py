@@ -29,12 +29,10 @@ import math
 import numpy as np
 import pinocchio as pin
 
-from ..control.controller import References, TaskReference
+from ..physics import GRAVITY as G
+from ..physics import weight
 from ..robot.model import RobotModel
-from .config import WalkConfig
-from .references import ScenarioPlanner, smoothstep5
-
-G = 9.81
+from .base import References, RunConfig, ScenarioPlanner, TaskReference, smoothstep5
 
 
 def _rz(yaw: float) -> np.ndarray:
@@ -43,9 +41,11 @@ def _rz(yaw: float) -> np.ndarray:
 
 
 class WalkPlanner(ScenarioPlanner):
-    cfg: WalkConfig
+    """Reactive: answers each measured state; takes velocity commands (`set_velocity`)."""
 
-    def __init__(self, cfg: WalkConfig, robot: RobotModel):
+    accepts_velocity_commands = True
+
+    def __init__(self, cfg: RunConfig, robot: RobotModel):  # a WalkConfig (walk, push)
         super().__init__(cfg, robot)
         self.left, self.right = robot.desc.contacts[0].name, robot.desc.contacts[1].name
         self.fid = {n: robot.frame_id(n) for n in (self.left, self.right)}
@@ -56,7 +56,7 @@ class WalkPlanner(ScenarioPlanner):
         self.m = robot.mass
         self.H = cfg.com_height
         self.ell = math.sqrt(G / self.H)
-        self.weight = self.m * G
+        self.weight = weight(self.m)
         self.vel_cmd = np.array([cfg.vx, cfg.vy, cfg.yaw_rate])
         self.yaw = 0.0
         self.phase = "start"

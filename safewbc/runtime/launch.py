@@ -23,6 +23,7 @@ import threading
 import time
 from pathlib import Path
 
+from .progress import progress
 from .stack import SERVICES, StackConfig, write_stack
 from .transport import Node, zenoh_config
 
@@ -93,7 +94,7 @@ class Launch:
         self.procs: dict[str, subprocess.Popen] = {}
         self.alive: dict[str, bool] = {}
         self.done = threading.Event()
-        self.done_detail: dict = {}
+        self.done_report = None  # the sim's LoopReport, once the run is done
         self.sim_t = 0.0
         self.interrupted = False
         self.env = dict(
@@ -133,10 +134,7 @@ class Launch:
 
     def _on_event(self, msg, _raw) -> None:
         if msg.service == "sim" and msg.event == "done":
-            try:
-                self.done_detail = json.loads(msg.detail)
-            except ValueError:
-                self.done_detail = {"detail": msg.detail}
+            self.done_report = msg.data  # LoopReport
             self.done.set()
 
     def _wait_alive(self, names, timeout: float) -> bool:
@@ -180,6 +178,7 @@ class Launch:
                 dead = [n for n, p in self.procs.items() if p.poll() is not None]
                 raise RuntimeError(f"services not alive (exited: {dead}); see {out / 'logs'}")
             duration = float(self.stack.run_config().duration)
+            bar = progress(self.stack.scenario, duration) if self.show_progress else None
             wall0 = time.monotonic()
             while not self.done.wait(0.05):
                 while self.hooks and self.sim_t >= self.hooks[0][0]:
@@ -188,19 +187,14 @@ class Launch:
                     sys.stderr.write(f"\nlaunch: wall-clock timeout ({self.wall_timeout_s} s)\n")
                     rc = 1
                     break
-                if self.show_progress:
-                    frac = min(1.0, self.sim_t / duration) if duration else 0
-                    n = int(frac * 30)
-                    sys.stderr.write(
-                        f"\r{self.stack.scenario:8s} [{'#' * n}{'.' * (30 - n)}] {self.sim_t:6.2f}/{duration:.1f} s"
-                    )
-                    sys.stderr.flush()
+                if bar is not None:
+                    bar.update(self.sim_t - bar.n)
                 crashed = [n for n, p in self.procs.items() if p.poll() not in (None, 0)]
                 if crashed:
                     sys.stderr.write(f"\nservice(s) failed: {crashed}\n")
                     break
-            if self.show_progress:
-                sys.stderr.write("\n")
+            if bar is not None:
+                bar.close()
         except RuntimeError as e:
             sys.stderr.write(f"launch: {e}\n")
             rc = 1

@@ -105,12 +105,28 @@ class McapLogger:
             self._file.close()
 
 
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+class LogError(ValueError):
+    """A file that is missing, unreadable or not an MCAP log."""
+
+
 def read_records(path: str | Path):
-    """(schemas, channels, messages) of every complete record, tolerating a truncated file."""
+    """(schemas, channels, messages) of every complete record, tolerating a truncated file;
+    LogError when the file is missing, unreadable or not MCAP at all."""
     schemas: dict[int, Schema] = {}
     channels: dict[int, Channel] = {}
     messages: list[Message] = []
-    with open(path, "rb") as f:
+    path = Path(path)
+    try:
+        f = open(path, "rb")
+    except OSError as e:
+        raise LogError(f"cannot read {path}: {e.strerror or e}") from e
+    with f:
+        if f.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+            raise LogError(f"{path} is not an MCAP log (no MCAP magic at its start)")
+        f.seek(0)
         try:
             for rec in StreamReader(f, skip_magic=False, emit_chunks=False).records:
                 if isinstance(rec, Schema):

@@ -1,11 +1,9 @@
 """Process-level realtime settings of a service: scheduling class and a settled heap.
 
-On this kind of machine (a 2-vCPU VM, five Python processes) the loop's latency depends on how
-fast the sim's and the wbc's threads get a CPU back when a message arrives: in
-benchmarks/loop_benchmark.py (500 Hz, 20 s) the part of state stamp -> command stamp that is not
-the QP was 0.33 ms median with SCHED_FIFO on the sim and the wbc, 0.68 ms without; the late share
-4-6 % against 70 % (results/loop_benchmark.json). A hardware deployment does the same
-(PREEMPT_RT + SCHED_FIFO for the gateway and the controller).
+The loop's latency depends on how fast the sim's and the wbc's threads get a CPU back when a
+message arrives, so in realtime both ask for SCHED_FIFO (a hardware deployment does the same:
+PREEMPT_RT + SCHED_FIFO for the gateway and the controller). `benchmarks/loop_benchmark.py`
+measures the difference with and without it.
 
 `request_fifo` is called before the Zenoh session opens, so Zenoh's threads and the Python
 threads that deliver samples inherit the class. It never fails silently: the outcome, refused or

@@ -11,13 +11,14 @@ closes its Zenoh session on every exit path (a session left open can hang the pr
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import signal
 import sys
 import threading
 import time
 from typing import Callable, Protocol
+
+from schemas import ServiceStart, ServiceStop
 
 from .realtime import request_fifo, settle_heap, thread_policies
 from .stack import StackConfig, load_stack
@@ -83,7 +84,9 @@ def service_main(
     events = node.publisher("events")
     rc = 1
     try:
-        events.put(0.0, service=name, event="start", detail=json.dumps({"scheduling": scheduling}))
+        events.put(
+            0.0, service=name, event="start", detail=scheduling, data=ServiceStart(scheduling=scheduling)
+        )
         service = build(node, stack, stop, args)
         settle_heap()  # after building the models, before the loop
         rc = service.run()
@@ -100,14 +103,13 @@ def service_main(
                 0.0,
                 service=name,
                 event="stop",
-                detail=json.dumps(
-                    {
-                        "exit_code": rc,
-                        "rejected": dict(node.rejected),
-                        "thread_policies": thread_policies(),
-                        "cpu_s": round(time.process_time(), 3),
-                        **node.stats,
-                    }
+                detail=f"exit code {rc}",
+                data=ServiceStop(
+                    exit_code=rc,
+                    rejected=dict(node.rejected),
+                    thread_policies=thread_policies(),
+                    cpu_s=round(time.process_time(), 3),
+                    stats=dict(node.stats),
                 ),
             )
         except Exception:

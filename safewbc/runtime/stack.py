@@ -12,7 +12,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
-from ..scenarios.config import ConfigError, RunConfig, make_config, parse_value
+from ..experiments import ConfigError, RunConfig, make_config, parse_value
 
 SERVICES = ("safety_monitor", "sim", "planner", "wbc")  # the launcher starts them in this order
 
@@ -71,13 +71,10 @@ class StackConfig(BaseModel):
     wbc_wait: Literal["block", "spin"] = Field(
         "block",
         description=(
-            "realtime: how the wbc waits for the next state. block sleeps until the state arrives. spin "
-            "polls without sleeping and keeps its CPU out of idle (on the development VM a CPU left idle "
-            "for 0.3 ms or more comes back slow: the next QP tick takes about 1.7x as long, "
-            "benchmarks/loop_probes.py): the lower late share on a dedicated core, but a shared VM's host "
-            "preempts a CPU that never idles for tens of ms now and then, which trips the watchdog (README, "
-            "Realtime). Lockstep always blocks, and so does a wbc allowed only one CPU (logged; the wbc's "
-            "stop event says which wait it used)."
+            "realtime: how the wbc waits for the next state. block: sleeps until it arrives. spin: polls "
+            "without sleeping, keeping its CPU out of idle (for a core of its own; on a shared machine "
+            "the host may take a spinning CPU away long enough to trip the watchdog). Lockstep always "
+            "blocks, and so does a wbc allowed only one CPU (logged; its stop event names the wait used)."
         ),
     )
     mcap_path: str = "run.mcap"

@@ -1,7 +1,7 @@
 """The planner service: task references and the contact schedule, one message per state.
 
 It answers the state of tick k with the references for that state's time (and, for walking,
-from the measured state). The reference generators live in `safewbc.scenarios`.
+from the measured state). The planners live in `safewbc.experiments`.
 """
 
 from __future__ import annotations
@@ -12,34 +12,24 @@ import threading
 
 import numpy as np
 
-from safewbc.robot.description import load_description
-from safewbc.robot.model import RobotModel
+from safewbc.experiments import RunSetup, make_planner
 from safewbc.runtime.stack import StackConfig
 from safewbc.runtime.transport import Node
-from safewbc.scenarios.references import make_planner
+from safewbc.runtime.wire import references_fields
 
 log = logging.getLogger("safewbc.planner")
-
-
-def _task_ref(r) -> dict:
-    z = np.zeros_like(np.asarray(r.pos, float))
-    return {
-        "pos": np.asarray(r.pos, float).tolist(),
-        "vel": (z if r.vel is None else np.asarray(r.vel)).tolist(),
-        "acc": (z if r.acc is None else np.asarray(r.acc)).tolist(),
-    }
 
 
 class PlannerService:
     def __init__(self, node: Node, stack: StackConfig, stop: threading.Event):
         self.node, self.stack, self.stop = node, stack, stop
         cfg = stack.run_config()
-        self.robot = RobotModel(load_description(cfg.robot))
+        self.robot = RunSetup.of(cfg).robot
         self.planner = make_planner(cfg, self.robot)
         self.states: queue.Queue = queue.Queue()
         self.p_refs = node.publisher("references")
         node.subscribe("state", lambda msg, _raw: self.states.put(msg))
-        if hasattr(self.planner, "set_velocity"):
+        if self.planner.accepts_velocity_commands:
             node.subscribe("cmd_vel", self._on_cmd_vel)
         node.stop_when_run_ends(stop)
         node.announce()
@@ -64,32 +54,16 @@ class PlannerService:
             if self.stack.mode == "realtime":
                 while not self.states.empty():
                     msg = self.states.get_nowait()
-            n_td = len(getattr(self.planner, "touchdowns", ()))
+            n_td = len(self.planner.touchdowns)
             refs = self.planner.references(
                 msg.header.t,
                 np.asarray(msg.q),
                 np.asarray(msg.v),
                 {k: np.asarray(w) for k, w in msg.wrenches.items()},
             )
-            tds = getattr(self.planner, "touchdowns", ())
+            tds = self.planner.touchdowns
             touchdown = tds[-1][2] if len(tds) > n_td else None
-            swing = [
-                {"frame": f, "ref": _task_ref(r), "rotation": np.asarray(rot).ravel().tolist()}
-                for f, (r, rot) in refs.swing_foot.items()
-            ]
-            self.p_refs.put(
-                msg.header.t,
-                tick=msg.tick,
-                contacts=list(refs.contacts),
-                com=_task_ref(refs.com),
-                torso=_task_ref(refs.torso),
-                arms=_task_ref(refs.arms) if refs.arms is not None else None,
-                swing_feet=swing,
-                com_axes=list(refs.com_axes),
-                contact_force_max={k: float(f) for k, f in refs.contact_force_max.items()},
-                touchdown=touchdown,
-                torque_fraction={k: float(f) for k, f in refs.torque_fraction.items()},
-            )
+            self.p_refs.put(msg.header.t, tick=msg.tick, **references_fields(refs, touchdown))
         return 0
 
 

@@ -27,15 +27,16 @@ import numpy as np
 
 from safewbc.control.contacts import halfplanes, support_polygon
 from safewbc.evaluation.metrics import measured_cop
+from safewbc.experiments import RunSetup
+from safewbc.physics import domain_of, loaded_feet, weight
 from safewbc.robot.conventions import StateMap
-from safewbc.robot.description import load_description
 from safewbc.robot.loader import build_mujoco
-from safewbc.robot.model import RobotModel
 from safewbc.runtime.mcap_log import McapLogger
 from safewbc.runtime.stack import StackConfig
 from safewbc.runtime.transport import Node
 from safewbc.safety.measured_barriers import MeasuredBarriers
 from safewbc.sim.mujoco_sim import load_state
+from schemas import MonitorAccount
 from schemas.topics import key, topic_of_key
 
 log = logging.getLogger("safewbc.safety_monitor")
@@ -47,22 +48,22 @@ class SafetyChecker:
     def __init__(self, stack: StackConfig):
         cfg = stack.run_config()
         self.mon = stack.monitor
-        self.desc = load_description(cfg.robot)
+        setup = RunSetup.of(cfg)
+        self.desc = setup.desc
         self.model = build_mujoco(self.desc, cfg.sim_dt)
         self.data = mujoco.MjData(self.model)
-        robot = RobotModel(self.desc)
-        self.map = StateMap(robot.model, self.model, self.desc.actuated_joints)
-        self.specs = cfg.effective_barriers(float(robot.standing_com()[2]))
+        self.map = StateMap(setup.robot.model, self.model, self.desc.actuated_joints)
+        self.specs = setup.specs
         self.measured = MeasuredBarriers.for_description(self.model, self.specs, self.desc)
         self.site = {
             c.name: mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, c.name)
             for c in self.desc.contacts
         }
-        self.weight = 9.81 * float(np.sum(self.model.body_mass))
+        self.weight = weight(np.sum(self.model.body_mass))
         self.limit = np.abs(self.model.actuator_ctrlrange[:, 1])  # actuator order
         self.ctrl_index = self.map.ctrl_index_of_actuator
         self.limit_ctrl = self.limit[self.ctrl_index]  # torque limits in command order
-        self.passive_ankle = bool(getattr(cfg, "passive_ankle", False))
+        self.zmp_enforced = cfg.zmp_enforced
         self.violation_since: float | None = None
         self.status: dict = {
             "ok": True,
@@ -101,9 +102,10 @@ class SafetyChecker:
         self.last_state_wall = time.monotonic()
         self.checks += 1
         violations = []
-        loaded = [c for c, w in msg.wrenches.items() if c in self.site and w[2] > 0.05 * self.weight]
+        feet = {c: w for c, w in msg.wrenches.items() if c in self.site}
+        loaded = loaded_feet(feet, self.weight)
         hs = self.measured.evaluate(d, tuple(loaded))
-        domain = "double" if len(loaded) >= 2 else "single"
+        domain = domain_of(loaded)
         for s in self.specs:
             if (
                 s.enforce
@@ -119,7 +121,7 @@ class SafetyChecker:
             cop = measured_cop(wr, {c: d.site_xpos[self.site[c]] for c in loaded})
             if cop is not None:
                 zmp_margin = self._margin(tuple(loaded), poses, cop)
-                if zmp_margin < -self.mon.zmp_tolerance and not self.passive_ankle:
+                if zmp_margin < -self.mon.zmp_tolerance and self.zmp_enforced:
                     violations.append(f"ZMP outside support polygon by {-zmp_margin:.4f} m")
             fric = math.inf
             for c, (R, p) in zip(loaded, poses):
@@ -253,7 +255,7 @@ class MonitorService:
             violations=st["violations"],
             barriers={k: v for k, v in st["barriers"].items() if math.isfinite(v)},
             zmp_margin=_finite_or_none(st["zmp_margin"]),
-            zmp_enforced=not self.checker.passive_ankle,
+            zmp_enforced=self.checker.zmp_enforced,
             cop_margins={k: v for k, v in st["cop_margins"].items() if math.isfinite(v)},
             friction_margin=_finite_or_none(st["friction_margin"]),
             torque_ratio=_finite_or_none(st["torque_ratio"]),
@@ -285,13 +287,12 @@ class MonitorService:
                 self.t,
                 service="safety_monitor",
                 event="stop",
-                detail=json.dumps(
-                    {
-                        "states_checked": self.checker.checks,
-                        "missing_from_log": self.missing,
-                        "rejected": dict(self.node.rejected),
-                        "cpu_s": round(time.process_time(), 3),
-                    }
+                detail=f"{self.checker.checks} states checked, {self.missing} missing from the log",
+                data=MonitorAccount(
+                    states_checked=self.checker.checks,
+                    missing_from_log=self.missing,
+                    rejected=dict(self.node.rejected),
+                    cpu_s=round(time.process_time(), 3),
                 ),
             )
             self._drain()  # Zenoh delivers a session's own samples to its subscribers synchronously

@@ -8,11 +8,10 @@ Gateway contract (docs/gateway-contract.md has the full text):
 - applies the latest valid `command` (TorqueCommand) whose tick answers the latest state,
   clipped to the torque limits; holds it between control ticks;
 - watchdog: a command older than `stale_command_periods` control periods (realtime), no command
-  within `command_timeout_s` (lockstep), the wbc's liveliness token disappearing, or an `estop`
-  the planner's or the safety monitor's liveliness disappearing (frozen references; no one could
-  stop the robot any more) switch the
-  gateway to DAMPING: tau = -D q̇, reached through a `damping_ramp_s` torque ramp (no
-  spikes); `gateway/status` announces it; it stays there until a `gateway/rearm` message
+  within `command_timeout_s` (lockstep), an `estop`, or the liveliness token of the wbc, the
+  planner (frozen references) or the safety monitor (no one could stop the robot any more)
+  disappearing switch the gateway to DAMPING: tau = -D q̇, reached through a `damping_ramp_s`
+  torque ramp (no spikes); `gateway/status` announces it; it stays there until a `gateway/rearm` message
   (accepted only with the wbc alive, no e-stop latched and, in realtime, a fresh command);
 - publishes `gateway/status` at 10 Hz and on every mode change, and lifecycle `events`
   (`done` with the loop-timing statistics when the run ends).
@@ -20,19 +19,20 @@ Gateway contract (docs/gateway-contract.md has the full text):
 
 from __future__ import annotations
 
-import json
 import logging
 import threading
 import time
 
 import numpy as np
 
-from safewbc.evaluation.runner import PushInjector
+from safewbc.physics import fall_reason
 from safewbc.robot.description import load_description
 from safewbc.robot.model import RobotModel
 from safewbc.runtime.stack import StackConfig
 from safewbc.runtime.transport import Node
 from safewbc.sim.mujoco_sim import MujocoSimulator
+from safewbc.sim.pushes import PushInjector
+from schemas import LoopReport
 
 log = logging.getLogger("safewbc.sim")
 PEERS = ("wbc", "planner", "safety_monitor")
@@ -206,7 +206,8 @@ class Gateway:
                 self.cond.wait(0.1)
         return True
 
-    def _publish_state(self, tick: int) -> None:
+    def _publish_state(self, tick: int) -> tuple[int, np.ndarray]:
+        """Publish the state of `tick`; returns (floor contacts on non-foot bodies, q)."""
         q, v = self.sim.state()
         wrenches, others = self.sim.foot_contacts()
         with self.cond:
@@ -251,13 +252,15 @@ class Gateway:
         wall0 = time.perf_counter()
         status_every = max(1, int(round(cfg.control_hz / 10)))
         end_reason = "duration reached"
+        fall = None
         for tick in range(n_ticks):
             if self.stop.is_set():
                 end_reason = "stopped"
                 break
             others, q = self._publish_state(tick)
-            if others > 0 or q[2] < 0.5 * base0:
+            if (fall := fall_reason(others, float(q[2]), base0)) is not None:
                 end_reason = "fell"
+                log.warning("fell at t=%.3f s: %s", self.sim.time, fall)
                 break
             with self.cond:
                 self._check_rearm()
@@ -292,9 +295,11 @@ class Gateway:
         self._publish_status()
         stats = self.timing_stats(n_ticks)
         stats["end"] = end_reason
+        stats["fall_reason"] = fall
         stats["pushes"] = self.pushes.log
         stats["leg_collisions"] = self.leg_contacts
-        self.p_events.put(self.sim.time, service="sim", event="done", detail=json.dumps(stats))
+        report = LoopReport(**stats)
+        self.p_events.put(self.sim.time, service="sim", event="done", detail=end_reason, data=report)
         log.info("done: %s", stats)
         return 0
 

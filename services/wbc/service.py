@@ -19,32 +19,28 @@ import time
 
 import numpy as np
 
-from safewbc.control.controller import References, TaskReference, WholeBodyController
-from safewbc.robot.description import load_description
-from safewbc.robot.model import RobotModel
+from safewbc.control.controller import WholeBodyController
+from safewbc.control.references import References
+from safewbc.experiments import RunSetup
 from safewbc.runtime.stack import StackConfig
 from safewbc.runtime.transport import Node
+from safewbc.runtime.wire import ReferencesDecoder, WireError
 
 log = logging.getLogger("safewbc.wbc")
-
-
-def _ref(r) -> TaskReference:
-    return TaskReference(np.asarray(r.pos), np.asarray(r.vel), np.asarray(r.acc))
 
 
 class WbcService:
     def __init__(self, node: Node, stack: StackConfig, stop: threading.Event):
         self.node, self.stack, self.stop = node, stack, stop
         cfg = self.cfg = stack.run_config()
-        desc = load_description(cfg.robot)
-        robot = RobotModel(desc)
-        standing_z = float(robot.standing_com()[2])
-        specs = [b for b in cfg.effective_barriers(standing_z) if b.name not in stack.wbc_disabled_barriers]
+        setup = RunSetup.of(cfg)
+        desc, robot = setup.desc, setup.robot
+        specs = [b for b in setup.specs if b.name not in stack.wbc_disabled_barriers]
         if stack.wbc_disabled_barriers:
             log.warning("fault injection: barriers left out of the QP: %s", stack.wbc_disabled_barriers)
         self.ctrl = WholeBodyController(desc, robot=robot, formulation=cfg.formulation, barriers=specs)
         self.robot = robot
-        self.contacts = {c.name for c in desc.contacts}
+        self.decode = ReferencesDecoder(desc)
         self.states: queue.Queue = queue.Queue()
         self.refs: dict[int, References] = {}
         self.latest_refs: References | None = None
@@ -120,40 +116,10 @@ class WbcService:
             self._on_refs(msg, None)
 
     def _convert(self, msg) -> References | None:
-        bad = [c for c in msg.contacts if c not in self.contacts]
-        if bad:
-            return self.node.drop("references", "wrong_schema", f"unknown contacts {bad}")
-        for name, r, n in (("com", msg.com, 3), ("torso", msg.torso, 3)):
-            if not (len(r.pos) == len(r.vel) == len(r.acc) == n):
-                return self.node.drop("references", "wrong_schema", f"{name} reference must have {n} entries")
-        arms = None
-        if msg.arms is not None:
-            n = len(self.robot.desc.arm_joints)
-            if not (len(msg.arms.pos) == len(msg.arms.vel) == len(msg.arms.acc) == n):
-                return self.node.drop("references", "wrong_schema", f"arms reference must have {n} entries")
-            arms = _ref(msg.arms)
-        swing = {}
-        for sf in msg.swing_feet:
-            if sf.frame not in self.contacts or len(sf.ref.pos) != 3:
-                return self.node.drop("references", "wrong_schema", f"bad swing foot reference {sf.frame!r}")
-            swing[sf.frame] = (_ref(sf.ref), np.asarray(sf.rotation).reshape(3, 3))
-        if (
-            any(not (f >= 0) for f in msg.contact_force_max.values())
-            or set(msg.contact_force_max) - self.contacts
-        ):
-            return self.node.drop(
-                "references", "wrong_schema", "contact_force_max must be >= 0 on known contacts"
-            )
-        return References(
-            contacts=tuple(msg.contacts),
-            com=_ref(msg.com),
-            torso=_ref(msg.torso),
-            arms=arms,
-            swing_foot=swing,
-            com_axes=tuple(msg.com_axes),
-            contact_force_max=dict(msg.contact_force_max),
-            torque_fraction=dict(msg.torque_fraction),
-        )
+        try:
+            return self.decode(msg)
+        except WireError as e:
+            return self.node.drop("references", e.reason, e.detail)
 
     def _fresh_refs(self, tick: int) -> References | None:
         """Realtime: the newest references if fresh, else None (the planner is stuck or gone; no

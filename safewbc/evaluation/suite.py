@@ -1,0 +1,103 @@
+"""The main job (`safewbc suite`, `python3 dev.py run`): every experiment with its acceptance checks.
+
+Each experiment runs its own part (`Experiment.run_suite`): one run for most, the push search and
+the barrier runs for `push`. A run goes through the distributed stack (the four services over
+Zenoh, lockstep) and is judged from the summary rebuilt from its log, or in one process with
+`--local`. `suite.json` in the output directory lists every run and whether it passed.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from ..experiments import EXPERIMENTS, make_config
+from .console import print_loop, print_summary
+from .summary import Summary
+
+# realtime timing depends on the machine (benchmarks/loop_benchmark.py measures it); --realtime
+# adds this run: (name, scenario, overrides)
+REALTIME = ("squat_realtime", "squat", {"duration": 20.0})
+
+
+class Suite:
+    def __init__(
+        self, root: Path, local: bool = False, only: list[str] | None = None, realtime: bool = False
+    ):
+        self.root, self.local, self.only, self.realtime = Path(root), local, list(only or []), realtime
+        self.results: dict[str, dict] = {}
+        self.all_ok = True
+
+    # --- used by the experiments ----------------------------------------------------------
+    def say(self, text: str) -> None:
+        print(text)
+
+    def mode_label(self, mode: str) -> str:
+        return "local" if self.local else mode
+
+    def summary_path(self, name: str) -> str:
+        return str(self.root / name / "summary.json")
+
+    def run(
+        self, name: str, scenario: str, overrides: dict, mode: str = "lockstep", judge: bool = False
+    ) -> Summary | None:
+        """One run; with `judge`, its checks are printed and recorded in the results. None when
+        nothing was logged (the failure is recorded)."""
+        cfg = make_config(scenario, [], **overrides)
+        out = self.root / name
+        if self.local:
+            from .runner import run_scenario
+
+            summary, rc = run_scenario(cfg, out, progress_label=name).summary, 0
+        else:
+            from ..runtime.launch import Launch
+            from ..runtime.stack import StackConfig
+            from .report import build_report
+
+            launch = Launch(StackConfig.for_run(cfg, mode), out, progress=True)
+            rc = launch.run()
+            if launch.interrupted:  # Ctrl-C / SIGTERM: the services are stopped; so is the suite
+                raise KeyboardInterrupt
+            if not (out / "run.mcap").exists():
+                self.say(f"{name}: no log written (launch exit code {rc})")
+                summary = None
+            else:
+                summary = build_report(out / "run.mcap", out)
+        if summary is None:
+            self.all_ok = False
+            self.results[name] = {"passed": False, "mode": self.mode_label(mode), "summary": None}
+            return None
+        if judge:
+            ok = print_summary(summary) and rc == 0
+            if rc != 0:
+                self.say(
+                    f"  FAILED: a service exited with an error (launch exit code {rc}; see {out / 'logs'})"
+                )
+            print_loop(summary.loop)
+            self.all_ok &= ok
+            self.results[name] = {
+                "passed": ok,
+                "mode": self.mode_label(mode),
+                "summary": self.summary_path(name),
+            }
+        return summary
+
+    def run_checked(self, name: str, scenario: str, overrides: dict, mode: str = "lockstep") -> bool:
+        summary = self.run(name, scenario, overrides, mode, judge=True)
+        return summary is not None and self.results[name]["passed"]
+
+    # --- the whole suite ------------------------------------------------------------------
+    def selected(self, name: str) -> bool:
+        return not self.only or name in self.only
+
+    def run_all(self) -> bool:
+        for exp in EXPERIMENTS.values():
+            if self.selected(exp.name):
+                self.all_ok = exp.run_suite(self) and self.all_ok
+        name, scenario, overrides = REALTIME
+        if self.realtime and not self.local and self.selected(name):
+            self.run_checked(name, scenario, overrides, mode="realtime")
+        self.root.mkdir(parents=True, exist_ok=True)
+        (self.root / "suite.json").write_text(json.dumps(self.results, indent=2))
+        self.say(f"\nsuite: {'ALL PASSED' if self.all_ok else 'SOME CHECKS FAILED'} -> {self.root}/")
+        return self.all_ok

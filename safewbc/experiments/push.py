@@ -1,0 +1,150 @@
+"""The lateral push (paper IV-D): walking, a push toward the stance leg, and the swing-clearance
+barrier h = y_sw - d that keeps the swing foot from crossing it.
+
+In the suite: the smallest magnitude (from 30 N up) that makes the unconstrained controller
+cross the clearance or touch the other leg, then the barrier at that magnitude and at 30 N, and
+the runs side by side (Fig. 12).
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from .alip import WalkPlanner
+from .base import Check, Experiment, PushSpec, fmt
+from .walk import WalkConfig, walking_checks, walking_metrics
+
+# magnitudes tried on the unconstrained controller (clearance barrier observed only), N
+PUSH_SEARCH_N = [30.0, 40.0, 50.0, 60.0, 80.0, 100.0]
+
+
+class PushConfig(WalkConfig):
+    """Walking with a lateral push at the torso (paper IV-D)."""
+
+    scenario: Literal["push"] = "push"
+    duration: float = Field(8.0, gt=0, le=3600)
+    push_force: float = Field(30.0, ge=0, le=500, description="N, toward the stance leg of the step it hits")
+    push_time: float = Field(4.0, ge=0, description="s")
+    push_duration: float = Field(0.15, gt=0, le=1.0)
+
+    @model_validator(mode="after")
+    def _push(self):
+        if self.push_time + self.push_duration > self.duration:
+            raise ValueError("push_time + push_duration must be within the run")
+        if not self.pushes:
+            object.__setattr__(
+                self,
+                "pushes",
+                [
+                    PushSpec(
+                        t=self.push_time,
+                        duration=self.push_duration,
+                        toward_stance=True,
+                        magnitude=self.push_force,
+                    )
+                ],
+            )
+        return self
+
+
+def crossed(s) -> bool:
+    """The swing foot crossed the clearance (measured h < 0) or the legs touched."""
+    b = s.barriers.get("swing_clearance")
+    h = b.h_min if b is not None else None
+    return (h is not None and h < 0) or (s.leg_collisions or 0) > 0
+
+
+class Push(Experiment):
+    name = "push"
+    config = PushConfig
+    planner = WalkPlanner
+
+    def metrics(self, record) -> dict:
+        return walking_metrics(record)
+
+    def checks(self, s, cfg: PushConfig) -> list[Check]:
+        checks = walking_checks(s, cfg)
+        b = s.barriers.get("swing_clearance")
+        if b is not None and b.enforced:
+            ref = s.swing_reference_clearance_min_m
+            checks.append(
+                Check(
+                    "planner reference crosses h = 0",
+                    ref is not None and ref < 0,
+                    f"reference h_min {fmt(ref, 'm')}",
+                )
+            )
+        return checks
+
+    def run_suite(self, suite) -> bool:
+        """The push search, then the barrier runs; False when no magnitude crossed."""
+        found, tried, runs = None, [], {}
+        for force in PUSH_SEARCH_N:
+            name = f"push_unconstrained_{force:g}N"
+            summary = suite.run(name, "push", {"push_force": force, "clearance_barrier": False})
+            if summary is None:
+                return False
+            runs[f"unconstrained_{force:g}N"] = summary
+            hit = crossed(summary)
+            h = summary.barriers["swing_clearance"].h_min
+            tried.append(
+                {
+                    "force_n": force,
+                    "h_min_m": h,
+                    "leg_collisions": summary.leg_collisions,
+                    "fell": summary.fell,
+                    "crossed": hit,
+                }
+            )
+            suite.say(
+                f"\n== {name}: swing clearance h_min {h} m, leg contacts {summary.leg_collisions}, "
+                f"fell={summary.fell} -> {'CROSSED' if hit else 'held'} =="
+            )
+            suite.results[name] = {
+                "passed": True,
+                "mode": suite.mode_label("lockstep"),
+                "summary": suite.summary_path(name),
+                "crossed": hit,
+            }
+            if hit:
+                found = force
+                break
+        suite.results["push_search"] = {
+            "tried": tried,
+            "smallest_crossing_force_n": found,
+            "passed": found is not None,
+        }
+        if found is None:
+            suite.say(
+                f"\npush search: no magnitude in {PUSH_SEARCH_N} N made the unconstrained controller cross"
+            )
+            return False
+        suite.say(f"\npush search: smallest crossing magnitude {found:g} N")
+        ok = True
+        for force in sorted({30.0, found}):
+            name = f"push_barrier_{force:g}N"
+            summary = suite.run(name, "push", {"push_force": force}, judge=True)
+            ok = ok and summary is not None and suite.results[name]["passed"]
+            if summary is not None:
+                runs[f"barrier_{force:g}N"] = summary
+        side = {
+            name: {
+                "fell": s.fell,
+                "leg_collisions": s.leg_collisions,
+                "steps": s.steps,
+                "swing_reference_clearance_min_m": s.swing_reference_clearance_min_m,
+                "swing_clearance_h_min_m": s.barriers["swing_clearance"].h_min,
+            }
+            for name, s in sorted(runs.items())
+        }
+        suite.results["push_side_by_side"] = side
+        suite.say("\npush, side by side:")
+        for k, v in side.items():
+            suite.say(
+                f"  {k:26s} h_min {v['swing_clearance_h_min_m']} m, "
+                f"reference h_min {v['swing_reference_clearance_min_m']} m, "
+                f"leg contacts {v['leg_collisions']}, fell={v['fell']}"
+            )
+        return ok
