@@ -21,7 +21,7 @@ from typing import Annotated, ClassVar, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-Domain = Literal["double", "single"]
+from .physics import Domain
 
 
 class _BarrierBase(BaseModel):
@@ -42,7 +42,7 @@ class _BarrierBase(BaseModel):
         ),
     )
     enforce: bool = Field(True, description="False: only observed (measured and reported), not in the QP")
-    domains: list[Domain] = Field(default_factory=lambda: ["double", "single"])
+    domains: list[Domain] = Field(default_factory=lambda: [Domain.DOUBLE, Domain.SINGLE])
 
     # mirrors the built barrier class's r (the source of truth; build_barriers checks), needs no robot
     relative_degree: ClassVar[int] = 2

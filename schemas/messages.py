@@ -17,6 +17,7 @@ frame, moments about the contact (sole) frame origin, on the robot.
 
 from __future__ import annotations
 
+from enum import StrEnum
 from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
@@ -24,6 +25,21 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 SCHEMA_VERSION = 1
 
 FloatList = list[float]
+
+
+class RunMode(StrEnum):
+    """How the loop is timed: lockstep (each tick waits for its answers; deterministic) or
+    realtime (the physics follows the wall clock, the watchdog is armed)."""
+
+    LOCKSTEP = "lockstep"
+    REALTIME = "realtime"
+
+
+class ActuationMode(StrEnum):
+    """The gateway's actuation: the wbc's torques, or joint damping (the defined stop)."""
+
+    TORQUE = "torque"
+    DAMPING = "damping"
 
 
 class _Msg(BaseModel):
@@ -53,7 +69,7 @@ class RobotState(_Msg):
     leg_contacts: int = Field(
         0, ge=0, description="cumulative count of contacts between the legs (collision groups) so far"
     )
-    mode: Literal["torque", "damping"] = "torque"
+    mode: ActuationMode = ActuationMode.TORQUE
 
     @field_validator("wrenches")
     @classmethod
@@ -178,7 +194,7 @@ class GatewayStatus(_Msg):
     """sim/gateway -> all: actuation mode and why it changed; loop timing counters."""
 
     header: Header
-    mode: Literal["torque", "damping"]
+    mode: ActuationMode
     reason: str
     late_commands: int = 0
     commands_applied: int = 0
@@ -242,7 +258,7 @@ class LoopReport(_Msg):
     """Data of the sim's `done` event: how the run ended and the loop's timing."""
 
     kind: Literal["loop"] = "loop"
-    mode: Literal["lockstep", "realtime"]
+    mode: RunMode
     ticks: int
     commands_applied: int
     late_commands: int
@@ -277,7 +293,7 @@ class RunConfigMsg(_Msg):
 
     header: Header
     scenario: str
-    mode: Literal["lockstep", "realtime"]
+    mode: RunMode
     config: dict
 
 
@@ -292,6 +308,8 @@ class VelocityCommand(_Msg):
 
 __all__ = [
     "SCHEMA_VERSION",
+    "RunMode",
+    "ActuationMode",
     "Header",
     "RobotState",
     "TaskRef",

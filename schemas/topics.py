@@ -35,7 +35,7 @@ TOPICS: dict[str, Topic] = {
         Topic("gateway/status", m.GatewayStatus, "sim", "10 Hz and on mode change"),
         Topic("gateway/rearm", m.Rearm, "operator", "on demand"),
         Topic("events", m.ServiceEvent, "any", "on lifecycle change"),
-        Topic("config", m.RunConfigMsg, "launcher", "once per run"),
+        Topic("config", m.RunConfigMsg, "safety_monitor", "once per run, first in the log"),
         Topic("cmd_vel", m.VelocityCommand, "operator", "on demand"),
     ]
 }

@@ -14,6 +14,7 @@ import mujoco
 import numpy as np
 
 from schemas import (
+    ActuationMode,
     EStop,
     GatewayStatus,
     MonitorAccount,
@@ -172,7 +173,7 @@ def build_report(
                 "violations_reported": sum(1 for s in statuses if not s.ok),
                 "estops": [e.reason for e in estops],
                 "gateway_modes": sorted({g.mode for g in gateway}),
-                "damping_reasons": sorted({g.reason for g in gateway if g.mode == "damping"}),
+                "damping_reasons": sorted({g.reason for g in gateway if g.mode == ActuationMode.DAMPING}),
                 # the monitor's own account (None if it was killed before it could write it)
                 "monitor_states_checked": monitor.states_checked if monitor else None,
                 "missing_from_log": monitor.missing_from_log if monitor else None,

@@ -25,6 +25,7 @@ to step on the measured speed and step width removes the constant bias G1's heav
 from __future__ import annotations
 
 import math
+from enum import StrEnum
 
 import numpy as np
 import pinocchio as pin
@@ -38,6 +39,14 @@ from .base import References, RunConfig, ScenarioPlanner, TaskReference, smooths
 def _rz(yaw: float) -> np.ndarray:
     c, s = math.cos(yaw), math.sin(yaw)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+class Phase(StrEnum):
+    """Gait phase: the initial CoM shift, single support, the force-blending double support."""
+
+    START = "start"
+    SINGLE = "ss"
+    DOUBLE = "ds"
 
 
 class WalkPlanner(ScenarioPlanner):
@@ -59,7 +68,7 @@ class WalkPlanner(ScenarioPlanner):
         self.weight = weight(self.m)
         self.vel_cmd = np.array([cfg.vx, cfg.vy, cfg.yaw_rate])
         self.yaw = 0.0
-        self.phase = "start"
+        self.phase = Phase.START
         self.stance = self.right if cfg.first_stance == "right" else self.left
         self.phase_t0 = 0.0
         self.swing_start = np.zeros(3)
@@ -190,7 +199,7 @@ class WalkPlanner(ScenarioPlanner):
         while self._schedule and self._schedule[0].t <= t:
             c = self._schedule.pop(0)
             self.set_velocity(c.vx, c.vy, c.yaw_rate)
-        if self.phase != "start":
+        if self.phase != Phase.START:
             self.yaw += self.vel_cmd[2] * dt
         loads = {
             n: (float(wrenches[n][2]) if wrenches is not None and n in wrenches else None) for n in self.fid
@@ -199,18 +208,18 @@ class WalkPlanner(ScenarioPlanner):
         R_heading = _rz(self.yaw)
         torso = TaskReference(
             np.array([self.yaw, 0.0, 0.0]),
-            np.array([self.vel_cmd[2] if self.phase != "start" else 0.0, 0, 0]),
+            np.array([self.vel_cmd[2] if self.phase != Phase.START else 0.0, 0, 0]),
             np.zeros(3),
         )
         com_z = self.ground_z + self.H
-        if self.phase == "start":
+        if self.phase == Phase.START:
             return self._start_refs(t, torso, com_z)
-        contacts = (self.stance,) if self.phase == "ss" else (self.left, self.right)
+        contacts = (self.stance,) if self.phase == Phase.SINGLE else (self.left, self.right)
         limits = {}
         swing_refs = {}
         com = TaskReference(np.array([0.0, 0.0, com_z]), np.zeros(3), np.zeros(3))
         com_axes = (False, False, True)
-        if self.phase == "ds":
+        if self.phase == Phase.DOUBLE:
             # the blend reaches 1 on the last double-support tick, so the old foot is already
             # unloaded (in the QP) when single support drops its contact: no torque step
             a = min(1.0, (t - self.phase_t0 + 1.0 / cfg.control_hz) / cfg.ds_period)
@@ -224,7 +233,7 @@ class WalkPlanner(ScenarioPlanner):
             self.target = self.foot_target(t)
             swing_refs[self.swing()] = (self._swing_ref(tau), R_heading)
         fraction = {}
-        if self.phase == "ss":
+        if self.phase == Phase.SINGLE:
             # passive stance ankle (zero torque, the paper's ALIP), or active: the CoP rows of the
             # stance sole plus a bounded share of the ankle's motor limits
             side = "left" if self.stance == self.left else "right"
@@ -319,11 +328,11 @@ class WalkPlanner(ScenarioPlanner):
 
     def _advance(self, t: float, loads: dict) -> None:
         cfg = self.cfg
-        if self.phase == "start":
+        if self.phase == Phase.START:
             if t >= cfg.start_shift_s:
                 self._begin_ss(t)
             return
-        if self.phase == "ds":
+        if self.phase == Phase.DOUBLE:
             if t - self.phase_t0 >= cfg.ds_period:
                 self._begin_ss(t)
             return
@@ -341,7 +350,7 @@ class WalkPlanner(ScenarioPlanner):
             self.touchdowns.append((t, sw, "contact" if by_contact else "time"))
             self.previous_stance = self.stance
             self.stance = sw
-            self.phase, self.phase_t0 = "ds", t
+            self.phase, self.phase_t0 = Phase.DOUBLE, t
 
     def _correct_from_steps(self, t: float, landed: str) -> None:
         """Integral action from step to step on what the robot actually did: the mean CoM velocity
@@ -370,7 +379,7 @@ class WalkPlanner(ScenarioPlanner):
     def _begin_ss(self, t: float) -> None:
         """Single support on `self.stance`: the other foot lifts off from where it is."""
         r = self.robot
-        self.phase, self.phase_t0 = "ss", t
+        self.phase, self.phase_t0 = Phase.SINGLE, t
         self.ground_z = float(r.placement(self.fid[self.stance]).translation[2])
         self.stance_pos = self.pivot(self.stance)
         self.swing_start = r.placement(self.fid[self.swing()]).translation.copy()

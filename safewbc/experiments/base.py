@@ -221,6 +221,8 @@ def fmt(x, unit: str = "", scale: float = 1.0, nd: int = 6) -> str:
         text = "not measured"
     elif isinstance(x, (list, tuple)):
         text = "[" + ", ".join("n/a" if v is None else str(round(v * scale, nd)) for v in x) + "]"
+    elif isinstance(x, int) and scale == 1.0:
+        text = str(x)
     else:
         text = str(round(x * scale, nd))
     return f"{text} {unit}" if unit and x is not None else text

@@ -18,7 +18,7 @@ import threading
 import time
 from typing import Callable, Protocol
 
-from schemas import ServiceStart, ServiceStop
+from schemas import RunMode, ServiceStart, ServiceStop
 
 from .realtime import request_fifo, settle_heap, thread_policies
 from .stack import StackConfig, load_stack
@@ -72,7 +72,7 @@ def service_main(
         log.error("%s", e)
         return 2
     scheduling = "default scheduler"
-    if stack.mode == "realtime" and name in stack.realtime_priority:
+    if stack.mode == RunMode.REALTIME and name in stack.realtime_priority:
         # before the Zenoh session opens: its threads inherit the scheduling class
         scheduling = request_fifo(stack.realtime_priority[name])
         (log.info if scheduling.startswith("SCHED_FIFO") else log.warning)("scheduling: %s", scheduling)

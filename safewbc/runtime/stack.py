@@ -7,12 +7,22 @@ by hand on another machine gets the same file and its own Zenoh config.
 from __future__ import annotations
 
 import json
+from enum import StrEnum
 from pathlib import Path
-from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
+from schemas import RunMode
+
 from ..experiments import ConfigError, RunConfig, make_config, parse_value
+
+
+class WbcWait(StrEnum):
+    """How the realtime wbc waits for the next state."""
+
+    BLOCK = "block"
+    SPIN = "spin"
+
 
 SERVICES = ("safety_monitor", "sim", "planner", "wbc")  # the launcher starts them in this order
 
@@ -49,7 +59,7 @@ class StackConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
     scenario: str
     run: dict = Field(description="the scenario configuration (RunConfig fields)")
-    mode: Literal["lockstep", "realtime"] = "lockstep"
+    mode: RunMode = RunMode.LOCKSTEP
     robot: str = "g1"
     start_timeout_s: float = Field(60.0, gt=0)
     command_timeout_s: float = Field(
@@ -68,8 +78,8 @@ class StackConfig(BaseModel):
             "realtime: SCHED_FIFO priority (1-99) per service; services not listed keep the default scheduler"
         ),
     )
-    wbc_wait: Literal["block", "spin"] = Field(
-        "block",
+    wbc_wait: WbcWait = Field(
+        WbcWait.BLOCK,
         description=(
             "realtime: how the wbc waits for the next state. block: sleeps until it arrives. spin: polls "
             "without sleeping, keeping its CPU out of idle (for a core of its own; on a shared machine "
@@ -96,7 +106,7 @@ class StackConfig(BaseModel):
         return v
 
     @classmethod
-    def for_run(cls, cfg: RunConfig, mode: str = "lockstep", **fields) -> "StackConfig":
+    def for_run(cls, cfg: RunConfig, mode: str = RunMode.LOCKSTEP, **fields) -> "StackConfig":
         """The stack configuration of one scenario run (the scenario config embedded as JSON)."""
         return cls(
             scenario=cfg.scenario,

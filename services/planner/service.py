@@ -16,6 +16,7 @@ from safewbc.experiments import RunSetup, make_planner
 from safewbc.runtime.stack import StackConfig
 from safewbc.runtime.transport import Node
 from safewbc.runtime.wire import references_fields
+from schemas import RunMode
 
 log = logging.getLogger("safewbc.planner")
 
@@ -51,7 +52,7 @@ class PlannerService:
                 msg = self.states.get(timeout=0.1)
             except queue.Empty:
                 continue
-            if self.stack.mode == "realtime":
+            if self.stack.mode == RunMode.REALTIME:
                 while not self.states.empty():
                     msg = self.states.get_nowait()
             n_td = len(self.planner.touchdowns)

@@ -32,7 +32,7 @@ from safewbc.runtime.stack import StackConfig
 from safewbc.runtime.transport import Node
 from safewbc.sim.mujoco_sim import MujocoSimulator
 from safewbc.sim.pushes import PushInjector
-from schemas import LoopReport
+from schemas import ActuationMode, LoopReport, RunMode
 
 log = logging.getLogger("safewbc.sim")
 PEERS = ("wbc", "planner", "safety_monitor")
@@ -68,7 +68,7 @@ class Gateway:
         self.limit = self.robot.torque_limit
         self.period = 1.0 / self.cfg.control_hz
         self.stale_s = stack.stale_command_periods * self.period  # realtime watchdog
-        self.mode = "torque"
+        self.mode = ActuationMode.TORQUE
         self.reason = "start"
         self.ramp = DampingRamp(self.desc.damping_gain, stack.damping_ramp_s, self.limit)
         self.torque = np.zeros(self.robot.nu)
@@ -109,7 +109,7 @@ class Gateway:
         with self.cond:
             sent = self.state_sent_at.pop(msg.tick, None)
             if sent is not None and (
-                self.stack.mode == "lockstep" or msg.tick >= self.stack.realtime_warmup_ticks
+                self.stack.mode == RunMode.LOCKSTEP or msg.tick >= self.stack.realtime_warmup_ticks
             ):
                 self.latency_s.append(now - sent)  # realtime: the wall-clock ticks only (not the warm-up)
                 self.command_transit_s.append((now_ns - msg.header.stamp_ns) * 1e-9)
@@ -152,9 +152,9 @@ class Gateway:
 
     # --- mode --------------------------------------------------------------------------------
     def _enter_damping(self, reason: str) -> None:
-        if self.mode == "damping":
+        if self.mode == ActuationMode.DAMPING:
             return
-        self.mode, self.reason = "damping", reason
+        self.mode, self.reason = ActuationMode.DAMPING, reason
         self.ramp.begin(self.sim.time, self.torque)
         log.warning("DAMPING at t=%.3f s: %s", self.sim.time, reason)
         self._publish_status()
@@ -165,14 +165,14 @@ class Gateway:
         if not self.rearm_requested:
             return
         self.rearm_requested = False
-        if self.mode != "damping":
+        if self.mode != ActuationMode.DAMPING:
             return
         refused = None
         if not self.alive.get("wbc"):
             refused = "wbc not alive"
         elif self.estop_reason is not None:
             refused = f"e-stop latched ({self.estop_reason})"
-        elif self.stack.mode == "realtime" and (
+        elif self.stack.mode == RunMode.REALTIME and (
             self.latest_cmd is None or time.perf_counter() - self.latest_cmd[2] > self.stale_s
         ):
             refused = "no fresh command from the wbc"
@@ -180,7 +180,7 @@ class Gateway:
             self.reason = f"re-arm refused: {refused}"
             log.warning("re-arm refused at t=%.3f s: %s", self.sim.time, refused)
         else:
-            self.mode, self.reason = "torque", "re-armed"
+            self.mode, self.reason = ActuationMode.TORQUE, "re-armed"
             log.info("re-armed at t=%.3f s", self.sim.time)
         self._publish_status()
 
@@ -248,7 +248,7 @@ class Gateway:
         cfg = self.cfg
         n_ticks = int(round(cfg.duration * cfg.control_hz))
         base0 = float(self.q0[2])
-        realtime = self.stack.mode == "realtime"
+        realtime = self.stack.mode == RunMode.REALTIME
         wall0 = time.perf_counter()
         status_every = max(1, int(round(cfg.control_hz / 10)))
         end_reason = "duration reached"
@@ -266,7 +266,7 @@ class Gateway:
                 self._check_rearm()
                 self._damp_on_estop_or_lost_peer(check_peers=False)
             warmup = realtime and tick < self.stack.realtime_warmup_ticks
-            if self.mode == "torque" and (not realtime or warmup):
+            if self.mode == ActuationMode.TORQUE and (not realtime or warmup):
                 # realtime starts with a few lockstep ticks (the wbc's first solves set up the
                 # solver and warm its caches); the wall clock and the watchdog start after them
                 cmd = self._wait_command_lockstep(tick)
@@ -283,7 +283,7 @@ class Gateway:
                         # and delays the Zenoh thread that delivers the commands)
                         time.sleep(d)
                     self._realtime_command(tick, sub)
-                if self.mode == "damping":
+                if self.mode == ActuationMode.DAMPING:
                     _, v = self.sim.state()
                     self.torque = self.ramp.torque(self.sim.time, v[self.robot.actuated_v_index])
                 self.sim.set_torque(self.torque)
@@ -308,7 +308,7 @@ class Gateway:
         then apply it; count the tick late if the command answering its state had not arrived by
         the last physics step of its control period (the step before the next state)."""
         with self.cond:
-            if self.mode != "torque" or self._damp_on_estop_or_lost_peer():
+            if self.mode != ActuationMode.TORQUE or self._damp_on_estop_or_lost_peer():
                 return
             latest, now = self.latest_cmd, time.perf_counter()
             if latest is None:

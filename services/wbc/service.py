@@ -22,9 +22,10 @@ import numpy as np
 from safewbc.control.controller import WholeBodyController
 from safewbc.control.references import References
 from safewbc.experiments import RunSetup
-from safewbc.runtime.stack import StackConfig
+from safewbc.runtime.stack import StackConfig, WbcWait
 from safewbc.runtime.transport import Node
 from safewbc.runtime.wire import ReferencesDecoder, WireError
+from schemas import RunMode
 
 log = logging.getLogger("safewbc.wbc")
 
@@ -49,12 +50,16 @@ class WbcService:
         self.cond = threading.Condition()
         self.p_cmd = node.publisher("command")
         self.p_diag = node.publisher("diagnostics")
-        self.spin = stack.mode == "realtime" and stack.wbc_wait == "spin"
+        self.spin = stack.mode == RunMode.REALTIME and stack.wbc_wait == WbcWait.SPIN
         if self.spin and len(os.sched_getaffinity(0)) < 2:
             # a spinning wbc would take the only CPU from the planner and the monitor
             log.warning("wbc_wait=spin needs 2 CPUs, this process may use 1: waiting by blocking instead")
             self.spin = False
-        node.stats["wait"] = ("spin" if self.spin else "block") if stack.mode == "realtime" else "lockstep"
+        node.stats["wait"] = (
+            str(WbcWait.SPIN if self.spin else WbcWait.BLOCK)
+            if stack.mode == RunMode.REALTIME
+            else "lockstep"
+        )
         if self.spin:  # no Zenoh callback takes the GIL from the QP: the loop polls both
             self.state_poller, self.refs_poller = node.poller("state"), node.poller("references")
         else:
@@ -105,7 +110,7 @@ class WbcService:
         if refs is None:
             return
         with self.cond:
-            if self.stack.mode == "lockstep":
+            if self.stack.mode == RunMode.LOCKSTEP:
                 self.refs[msg.tick] = refs
             self.latest_refs = refs
             self.latest_refs_at = time.monotonic()
@@ -145,7 +150,7 @@ class WbcService:
     def _refs_for(self, tick: int) -> References | None:
         """Lockstep: the references of this tick (waiting up to command_timeout_s). Realtime:
         `_fresh_refs`."""
-        if self.stack.mode == "realtime":
+        if self.stack.mode == RunMode.REALTIME:
             return self._fresh_refs(tick)
         with self.cond:
             deadline = time.monotonic() + self.stack.command_timeout_s
@@ -158,7 +163,7 @@ class WbcService:
                 self.cond.wait(0.05)
 
     def run(self) -> int:
-        lockstep = self.stack.mode == "lockstep"
+        lockstep = self.stack.mode == RunMode.LOCKSTEP
         while (got := self._next_state(lockstep)) is not None:
             msg, received_ns = got
             picked_ns = time.time_ns()
