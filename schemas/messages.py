@@ -155,6 +155,9 @@ class WbcDiagnostics(_Msg):
     )
     barriers: dict[str, BarrierDiag] = Field(default_factory=dict)
     binding: list[str] = Field(default_factory=list)
+    degraded: Literal["nominal", "barrier_slack", "damping"] = Field(
+        "nominal", description="nominal QP, hard barriers relaxed by their slack, or the damping fallback"
+    )
     wrenches: FloatList = Field(default_factory=list, description="QP contact wrenches λ (contact frames)")
     zmp: FloatList = Field(
         default_factory=list, description="ZMP of the QP wrenches (world xy); empty if undefined"

@@ -224,7 +224,8 @@ def _stand(g1_desc, specs):
 def test_conflicting_hard_barriers_are_named_and_the_command_is_safe(g1_desc):
     """The CoM rises at 0.5 m/s 1 mm below a hard ceiling: the barrier demands a downward
     acceleration far beyond gravity, which unilateral contacts (fz >= fz_min) cannot produce. The
-    QP is infeasible; the output names the binding barrier and falls back to damping."""
+    QP is infeasible; the command degrades by the barriers' slack (balance rows kept), names the
+    binding barrier and stays within the torque limits: no damping (which would drop the robot)."""
     z0 = 0.690
     specs = [
         ComHeightSpec(name="up", min=z0 - 1e-3, poles=[400.0, 400.0], auto_poles=True),
@@ -234,8 +235,9 @@ def test_conflicting_hard_barriers_are_named_and_the_command_is_safe(g1_desc):
     v = v.copy()
     v[2] = 0.5  # base moving up fast: 'down' (max height) needs a large downward acceleration
     out = ctrl.compute(q, v, refs)
-    assert out.fallback and np.all(np.isfinite(out.torque))
-    assert "binding barriers" in out.status and out.binding and set(out.binding) <= {"up", "down"}
+    assert not out.fallback and out.degraded == "barrier_slack" and np.all(np.isfinite(out.torque))
+    assert np.all(np.abs(out.torque) <= ctrl.robot.torque_limit + 1e-9)
+    assert "barrier slack" in out.status and out.binding and set(out.binding) <= {"up", "down"}
 
 
 def test_soft_barrier_reports_slack_every_tick(g1_desc):

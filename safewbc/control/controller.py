@@ -2,10 +2,17 @@
 
 `WholeBodyController.compute(q, v, refs)` updates the model once, evaluates the tasks, assembles
 the contact constraints of the active domain (set of contacts in `refs.contacts`) and solves the
-QP of eq. (16) with the A-ECBF rows (30) of the barriers enabled in this domain. If the QP fails,
-the command is the defined safe command (joint damping, tau = -D q̇, clipped to the torque limits)
-and the output says so — naming the binding barriers when hard barriers made it infeasible; NaN
-never leaves this class.
+QP of eq. (16) with the A-ECBF rows (30) of the barriers enabled in this domain.
+
+When the nominal problem has no valid solution, the command degrades in a fixed order, reported
+in `ControlOutput.degraded`, `status` and `binding`:
+1. `nominal`: the QP as configured (hard barriers as hard rows).
+2. `barrier_slack`: every barrier soft — the A-ECBF decay gives way by a slack s ≥ 0 penalised
+   by 1e4 s² (G q̈ + s ≥ −K_α η − F), while the dynamics, contact, friction, CoP/ZMP and torque rows
+   stay hard; the hard barriers whose slack is used are named as binding. The slack is not
+   bounded on purpose: the next level drops the robot, which is worse than any relaxation.
+3. `damping`: τ = −D q̇ clipped (the last resort, counted in `failures`).
+NaN never leaves this class.
 """
 
 from __future__ import annotations
@@ -47,7 +54,9 @@ class ControlOutput:
     timings_us: dict
     task_errors: dict
     barriers: dict = field(default_factory=dict)  # name -> {"h", "hdot", "margin", "slack"}
-    binding: list = field(default_factory=list)  # barriers that made a failed solve infeasible
+    binding: list = field(default_factory=list)  # hard barriers that made the nominal problem infeasible
+    # how far this tick's command degraded from the nominal problem (see WholeBodyController.compute)
+    degraded: str = "nominal"
 
 
 @dataclass
@@ -129,11 +138,15 @@ class _Domain:
             slack_weight=max(weights, default=1e4),
         )
         self._diagnostic_qp = None
+        self.has_hard_barriers = any(b.spec.mode == "hard" for b in self.barriers)
         self.torque_fraction: dict[str, float] = {}  # what the QP's torque limits were set for
+        self.torque_limit = robot.torque_limit.copy()
         self._force_limits = (INF,) * nc  # the bounds set above
 
     def diagnostic_qp(self, robot: RobotModel):
-        """The same problem with every barrier soft: its slacks name the barriers that bind."""
+        """The same problem with every barrier soft (the degraded problem): a hard barrier that
+        cannot hold together with the balance constraints gives way by its slack, and the slacks
+        name the barriers that bind."""
         if self._diagnostic_qp is None:
             self._diagnostic_qp = make_qp(
                 self.formulation,
@@ -143,11 +156,18 @@ class _Domain:
                 len(self.bounds),
                 len(self.barriers),
                 robot.B,
-                robot.torque_limit,
+                self.torque_limit,
                 self.gamma,
                 soft=[True] * len(self.barriers),
             )
         return self._diagnostic_qp
+
+    def set_torque_limit(self, limit: np.ndarray) -> None:
+        """Per-tick torque bounds, for the nominal and the degraded problem alike."""
+        self.torque_limit[:] = limit
+        self.qp.set_torque_limit(limit)
+        if self._diagnostic_qp is not None:
+            self._diagnostic_qp.set_torque_limit(limit)
 
     def set_force_limits(self, limits: dict[str, float]) -> None:
         """Upper bounds on the contacts' normal forces (lower bound min(fz_min, fz_max))."""
@@ -238,7 +258,8 @@ class WholeBodyController:
         }
         self._domains: dict[tuple[str, ...], _Domain] = {}
         self.damping = desc.damping_gain
-        self.failures = 0
+        self.failures = 0  # ticks that fell back to damping
+        self.degraded_ticks = 0  # ticks solved only with the hard barriers relaxed
         self._neg_torque_limit = -r.torque_limit
         self._torque_tolerance = r.torque_limit * (1 + 1e-6) + 1e-6  # accepted |u| of a solution
 
@@ -314,7 +335,7 @@ class WholeBodyController:
                 if not 0.0 <= frac <= 1.0:
                     raise ValueError(f"torque_fraction of {j!r} must be in [0, 1], got {frac}")
                 limit[self.desc.actuated_joints.index(j)] *= frac
-            dom.qp.set_torque_limit(limit)
+            dom.set_torque_limit(limit)
         dom.update(r)
         try:
             self._update_barriers(dom)
@@ -331,9 +352,27 @@ class WholeBodyController:
         sol: QPSolution = dom.qp.solve(
             r.M, r.h, dom.J, dom.drift, terms, dom.rows, dom.bounds, dom.G, dom.lower
         )
-        ok = sol.ok and sol.dynamics_residual < 1e-4 and bool((np.abs(sol.u) <= self._torque_tolerance).all())
-        binding = [] if ok else self._binding_barriers(dom, terms)
-        status = sol.status if not binding else f"{sol.status}; binding barriers: {', '.join(binding)}"
+        ok, degraded, binding, status = self._valid(sol), "nominal", [], sol.status
+        if not ok and dom.has_hard_barriers:
+            # degrade, in order: the hard barriers' decay (bounded slack), never the dynamics,
+            # contact, friction, CoP/ZMP or torque rows; the binding barriers are named
+            soft = dom.diagnostic_qp(r).solve(
+                r.M, r.h, dom.J, dom.drift, terms, dom.rows, dom.bounds, dom.G, dom.lower
+            )
+            if soft.ok:
+                binding = [
+                    b.name
+                    for i, b in enumerate(dom.barriers)
+                    if b.spec.mode == "hard" and soft.slack[i] > 1e-6
+                ]
+            if self._valid(soft):
+                status = f"{sol.status} -> barrier slack ({', '.join(binding) or 'none binding'})"
+                sol, ok, degraded = soft, True, "barrier_slack"
+                self.degraded_ticks += 1
+            elif binding:
+                status = f"{sol.status}; binding barriers: {', '.join(binding)}"
+        if not ok:
+            degraded = "damping"
         if ok:
             torque = np.minimum(np.maximum(sol.u, self._neg_torque_limit), r.torque_limit)  # clip
             w = dom.wrench_map @ sol.lam
@@ -374,6 +413,13 @@ class WholeBodyController:
             task_errors=errors,
             barriers=diag,
             binding=binding,
+            degraded=degraded,
+        )
+
+    def _valid(self, sol: QPSolution) -> bool:
+        """A solution the robot can be given: solved, dynamics satisfied, torques within limits."""
+        return (
+            sol.ok and sol.dynamics_residual < 1e-4 and bool((np.abs(sol.u) <= self._torque_tolerance).all())
         )
 
     def _update_barriers(self, dom: _Domain) -> None:
@@ -406,16 +452,3 @@ class WholeBodyController:
             )
             poles = fixed
         b.poles, b.gains, b.active = poles, ecbf_gains(poles), True
-
-    def _binding_barriers(self, dom: _Domain, terms) -> list[str]:
-        """After a failed solve: which hard barriers make the problem infeasible (slack > 0 when soft)."""
-        hard = [i for i, b in enumerate(dom.barriers) if b.spec.mode == "hard"]
-        if not hard:
-            return []
-        r = self.robot
-        sol = dom.diagnostic_qp(r).solve(
-            r.M, r.h, dom.J, dom.drift, terms, dom.rows, dom.bounds, dom.G, dom.lower
-        )
-        if not sol.ok:
-            return []
-        return [dom.barriers[i].name for i in hard if sol.slack[i] > 1e-6]

@@ -40,6 +40,7 @@ class Sample:
     # walking: {"frame", "pos", "ref", "stance", "stance_pos", "stance_rot"} (Figs. 11, 12)
     swing: dict | None = None
     com_axes: tuple[bool, bool, bool] = (True, True, True)  # CoM axes that were a task this tick
+    degraded: bool = False  # solved only with the hard barriers relaxed (their slack)
 
 
 @dataclass
@@ -73,6 +74,7 @@ class Recorder:
         barrier_ctrl: dict,
         swing_refs: dict | None = None,
         com_axes: tuple[bool, bool, bool] = (True, True, True),
+        degraded: bool = False,
     ) -> Sample:
         """One sample from a MuJoCo state (`model`, `data` with kinematics computed) and the
         measured per-foot wrenches (world frame, about each sole site) — the same inputs whether
@@ -127,6 +129,7 @@ class Recorder:
             barrier_h=self.measured.evaluate(data, contacts) if self.measured is not None else {},
             barrier_ctrl=barrier_ctrl,
             com_axes=tuple(bool(a) for a in com_axes),
+            degraded=bool(degraded),
         )
         if swing_refs and len(contacts) == 1:
             frame, ref = next(iter(swing_refs.items()))
@@ -230,6 +233,7 @@ def summarize(
         "friction_margin_min": num(min((s.friction_margin for s in S), default=np.nan)),
         "qp_failures": int(qp_failures),
         "fallback_ticks": int(sum(s.fallback for s in rec.samples)),
+        "degraded_ticks": int(sum(s.degraded for s in rec.samples)),
         "torque_ratio_max": num(max((s.torque_ratio for s in rec.samples), default=np.nan)),
         "non_foot_floor_contacts": int(sum(s.other_contacts for s in rec.samples)),
         "tick_us": {

@@ -136,6 +136,7 @@ def build_report(
             bctrl,
             swing_refs={sf.frame: sf.ref.pos for sf in r.swing_feet},
             com_axes=tuple(r.com_axes),
+            degraded=dg is not None and dg.degraded == "barrier_slack",
         )
 
     done = [e for e in events if e.service == "sim" and e.event == "done"]

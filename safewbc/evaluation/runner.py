@@ -74,6 +74,7 @@ def run_scenario(
             out.barriers,
             swing_refs={f: r.pos for f, (r, _) in refs.swing_foot.items()},
             com_axes=refs.com_axes,
+            degraded=out.degraded == "barrier_slack",
         )
         if (why := fall_reason(s.other_contacts, s.base_height, base0)) is not None:
             fall = {"t_s": round(t, 6), "reason": why}

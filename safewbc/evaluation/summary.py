@@ -99,6 +99,7 @@ class Summary(_Part):
     friction_margin_min: float | None
     qp_failures: int
     fallback_ticks: int
+    degraded_ticks: int | None = None  # ticks solved only with the hard barriers relaxed
     torque_ratio_max: float | None
     non_foot_floor_contacts: int
     tick_us: TickStats

@@ -260,6 +260,8 @@ def common_checks(s: "Summary", cfg: RunConfig) -> list[Check]:
         )
     else:
         checks.append(Check("ZMP margin (passive ankle: reported)", None, f"min margin {fmt(zmp, 'm')}"))
+    if s.degraded_ticks:  # reported: the hard barriers gave way to keep the balance constraints
+        checks.append(Check("ticks with barriers relaxed (slack)", None, str(s.degraded_ticks)))
     fric = s.friction_margin_min
     checks.append(Check("friction satisfied", fric is not None and fric > 0, f"min margin {fmt(fric)}"))
     tr = s.torque_ratio_max

@@ -195,6 +195,7 @@ class WbcService:
                     for k, d in out.barriers.items()
                 },
                 binding=out.binding,
+                degraded=out.degraded,
                 wrenches=out.wrenches.tolist(),
                 zmp=out.zmp.tolist() if np.all(np.isfinite(out.zmp)) else [],
                 task_errors={k: v.tolist() for k, v in out.task_errors.items()},
