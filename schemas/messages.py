@@ -36,9 +36,11 @@ class RunMode(StrEnum):
 
 
 class ActuationMode(StrEnum):
-    """The gateway's actuation: the wbc's torques, or joint damping (the defined stop)."""
+    """The gateway's actuation: the wbc's torques, or a safe stop: joint PD hold (controlled stop,
+    then a crouch) or joint damping."""
 
     TORQUE = "torque"
+    HOLD = "hold"
     DAMPING = "damping"
 
 

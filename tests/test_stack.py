@@ -18,6 +18,8 @@ from mcap.reader import make_reader
 from safewbc.evaluation.report import build_report
 from safewbc.evaluation.runner import run_scenario
 from safewbc.experiments import make_config
+from safewbc.robot.description import load_description
+from safewbc.robot.model import RobotModel
 from safewbc.runtime.launch import Launch
 from safewbc.runtime.mcap_log import messages_by_topic, recover
 from safewbc.runtime.stack import StackConfig
@@ -29,8 +31,8 @@ def _stack(scenario, duration, mode="lockstep", **kw):
     return StackConfig.for_run(cfg, mode, **kw)
 
 
-def _launch(stack, out, hooks=(), timeout=120.0):
-    launch = Launch(stack, out, progress=False, wall_timeout_s=timeout, hooks=hooks)
+def _launch(stack, out, hooks=(), timeout=120.0, **kw):
+    launch = Launch(stack, out, progress=False, wall_timeout_s=timeout, hooks=hooks, **kw)
     rc = launch.run()
     assert all(p.poll() is not None for p in launch.procs.values()), "a service process was left running"
     return rc, launch
@@ -110,7 +112,7 @@ def test_log_has_every_topic_with_schemas_foxglove_reads(lockstep_squat):
     assert s.safety.missing_from_log == 0
 
 
-def test_killing_the_wbc_makes_the_gateway_damp(tmp_path):
+def test_killing_the_wbc_makes_the_gateway_stop(tmp_path):
     def kill_wbc(launch):
         os.kill(launch.procs["wbc"].pid, signal.SIGKILL)
 
@@ -119,20 +121,54 @@ def test_killing_the_wbc_makes_the_gateway_damp(tmp_path):
     cmds = _parse(tmp_path, "command")
     status = _parse(tmp_path, "gateway/status")
     last_cmd_ns = cmds[-1][1].header.stamp_ns
-    damping = [(t, m) for t, m in status if m.mode == "damping"]
-    assert damping, "the gateway never switched to damping"
-    first = damping[0][1]
-    assert "wbc" in first.reason
+    stopped = [(t, m) for t, m in status if m.mode != "torque"]
+    assert stopped, "the gateway never stopped"
+    first = stopped[0][1]
+    assert first.mode == "hold" and "wbc" in first.reason  # the default stop: hold, then crouch
     dt_ms = (first.header.stamp_ns - last_cmd_ns) / 1e6
-    print(f"last command -> damping: {dt_ms:.1f} ms")
+    print(f"last command -> safe stop: {dt_ms:.1f} ms")
     assert 0 <= dt_ms <= 20.0, dt_ms
     # the log holds every command up to the kill: sequence numbers have no gaps
     seqs = [m.header.seq for _, m in cmds]
     assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))
     assert cmds[-1][1].header.t >= 0.99
     # never back to torque mode without a re-arm
-    after = [m.mode for t, m in status if t >= damping[0][0]]
-    assert set(after) == {"damping"}
+    after = [m.mode for t, m in status if t >= stopped[0][0]]
+    assert set(after) == {"hold"}
+
+
+@pytest.mark.parametrize("service, at_s", [("wbc", 1.7), ("planner", 2.9), ("safety_monitor", 4.3)])
+def test_a_dead_peer_during_a_squat_leaves_the_robot_standing(tmp_path, service, at_s):
+    """SIGKILL of a service mid-squat: the gateway's hold stop keeps G1 up. Judged from the states
+    the gateway published (an observer on the wire: the monitor may be the one killed), 5 s after
+    the kill: base above 80 % of its standing height, no floor contact but the feet."""
+    seen = {"states": []}
+
+    def observe(launch):
+        seen["node"] = node = launch.join("observer")
+        node.subscribe("state", lambda msg, _raw: seen["states"].append(msg))
+        node.subscribe(
+            "events", lambda msg, _raw: seen.__setitem__(msg.event, msg) if msg.service == "sim" else 0
+        )
+
+    def kill(launch):
+        os.kill(launch.procs[service].pid, signal.SIGKILL)
+
+    stack = _stack("squat", at_s + 5.0)
+    try:
+        rc, _ = _launch(stack, tmp_path, hooks=[(0.2, observe), (at_s, kill)], stop_on_failure=False)
+    finally:
+        if "node" in seen:
+            seen["node"].close()
+    assert rc != 0
+    assert seen["done"].data.end == "duration reached", seen["done"].data  # the gateway's own verdict
+    base0 = RobotModel(load_description("g1")).standing_configuration()[2]
+    late = [m for m in seen["states"] if m.header.t >= at_s + 4.0]
+    assert late, max(m.header.t for m in seen["states"])
+    for m in late:
+        assert m.mode == "hold" and m.other_contacts == 0, m.header.t
+        assert m.q[2] > 0.8 * base0, (m.header.t, m.q[2], base0)
+        assert all(w[2] > 50.0 for w in m.wrenches.values()), (m.header.t, m.wrenches)  # on both feet
 
 
 def test_garbage_on_every_topic_is_counted_and_survived(tmp_path):
@@ -207,8 +243,8 @@ def test_disabled_barrier_violation_is_caught_by_the_monitor(tmp_path):
     assert s.barriers["left_fist_height"].h_min < -0.002  # really violated (measured)
     estops = _parse(tmp_path, "safety/estop")
     assert estops and "left_fist_height" in estops[0][1].reason
-    damping = [m for _, m in _parse(tmp_path, "gateway/status") if m.mode == "damping"]
-    assert damping and damping[0].reason.startswith("e-stop")
+    stopped = [m for _, m in _parse(tmp_path, "gateway/status") if m.mode != "torque"]
+    assert stopped and stopped[0].mode == "hold" and stopped[0].reason.startswith("e-stop")
     # the e-stop came from measurements: the measured h was below tolerance when it was sent
     statuses = [m for _, m in _parse(tmp_path, "safety/status") if not m.ok]
     assert statuses and any("left_fist_height" in v for m in statuses for v in m.violations)
@@ -216,8 +252,8 @@ def test_disabled_barrier_violation_is_caught_by_the_monitor(tmp_path):
 
 def test_hung_wbc_trips_the_realtime_watchdog(tmp_path):
     """A hung wbc (SIGSTOP: its process and liveliness token stay) is revealed only by command
-    freshness: the gateway damps once the newest command is older than the stale threshold, stays
-    damping after the wbc resumes, and returns to torque control on `gateway/rearm`. Realtime, so
+    freshness: the gateway stops (hold) once the newest command is older than the stale threshold,
+    stays stopped after the wbc resumes, and returns to torque control on `gateway/rearm`. Realtime, so
     the services also report the scheduling class they asked for (SCHED_FIFO for sim and wbc),
     granted or refused."""
     at, threads = {}, []
@@ -253,8 +289,8 @@ def test_hung_wbc_trips_the_realtime_watchdog(tmp_path):
     assert rc == 0
     logged_status = _parse(tmp_path, "gateway/status")
     status = [m for _, m in logged_status]
-    damping = [(t, m) for t, m in logged_status if m.mode == "damping"]
-    assert damping, "the gateway never switched to damping"
+    damping = [(t, m) for t, m in logged_status if m.mode != "torque"]
+    assert damping and damping[0][1].mode == "hold", "the gateway never stopped"
     first_logged, first = damping[0]
     assert first.reason.startswith("stale command"), first.reason
     assert first.header.stamp_ns > at["hung"], "damping before the wbc hung (a false trip)"
@@ -264,7 +300,7 @@ def test_hung_wbc_trips_the_realtime_watchdog(tmp_path):
     dt_ms = (first.header.stamp_ns - max(before)) / 1e6
     print(f"last command -> damping: {dt_ms:.1f} ms (threshold {stale_ms:.0f} ms)")
     assert stale_ms <= dt_ms <= stale_ms + 30.0, dt_ms
-    assert {m.mode for m in status if first.header.stamp_ns <= m.header.stamp_ns < at["rearm"]} == {"damping"}
+    assert {m.mode for m in status if first.header.stamp_ns <= m.header.stamp_ns < at["rearm"]} == {"hold"}
     rearmed = [m for m in status if m.header.stamp_ns >= at["rearm"] and m.mode == "torque"]
     assert rearmed and rearmed[0].reason == "re-armed", [(m.mode, m.reason) for m in status[-5:]]
     assert status[-1].commands_applied > rearmed[0].commands_applied, "no command applied after the re-arm"

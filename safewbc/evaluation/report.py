@@ -175,6 +175,7 @@ def build_report(
                 "estops": [e.reason for e in estops],
                 "gateway_modes": sorted({g.mode for g in gateway}),
                 "damping_reasons": sorted({g.reason for g in gateway if g.mode == ActuationMode.DAMPING}),
+                "stop_reasons": sorted({g.reason for g in gateway if g.mode != ActuationMode.TORQUE}),
                 # the monitor's own account (None if it was killed before it could write it)
                 "monitor_states_checked": monitor.states_checked if monitor else None,
                 "missing_from_log": monitor.missing_from_log if monitor else None,

@@ -84,6 +84,7 @@ class SafetyAccount(_Part):
     estops: list[str]
     gateway_modes: list[str]
     damping_reasons: list[str]
+    stop_reasons: list[str] | None = None  # why the gateway left torque control (hold or damping)
     monitor_states_checked: int | None = None  # None: the monitor was killed before its account
     missing_from_log: int | None = None
 

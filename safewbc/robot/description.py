@@ -110,6 +110,24 @@ class Friction(_Strict):
     fz_min: float = Field(1.0, ge=0, description="minimum normal force per contact, N (eq. 6)")
 
 
+class JointGains(_Strict):
+    joints: list[str] = Field(min_length=1)
+    kp: float = Field(gt=0, description="N m/rad")
+    kd: float = Field(ge=0, description="N m s/rad")
+
+
+class SafeStopSpec(_Strict):
+    """The gateway's controlled stop (`safewbc.safety.safe_stop`): joint PD holding the posture at
+    the fault, then moving to `crouch_posture`."""
+
+    gains: list[JointGains] = Field(min_length=1, description="every actuated joint exactly once")
+    crouch_posture: dict[str, float] = Field(
+        default_factory=dict, description="joint -> angle (rad) of the crouch; others: nominal posture"
+    )
+    hold_s: float = Field(0.5, ge=0, description="s holding the fault posture before the crouch")
+    crouch_s: float = Field(2.0, gt=0, description="s of the minimum-jerk move to the crouch")
+
+
 class RobotDescription(_Strict):
     name: str
     urdf: UrdfSource
@@ -133,6 +151,7 @@ class RobotDescription(_Strict):
     gains: Gains = Gains()
     regularization: Regularization = Regularization()
     damping_gain: float = Field(2.0, gt=0, description="N m s/rad of the safe fallback command tau = -D qdot")
+    safe_stop: SafeStopSpec | None = Field(None, description="PD gains and crouch of the controlled stop")
     loop_closures: list[LoopClosureSpec] = Field(
         default_factory=list, description="closed kinematic chains (rows of J, eq. 2)"
     )
@@ -172,7 +191,29 @@ class RobotDescription(_Strict):
         names = [c.name for c in self.contacts]
         if len(set(names)) != len(names):
             raise ValueError("contact names must be unique")
+        if self.safe_stop is not None:
+            listed = [j for g in self.safe_stop.gains for j in g.joints]
+            if twice := sorted({j for j in listed if listed.count(j) > 1}):
+                raise ValueError(f"safe_stop.gains lists joints more than once: {twice}")
+            if unknown := sorted(set(listed) - act):
+                raise ValueError(f"safe_stop.gains names joints not in actuated_joints: {unknown}")
+            if missing := [j for j in self.actuated_joints if j not in set(listed)]:
+                raise ValueError(f"safe_stop.gains has no gains for {missing}")
+            if unknown := sorted(set(self.safe_stop.crouch_posture) - act):
+                raise ValueError(f"safe_stop.crouch_posture names joints not in actuated_joints: {unknown}")
         return self
+
+    def safe_stop_arrays(self):
+        """(kp, kd, crouch posture) per actuated joint, in description order; None without safe_stop."""
+        if self.safe_stop is None:
+            return None
+        kp, kd = {}, {}
+        for g in self.safe_stop.gains:
+            for j in g.joints:
+                kp[j], kd[j] = g.kp, g.kd
+        crouch = {**self.nominal_posture, **self.safe_stop.crouch_posture}
+        joints = self.actuated_joints
+        return [kp[j] for j in joints], [kd[j] for j in joints], [crouch.get(j, 0.0) for j in joints]
 
     def contact(self, name: str) -> ContactFrame:
         for c in self.contacts:

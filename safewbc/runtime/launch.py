@@ -84,10 +84,13 @@ class Launch:
         wall_timeout_s: float | None = None,
         hooks=(),
         affinity: dict[str, set[int]] | None = None,
+        stop_on_failure: bool = True,
     ):
         """`hooks`: (sim_time, fn) pairs; fn(self) runs once when the simulation passes sim_time
         (fault injection in tests). `wall_timeout_s` bounds the whole run. `affinity` pins
-        services to CPUs (service -> set of CPU ids), e.g. the wbc alone on a core in realtime."""
+        services to CPUs (service -> set of CPU ids), e.g. the wbc alone on a core in realtime.
+        `stop_on_failure=False` lets the sim run to its end after another service died (fault
+        tests: what the gateway's safe stop does to the robot); a dead sim always ends the run."""
         self.stack, self.out, self.router, self.show_progress = stack, out, router, progress
         self.wall_timeout_s = wall_timeout_s
         self.hooks = sorted(hooks, key=lambda h: h[0])
@@ -105,6 +108,8 @@ class Launch:
             **(extra_env or {}),
         )
         self.affinity = dict(affinity or {})
+        self.stop_on_failure = stop_on_failure
+        self.failed: list[str] = []
 
     def join(self, name: str) -> Node:
         """A Zenoh node of this run's network (an operator's rearm, a joystick, fault injection);
@@ -190,8 +195,10 @@ class Launch:
                 if bar is not None:
                     bar.update(self.sim_t - bar.n)
                 crashed = [n for n, p in self.procs.items() if p.poll() not in (None, 0)]
-                if crashed:
-                    sys.stderr.write(f"\nservice(s) failed: {crashed}\n")
+                if new := [n for n in crashed if n not in self.failed]:
+                    sys.stderr.write(f"\nservice(s) failed: {new}\n")
+                    self.failed += new
+                if crashed and (self.stop_on_failure or "sim" in crashed):
                     break
             if bar is not None:
                 bar.close()

@@ -15,6 +15,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from schemas import RunMode
 
 from ..experiments import ConfigError, RunConfig, make_config, parse_value
+from ..safety.safe_stop import StopKind
 
 
 class WbcWait(StrEnum):
@@ -68,7 +69,14 @@ class StackConfig(BaseModel):
     stale_command_periods: float = Field(
         10.0, gt=0, description="realtime watchdog: command older than this many control periods"
     )
-    damping_ramp_s: float = Field(0.02, gt=0, description="torque ramp into damping mode (no torque spikes)")
+    damping_ramp_s: float = Field(
+        0.02, gt=0, description="torque ramp from the last command into the safe stop (no torque spikes)"
+    )
+    safe_stop: StopKind = Field(
+        StopKind.HOLD,
+        description="the gateway's stop on a fault: hold (joint PD on the posture, then a crouch; the robot "
+        "stays up where it stood on both feet) or damping (tau = -D qdot; a humanoid collapses)",
+    )
     realtime_warmup_ticks: int = Field(
         50, ge=1, description="realtime: the first ticks run in lockstep before the wall clock starts"
     )

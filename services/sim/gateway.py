@@ -10,8 +10,10 @@ Gateway contract (docs/gateway-contract.md has the full text):
 - watchdog: a command older than `stale_command_periods` control periods (realtime), no command
   within `command_timeout_s` (lockstep), an `estop`, or the liveliness token of the wbc, the
   planner (frozen references) or the safety monitor (no one could stop the robot any more)
-  disappearing switch the gateway to DAMPING: tau = -D q̇, reached through a `damping_ramp_s`
-  torque ramp (no spikes); `gateway/status` announces it; it stays there until a `gateway/rearm` message
+  disappearing switch the gateway to its SAFE STOP (`StackConfig.safe_stop`): `hold` (default;
+  joint PD holding the posture at the fault, then a crouch, `safewbc.safety.safe_stop`) or
+  `damping` (tau = -D q̇), reached through a `damping_ramp_s` torque ramp (no spikes);
+  `gateway/status` announces it; it stays there until a `gateway/rearm` message
   (accepted only with the wbc alive, no e-stop latched and, in realtime, a fresh command);
 - publishes `gateway/status` at 10 Hz and on every mode change, and lifecycle `events`
   (`done` with the loop-timing statistics when the run ends).
@@ -30,6 +32,7 @@ from safewbc.robot.description import load_description
 from safewbc.robot.model import RobotModel
 from safewbc.runtime.stack import StackConfig
 from safewbc.runtime.transport import Node
+from safewbc.safety.safe_stop import make_safe_stop
 from safewbc.sim.mujoco_sim import MujocoSimulator
 from safewbc.sim.pushes import PushInjector
 from schemas import ActuationMode, LoopReport, RunMode
@@ -37,23 +40,6 @@ from schemas import ActuationMode, LoopReport, RunMode
 log = logging.getLogger("safewbc.sim")
 PEERS = ("wbc", "planner", "safety_monitor")
 MAX_LATE_TICKS_LISTED = 2000  # the `done` event names the late ticks, up to this many
-
-
-class DampingRamp:
-    """Torque that moves from the last command to joint damping -D q̇ within `ramp_s`."""
-
-    def __init__(self, gain: float, ramp_s: float, limit: np.ndarray):
-        self.gain, self.ramp_s, self.limit = gain, ramp_s, limit
-        self.t0: float | None = None
-        self.start = np.zeros_like(limit)
-
-    def begin(self, t: float, last_torque: np.ndarray) -> None:
-        self.t0, self.start = t, last_torque.copy()
-
-    def torque(self, t: float, qd_joints: np.ndarray) -> np.ndarray:
-        damping = np.clip(-self.gain * qd_joints, -self.limit, self.limit)
-        a = min(1.0, max(0.0, (t - self.t0) / self.ramp_s))
-        return (1 - a) * self.start + a * damping
 
 
 class Gateway:
@@ -70,7 +56,10 @@ class Gateway:
         self.stale_s = stack.stale_command_periods * self.period  # realtime watchdog
         self.mode = ActuationMode.TORQUE
         self.reason = "start"
-        self.ramp = DampingRamp(self.desc.damping_gain, stack.damping_ramp_s, self.limit)
+        # its own model: the stop's gravity compensation updates it while the loop uses self.robot
+        self.safe_stop = make_safe_stop(RobotModel(self.desc), stack.safe_stop, stack.damping_ramp_s)
+        self.stop_mode = ActuationMode(str(self.safe_stop.kind))  # hold or damping
+        self.joint_q = self.robot.joint_q_indices(self.desc.actuated_joints)
         self.torque = np.zeros(self.robot.nu)
         self.cond = threading.Condition()
         self.commands: dict[int, tuple[np.ndarray, float]] = {}
@@ -140,32 +129,34 @@ class Gateway:
                 return f"{p} liveliness lost"
         return None
 
-    def _damp_on_estop_or_lost_peer(self, check_peers: bool = True) -> bool:
-        """Under the lock: enter damping on an e-stop or (optionally) a lost peer; True if so."""
+    def _stop_on_estop_or_lost_peer(self, check_peers: bool = True) -> bool:
+        """Under the lock: enter the safe stop on an e-stop or (optionally) a lost peer; True if so."""
         if self.estop_reason is not None:
-            self._enter_damping(f"e-stop: {self.estop_reason}")
+            self._enter_stop(f"e-stop: {self.estop_reason}")
             return True
         if check_peers and (lost := self._lost_peer()):
-            self._enter_damping(lost)
+            self._enter_stop(lost)
             return True
         return False
 
     # --- mode --------------------------------------------------------------------------------
-    def _enter_damping(self, reason: str) -> None:
-        if self.mode == ActuationMode.DAMPING:
+    def _enter_stop(self, reason: str) -> None:
+        """Enter the configured safe stop (hold or damping), once; it lasts until a re-arm."""
+        if self.mode != ActuationMode.TORQUE:
             return
-        self.mode, self.reason = ActuationMode.DAMPING, reason
-        self.ramp.begin(self.sim.time, self.torque)
-        log.warning("DAMPING at t=%.3f s: %s", self.sim.time, reason)
+        self.mode, self.reason = self.stop_mode, reason
+        q, _ = self.sim.state()
+        self.safe_stop.begin(self.sim.time, self.torque, q[self.joint_q])
+        log.warning("SAFE STOP (%s) at t=%.3f s: %s", self.stop_mode, self.sim.time, reason)
         self._publish_status()
 
     def _check_rearm(self) -> None:
-        """Under the lock: leave damping on a re-arm request only if the wbc is alive, no e-stop
+        """Under the lock: leave the safe stop on a re-arm request only if the wbc is alive, no e-stop
         is latched and (realtime) its newest command is fresh; a refusal is announced."""
         if not self.rearm_requested:
             return
         self.rearm_requested = False
-        if self.mode != ActuationMode.DAMPING:
+        if self.mode == ActuationMode.TORQUE:
             return
         refused = None
         if not self.alive.get("wbc"):
@@ -233,10 +224,10 @@ class Gateway:
                     for old in [k for k in self.commands if k < tick]:
                         del self.commands[old]
                     return torque
-                if self.stop.is_set() or self._damp_on_estop_or_lost_peer():
+                if self.stop.is_set() or self._stop_on_estop_or_lost_peer():
                     return None
                 if time.monotonic() > deadline:
-                    self._enter_damping(f"no command for tick {tick} within {self.stack.command_timeout_s} s")
+                    self._enter_stop(f"no command for tick {tick} within {self.stack.command_timeout_s} s")
                     return None
                 self.cond.wait(0.05)
 
@@ -264,7 +255,7 @@ class Gateway:
                 break
             with self.cond:
                 self._check_rearm()
-                self._damp_on_estop_or_lost_peer(check_peers=False)
+                self._stop_on_estop_or_lost_peer(check_peers=False)
             warmup = realtime and tick < self.stack.realtime_warmup_ticks
             if self.mode == ActuationMode.TORQUE and (not realtime or warmup):
                 # realtime starts with a few lockstep ticks (the wbc's first solves set up the
@@ -283,9 +274,11 @@ class Gateway:
                         # and delays the Zenoh thread that delivers the commands)
                         time.sleep(d)
                     self._realtime_command(tick, sub)
-                if self.mode == ActuationMode.DAMPING:
-                    _, v = self.sim.state()
-                    self.torque = self.ramp.torque(self.sim.time, v[self.robot.actuated_v_index])
+                if self.mode != ActuationMode.TORQUE:
+                    q, v = self.sim.state()
+                    self.torque = self.safe_stop.torque(
+                        self.sim.time, q, q[self.joint_q], v[self.robot.actuated_v_index]
+                    )
                 self.sim.set_torque(self.torque)
                 self.pushes(self.sim, self.sim.time)
                 self.sim.step(1)
@@ -308,16 +301,16 @@ class Gateway:
         then apply it; count the tick late if the command answering its state had not arrived by
         the last physics step of its control period (the step before the next state)."""
         with self.cond:
-            if self.mode != ActuationMode.TORQUE or self._damp_on_estop_or_lost_peer():
+            if self.mode != ActuationMode.TORQUE or self._stop_on_estop_or_lost_peer():
                 return
             latest, now = self.latest_cmd, time.perf_counter()
             if latest is None:
                 sent0 = self.state_sent_at.get(0)
                 if sent0 is not None and now - sent0 > max(self.stale_s, 0.5):
-                    self._enter_damping("no command received")
+                    self._enter_stop("no command received")
                     return
             elif now - latest[2] > self.stale_s and tick > 0:
-                self._enter_damping(f"stale command ({(now - latest[2]) * 1e3:.1f} ms old)")
+                self._enter_stop(f"stale command ({(now - latest[2]) * 1e3:.1f} ms old)")
                 return
             else:
                 self.torque = latest[1]

@@ -94,6 +94,38 @@ gains:
   swing_foot: {kp: 400.0, kd: 40.0, weight: 10.0}
   posture: {kp: 25.0, kd: 10.0, weight: 0.001}
 damping_gain: 2.0
+# The gateway's controlled stop (docs/gateway-contract.md): joint PD holding the posture at the
+# fault, then a minimum-jerk move to a crouch (hip -Δ, knee ≈ 2Δ, ankle -Δ keeps the feet flat
+# and the hips over the ankles). Gains chosen for this project and checked in MuJoCo by the fault
+# tests (tests/test_safe_stop.py); wrists are soft because their links are light (kd/I·dt < 1).
+safe_stop:
+  gains:
+    - joints: [left_hip_pitch_joint, left_hip_roll_joint, left_hip_yaw_joint,
+               right_hip_pitch_joint, right_hip_roll_joint, right_hip_yaw_joint]
+      kp: 300.0
+      kd: 6.0
+    - {joints: [left_knee_joint, right_knee_joint], kp: 300.0, kd: 6.0}
+    - joints: [left_ankle_pitch_joint, left_ankle_roll_joint, right_ankle_pitch_joint, right_ankle_roll_joint]
+      kp: 300.0
+      kd: 6.0
+    - {joints: [waist_yaw_joint, waist_roll_joint, waist_pitch_joint], kp: 150.0, kd: 4.0}
+    - joints: [left_shoulder_pitch_joint, left_shoulder_roll_joint, left_shoulder_yaw_joint, left_elbow_joint,
+               right_shoulder_pitch_joint, right_shoulder_roll_joint, right_shoulder_yaw_joint, right_elbow_joint]
+      kp: 40.0
+      kd: 1.5
+    - joints: [left_wrist_roll_joint, left_wrist_pitch_joint, left_wrist_yaw_joint,
+               right_wrist_roll_joint, right_wrist_pitch_joint, right_wrist_yaw_joint]
+      kp: 10.0
+      kd: 0.3
+  crouch_posture:
+    left_hip_pitch_joint: -0.4
+    left_knee_joint: 0.85
+    left_ankle_pitch_joint: -0.45
+    right_hip_pitch_joint: -0.4
+    right_knee_joint: 0.85
+    right_ankle_pitch_joint: -0.45
+  hold_s: 0.5
+  crouch_s: 2.0
 # MuJoCo collision geoms between the two legs are enabled (and counted): paper IV-D.
 collision_groups:
   - [left_hip_roll_link, left_hip_yaw_link, left_knee_link, left_ankle_pitch_link, left_ankle_roll_link]
