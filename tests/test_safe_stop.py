@@ -1,0 +1,106 @@
+"""The gateway's safe stop, without Zenoh: its torque law, its timing, and what it does to G1 in
+MuJoCo when it takes over from the controller."""
+
+import numpy as np
+import pytest
+
+from safewbc.control.controller import WholeBodyController
+from safewbc.experiments import RunSetup, make_config, make_planner
+from safewbc.robot.description import DescriptionError, RobotDescription, load_description
+from safewbc.robot.model import RobotModel
+from safewbc.safety.safe_stop import SafeStop, StandingGravity, StopKind, make_safe_stop
+from safewbc.sim.mujoco_sim import MujocoSimulator
+
+
+def test_standing_gravity_holds_g1_still_in_mujoco(g1_desc):
+    """τ_g alone (no PD) keeps the standing robot at rest: eq. (1) at zero velocity and
+    acceleration, measured in MuJoCo; zero torque lets it sink at once."""
+    robot = RobotModel(g1_desc)
+    gravity = StandingGravity(RobotModel(g1_desc))
+    speeds = {}
+    for name, law in (("gravity", gravity), ("zero", lambda q: np.zeros(robot.nu))):
+        sim = MujocoSimulator(g1_desc, robot.model, 1e-3)
+        sim.reset(robot.standing_configuration())
+        for _ in range(200):
+            sim.set_torque(law(sim.state()[0]))
+            sim.step(1)
+        speeds[name] = float(np.max(np.abs(sim.state()[1][6:])))
+    assert speeds["gravity"] < 0.02, speeds
+    assert speeds["zero"] > 10 * speeds["gravity"], speeds
+
+
+def test_the_stop_ramps_from_the_last_command_then_follows_its_law():
+    n = 3
+    limit = np.full(n, 10.0)
+    kp, kd, crouch = np.full(n, 100.0), np.full(n, 2.0), np.array([0.5, -0.5, 0.0])
+    hold = SafeStop(StopKind.HOLD, limit, 2.0, 0.02, kp, kd, crouch, hold_s=0.5, crouch_s=2.0)
+    q0, last = np.zeros(n), np.array([3.0, -3.0, 1.0])
+    hold.begin(1.0, last, q0)
+    np.testing.assert_allclose(hold.torque(1.0, None, q0, np.zeros(n)), last)  # no torque step
+    np.testing.assert_allclose(hold.reference(1.4), q0)  # holding the fault posture
+    np.testing.assert_allclose(hold.reference(3.5), crouch)  # then at the crouch, and stays
+    np.testing.assert_allclose(hold.reference(9.0), crouch)
+    mid = hold.reference(2.5)  # halfway through the minimum-jerk move
+    np.testing.assert_allclose(mid, 0.5 * crouch)
+    q, qd = np.array([0.1, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
+    expect = np.clip(kp * (crouch - q) - kd * qd, -limit, limit)  # PD only (no gravity model given)
+    np.testing.assert_allclose(hold.torque(5.0, None, q, qd), expect)
+    damp = SafeStop(StopKind.DAMPING, limit, 2.0, 0.02)
+    damp.begin(0.0, last, q0)
+    np.testing.assert_allclose(damp.torque(0.01, None, q0, qd), 0.5 * last + 0.5 * (-2.0 * qd))
+    np.testing.assert_allclose(damp.torque(1.0, None, q0, 10 * qd), np.clip(-20.0 * qd, -limit, limit))
+
+
+@pytest.mark.parametrize("scenario, fault_s", [("squat", 3.3), ("arms", 6.5)])
+def test_hold_takes_over_from_the_controller_and_g1_stays_up(scenario, fault_s):
+    """The controller runs the experiment until the fault, then the stop alone for 3.5 s (the
+    hold, the move to the crouch and a second in it): measured in MuJoCo."""
+    cfg = make_config(scenario)
+    setup = RunSetup.of(cfg)
+    robot, desc = setup.robot, setup.desc
+    planner = make_planner(cfg, robot)
+    ctrl = WholeBodyController(desc, robot=robot, barriers=setup.specs)
+    sim = MujocoSimulator(desc, robot.model, cfg.sim_dt)
+    sim.reset(planner.q0)
+    stop = make_safe_stop(RobotModel(desc), StopKind.HOLD, 0.02)
+    qi, vi = robot.joint_q_indices(desc.actuated_joints), robot.actuated_v_index
+    torque = np.zeros(robot.nu)
+    while sim.time < fault_s:
+        q, v = sim.state()
+        refs = planner.references(sim.time, q, v, sim.foot_contacts()[0])
+        torque = ctrl.compute(q, v, refs).torque
+        sim.set_torque(torque)
+        sim.step(cfg.decimation)
+    q, _ = sim.state()
+    stop.begin(sim.time, torque, q[qi])
+    while sim.time < fault_s + 3.5:
+        q, v = sim.state()
+        sim.set_torque(stop.torque(sim.time, q, q[qi], v[vi]))
+        sim.step(1)
+        wrenches, others = sim.foot_contacts()
+        assert others == 0, sim.time
+    q, v = sim.state()
+    assert q[2] > 0.8 * planner.q0[2]
+    assert all(w[2] > 50.0 for w in wrenches.values())  # on both feet
+    np.testing.assert_allclose(q[qi], stop.crouch, atol=0.1)  # settled near the crouch
+    assert np.max(np.abs(v)) < 0.05  # and at rest
+
+
+def test_hold_needs_the_description_gains(g1_desc):
+    data = g1_desc.model_dump()
+    data["safe_stop"] = None
+    bare = RobotModel(RobotDescription.model_validate(data))
+    with pytest.raises(ValueError, match="safe_stop=damping"):
+        make_safe_stop(bare, StopKind.HOLD, 0.02)
+    assert make_safe_stop(bare, StopKind.DAMPING, 0.02).kind == StopKind.DAMPING
+
+
+def test_the_description_gives_every_joint_exactly_one_gain(tmp_path):
+    import yaml
+
+    data = load_description("g1").model_dump(mode="json")
+    data["safe_stop"]["gains"][1]["joints"] = ["left_knee_joint"]  # right knee left out
+    path = tmp_path / "robot.yaml"
+    path.write_text(yaml.safe_dump(data))
+    with pytest.raises(DescriptionError, match="no gains for \\['right_knee_joint'\\]"):
+        load_description(path)
