@@ -48,18 +48,19 @@ def test_walking_in_place_and_a_velocity_change_are_followed(tmp_path):
     assert _failed(s) == []
 
 
-def test_push_barrier_holds_where_the_unconstrained_controller_crosses(tmp_path):
-    """IV-D at the paper's 30 N: without the barrier the swing foot crosses h = y_sw - d; with it
-    h stays >= -1 mm, no leg contact, no fall — while the planner's reference crosses."""
+def test_push_barrier_prevents_the_collision_and_the_robot_recovers(tmp_path):
+    """IV-D, Fig. 12: at 50 N without the barrier the swing foot crosses and the legs collide
+    (MuJoCo contacts); with it h stays >= -1 mm, no leg contact, no fall — the planner keeps its
+    steps inside the safe set and recovers by stepping quicker."""
     free = run_scenario(
-        make_config("push", ["clearance_barrier=false"]), tmp_path / "free", plots=False
+        make_config("push", ["clearance_barrier=false", "push_force=50"]), tmp_path / "free", plots=False
     ).summary
-    safe = run_scenario(make_config("push"), tmp_path / "safe", plots=False).summary
+    safe = run_scenario(make_config("push", ["push_force=50"]), tmp_path / "safe", plots=False).summary
     assert free.pushes and safe.pushes and free.pushes[0]["force"] == safe.pushes[0]["force"]
     assert free.barriers["swing_clearance"].enforced is False
-    assert free.barriers["swing_clearance"].h_min < -0.01
+    assert free.barriers["swing_clearance"].h_min < -0.01 and free.leg_collisions > 0
     assert safe.barriers["swing_clearance"].h_min >= -0.001
-    assert safe.swing_reference_clearance_min_m < 0
+    assert safe.swing_reference_clearance_min_m >= 0  # never asked for a forbidden step
     assert safe.leg_collisions == 0 and not safe.fell and safe.qp_failures == 0
     assert _failed(safe) == []
 

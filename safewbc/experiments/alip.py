@@ -71,6 +71,8 @@ class WalkPlanner(ScenarioPlanner):
         self.phase = Phase.START
         self.stance = self.right if cfg.first_stance == "right" else self.left
         self.phase_t0 = 0.0
+        self.x, self.step_T = 0.0, cfg.step_period
+        self._x_anchor = (0.0, 0.0)
         self.swing_start = np.zeros(3)
         self.target = np.zeros(3)
         self.stance_pos = np.zeros(3)
@@ -148,13 +150,65 @@ class WalkPlanner(ScenarioPlanner):
         mHl = self.m * self.H * self.ell
         return math.cosh(a) * x + math.sinh(a) / mHl * L, mHl * math.sinh(a) * x + math.cosh(a) * L
 
+    def lateral_bounds(self) -> tuple[float, float]:
+        """The lateral distances between the feet the planner may ask for: the kinematic range,
+        with the inner bound raised to the swing-clearance barrier's d (+1 cm) when the barrier is
+        enforced (`plan_in_safe_set`): the planner never asks for a step the barrier forbids."""
+        cfg = self.cfg
+        lo = cfg.min_step_width
+        if cfg.plan_in_safe_set and cfg.clearance_barrier:
+            lo = max(lo, cfg.clearance + 0.01)
+        return lo, cfg.max_step_width
+
+    def remaining(self, step_T: float | None = None) -> float:
+        """Time until the centre of pressure reaches the new foot (the middle of the double
+        support) if this single support lasts `step_T` (default: as currently planned)."""
+        T = self.step_T if step_T is None else step_T
+        return max(0.0, (1.0 - self.x) * T + 0.5 * self.cfg.ds_period)
+
     def foot_target(self, t: float) -> np.ndarray:
+        """The swing foot's touchdown point (world, sole frame), clamped to the allowed region."""
+        rel, sign = self._placement(self.remaining())
+        lo, hi = self.lateral_bounds()
+        rel[0] = float(np.clip(rel[0], -self.cfg.max_step_length, self.cfg.max_step_length))
+        rel[1] = sign * float(np.clip(sign * rel[1], lo, hi))
+        pivot = self.stance_pos + _rz(self.yaw) @ np.array([rel[0], rel[1], 0.0])
+        world = pivot + _rz(self.yaw) @ np.array([*self.sole_offset, 0.0])  # the swing task's frame: the sole
+        world[2] = self.ground_z
+        return world
+
+    def _adapt_step_time(self) -> None:
+        """Quicker step when the placement the ALIP needs is out of the allowed region (after a
+        push, or because the clearance barrier takes away the crossing step): the CoM travels
+        less before the new foot takes over, so the demanded lateral placement shrinks toward the
+        reachable range. The largest single-support time in [min_step_period, step_T] whose
+        demand is reachable is chosen (or the one with the smallest excess); it only shortens,
+        and only in the first 60 % of the step, so the swing never has to be undone."""
+        cfg = self.cfg
+        if cfg.min_step_period >= self.step_T or self.x > 0.6:
+            return
+        lo, hi = self.lateral_bounds()
+
+        def excess(T: float) -> float:
+            rel, sign = self._placement(self.remaining(T))
+            lateral = sign * rel[1]
+            return max(lo - lateral, lateral - hi, 0.0)
+
+        if excess(self.step_T) == 0.0:
+            return
+        candidates = np.arange(self.step_T, cfg.min_step_period - 1e-9, -0.02)
+        costs = [excess(float(T)) for T in candidates]
+        ok = [T for T, c in zip(candidates, costs) if c == 0.0]
+        self.step_T = float(ok[0] if ok else candidates[int(np.argmin(costs))])
+        self._x_anchor = (self.x, self.last_t)
+
+    def _placement(self, remaining: float) -> tuple[np.ndarray, float]:
+        """Deadbeat placement (x, y) of the swing pivot relative to the stance pivot (heading
+        frame), unclamped, for a single support ending in `remaining` s; and the swing side."""
         cfg = self.cfg
         # a step lasts the single support plus the force-blending double support (the CoM keeps
-        # moving about the old contact meanwhile): T_step = T + T_ds
+        # moving about the old contact meanwhile): T_step = T + T_ds; the next one is nominal
         T = cfg.step_period + cfg.ds_period
-        # the centre of pressure reaches the new foot in the middle of the double support
-        remaining = max(0.0, cfg.step_period + 0.5 * cfg.ds_period - (t - self.phase_t0))
         xc, yc, Ly, Lx = self.alip_state(self.stance_pos)
         x_end, Ly_end = self._predict(xc, Ly, remaining)
         y_end, Lx_end = self._predict(yc, Lx, remaining)
@@ -172,18 +226,7 @@ class WalkPlanner(ScenarioPlanner):
         sign = self.side(self.swing())  # left stance next: CoM ends moving right (L' < 0)
         Lp_des = -sign * 0.5 * mH * width * self.ell * sT / (1 + cT) + mH * vy
         uy = (cT * Lx_end - Lp_des) / (mHl * sT)
-        # relative to the stance foot, in the heading frame, clamped to kinematic limits
-        rel = np.array([x_end + ux, y_end + uy])
-        rel[0] = float(np.clip(rel[0], -cfg.max_step_length, cfg.max_step_length))
-        lateral = sign * rel[1]
-        lateral = float(np.clip(lateral, cfg.min_step_width, cfg.max_step_width))
-        rel[1] = sign * lateral
-        pivot = self.stance_pos + _rz(self.yaw) @ np.array([rel[0], rel[1], 0.0])
-        world = pivot + _rz(self.yaw) @ np.array(
-            [*self.sole_offset, 0.0]
-        )  # the swing task's frame is the sole
-        world[2] = self.ground_z
-        return world
+        return np.array([x_end + ux, y_end + uy]), sign
 
     # --- references ------------------------------------------------------------------------
     def references(self, t: float, q=None, v=None, wrenches=None) -> References:
@@ -229,9 +272,9 @@ class WalkPlanner(ScenarioPlanner):
             }
             com, com_axes = self._ds_com_reference(a, com_z), (True, True, True)
         else:
-            tau = t - self.phase_t0
+            self._adapt_step_time()
             self.target = self.foot_target(t)
-            swing_refs[self.swing()] = (self._swing_ref(tau), R_heading)
+            swing_refs[self.swing()] = (self._swing_ref(self.x, self.step_T), R_heading)
         fraction = {}
         if self.phase == Phase.SINGLE:
             # passive stance ankle (zero torque, the paper's ALIP), or active: the CoP rows of the
@@ -290,7 +333,7 @@ class WalkPlanner(ScenarioPlanner):
             contact_force_max=limits,
         )
 
-    def _swing_ref(self, tau: float) -> TaskReference:
+    def _swing_ref(self, phase: float, T: float) -> TaskReference:
         """Eq. (35): p = p(τ0) + s (u - p(τ0)) horizontally toward the moving target u, a height bump
         vertically, reaching the ground at T with a small downward speed (so touchdown happens on
         time, as the foot placement assumes) and continuing down past T until contact.
@@ -299,10 +342,12 @@ class WalkPlanner(ScenarioPlanner):
         and an acceleration step: on G1 (a 0.2 m swing in T = 0.4 s) that is a 2.5 m/s step at
         lift-off, 60-80 N m torque jumps at the hips and a pelvis spun up to 5 rad/s. We keep the
         form of (35) with blends that start and end at rest with zero acceleration:
-        s = smoothstep5(τ/T) (minimum jerk) and z = 64 a x³(1-x)³, x = τ/T (apex a at T/2)."""
+        s = smoothstep5(τ/T) (minimum jerk) and z = 64 a x³(1-x)³, x = τ/T (apex a at T/2).
+        `phase` is x, integrated as dx/dt = 1/T so that a shortened step (`_adapt_step_time`)
+        stays continuous; T is the current single-support time."""
         cfg = self.cfg
-        T = cfg.step_period
-        x = min(tau / T, 1.0)
+        tau = phase * T
+        x = min(phase, 1.0)
         s, sd, sdd = smoothstep5(x)
         sd, sdd = sd / T, sdd / T**2
         p0, u = self.swing_start, self.target
@@ -336,15 +381,12 @@ class WalkPlanner(ScenarioPlanner):
             if t - self.phase_t0 >= cfg.ds_period:
                 self._begin_ss(t)
             return
-        tau = t - self.phase_t0
+        # progress x through the single support: dx/dt = 1/step_T, anchored where step_T changed
+        self.x = self._x_anchor[0] + (t - self._x_anchor[1]) / self.step_T
         sw = self.swing()
         load = loads.get(sw)
-        by_contact = (
-            load is not None
-            and tau > 0.5 * cfg.step_period
-            and load > cfg.touchdown_force_ratio * self.weight
-        )
-        by_time = tau > cfg.step_period + cfg.touchdown_timeout
+        by_contact = load is not None and self.x > 0.5 and load > cfg.touchdown_force_ratio * self.weight
+        by_time = (self.x - 1.0) * self.step_T > cfg.touchdown_timeout
         if by_contact or by_time:
             self._correct_from_steps(t, sw)
             self.touchdowns.append((t, sw, "contact" if by_contact else "time"))
@@ -380,6 +422,8 @@ class WalkPlanner(ScenarioPlanner):
         """Single support on `self.stance`: the other foot lifts off from where it is."""
         r = self.robot
         self.phase, self.phase_t0 = Phase.SINGLE, t
+        self.x, self.step_T = 0.0, self.cfg.step_period  # progress through this single support, its time
+        self._x_anchor = (0.0, t)
         self.ground_z = float(r.placement(self.fid[self.stance]).translation[2])
         self.stance_pos = self.pivot(self.stance)
         self.swing_start = r.placement(self.fid[self.swing()]).translation.copy()

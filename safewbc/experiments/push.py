@@ -49,11 +49,9 @@ class PushConfig(WalkConfig):
         return self
 
 
-def crossed(s) -> bool:
-    """The swing foot crossed the clearance (measured h < 0) or the legs touched."""
-    b = s.barriers.get("swing_clearance")
-    h = b.h_min if b is not None else None
-    return (h is not None and h < 0) or (s.leg_collisions or 0) > 0
+def collided(s) -> bool:
+    """The legs touched: MuJoCo contacts between the two legs' collision groups."""
+    return (s.leg_collisions or 0) > 0
 
 
 class Push(Experiment):
@@ -67,19 +65,17 @@ class Push(Experiment):
     def checks(self, s, cfg: PushConfig) -> list[Check]:
         checks = walking_checks(s, cfg)
         b = s.barriers.get("swing_clearance")
-        if b is not None and b.enforced:
-            ref = s.swing_reference_clearance_min_m
-            checks.append(
-                Check(
-                    "planner reference crosses h = 0",
-                    ref is not None and ref < 0,
-                    f"reference h_min {fmt(ref, 'm')}",
-                )
-            )
+        ref = s.swing_reference_clearance_min_m
+        if b is not None and b.enforced and cfg.plan_in_safe_set:  # the planner knows the safe set
+            ok = ref is not None and ref >= 0
+            checks.append(Check("planner plans inside the safe set", ok, f"reference h_min {fmt(ref, 'm')}"))
+        else:
+            checks.append(Check("planner reference (observed)", None, f"reference h_min {fmt(ref, 'm')}"))
         return checks
 
     def run_suite(self, suite) -> bool:
-        """The push search, then the barrier runs; False when no magnitude crossed."""
+        """The push search, then the barrier runs; False when no magnitude made the legs collide
+        or a barrier run failed its checks."""
         found, tried, runs = None, [], {}
         for force in PUSH_SEARCH_N:
             name = f"push_unconstrained_{force:g}N"
@@ -87,7 +83,7 @@ class Push(Experiment):
             if summary is None:
                 return False
             runs[f"unconstrained_{force:g}N"] = summary
-            hit = crossed(summary)
+            hit = collided(summary)
             h = summary.barriers["swing_clearance"].h_min
             tried.append(
                 {
@@ -95,33 +91,33 @@ class Push(Experiment):
                     "h_min_m": h,
                     "leg_collisions": summary.leg_collisions,
                     "fell": summary.fell,
-                    "crossed": hit,
+                    "collided": hit,
                 }
             )
             suite.say(
                 f"\n== {name}: swing clearance h_min {h} m, leg contacts {summary.leg_collisions}, "
-                f"fell={summary.fell} -> {'CROSSED' if hit else 'held'} =="
+                f"fell={summary.fell} -> {'LEGS COLLIDED' if hit else 'no collision'} =="
             )
             suite.results[name] = {
                 "passed": True,
                 "mode": suite.mode_label("lockstep"),
                 "summary": suite.summary_path(name),
-                "crossed": hit,
+                "collided": hit,
             }
             if hit:
                 found = force
                 break
         suite.results["push_search"] = {
             "tried": tried,
-            "smallest_crossing_force_n": found,
+            "smallest_collision_force_n": found,
             "passed": found is not None,
         }
         if found is None:
             suite.say(
-                f"\npush search: no magnitude in {PUSH_SEARCH_N} N made the unconstrained controller cross"
+                f"\npush search: no magnitude in {PUSH_SEARCH_N} N made the legs collide without the barrier"
             )
             return False
-        suite.say(f"\npush search: smallest crossing magnitude {found:g} N")
+        suite.say(f"\npush search: without the barrier the legs collide from {found:g} N")
         ok = True
         for force in sorted({30.0, found}):
             name = f"push_barrier_{force:g}N"

@@ -87,6 +87,16 @@ class WalkConfig(RunConfig):
     clearance: float = Field(
         0.10, ge=0.0, le=0.3, description="swing-clearance barrier d, m (paper 0.07 on Digit)"
     )
+    plan_in_safe_set: bool = Field(
+        True, description="with the clearance barrier enforced, never plan a step inside it (d + 1 cm)"
+    )
+    min_step_period: float = Field(
+        0.2,
+        ge=0.15,
+        le=1.0,
+        description="shortest single support the planner may switch to when the placement it needs is out "
+        "of reach (= step_period: fixed step timing)",
+    )
     clearance_barrier: bool = Field(
         True,
         description="False: the swing-clearance barrier is only observed (the unconstrained run of IV-D)",
