@@ -12,6 +12,15 @@ Foot placement relative to the CoM at touchdown, deadbeat on L at the end of the
     u_y = (cosh(ℓT) L̂'_x - L'^des) / (m H ℓ sinh(ℓT)),  L'^des = ±½ m H W ℓ sinh(ℓT)/(1+cosh(ℓT)) + m H v_y
 (all in the heading frame). Swing foot: eq. (35) with minimum-jerk blends (see `_swing_ref`).
 
+The allowed region (`lateral_bounds`): the lateral distance w between the feet is clamped to
+    w ∈ [w_lo, w_max],   w_lo = max(min_step_width, d + 0.01)  with the clearance barrier enforced
+(d its clearance), so the planner never asks for a step the barrier forbids. When the deadbeat
+w(r) needed at the end of this single support (remaining time r = (1 − x) T_ss + T_ds / 2, x the
+phase) is outside it, the single support is shortened (`_adapt_step_time`):
+    T_ss ← max{T ∈ [min_step_period, T_ss] : w((1 − x) T + T_ds / 2) ∈ [w_lo, w_max]}
+(or the T with the smallest excess): the CoM travels less before the new foot takes over, which
+is the recovery the allowed region leaves after a push toward the stance leg.
+
 Phases: `start` (double support, CoM shifts toward the first stance foot) -> alternating single
 support (`ss`) separated by short double-support `ds` windows in which the contact forces are
 blended (the new stance foot loads while the old one unloads), so the QP never sees a force jump.
