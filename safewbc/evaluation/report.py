@@ -37,6 +37,7 @@ from ..runtime.mcap_log import LogError, messages_by_topic
 from ..runtime.stack import StackConfig
 from ..safety.measured_barriers import MeasuredBarriers
 from ..sim.mujoco_sim import load_state
+from ..sim.perturbation import perturb
 from .metrics import Recorder, RunRecord, summarize
 
 
@@ -85,6 +86,8 @@ def build_report(
     setup = RunSetup.of(cfg)
     desc, robot, specs = setup.desc, setup.robot, setup.specs
     mj = build_mujoco(desc, cfg.sim_dt)
+    if cfg.sim_perturbation is not None:  # measured on the robot that ran, not on its model
+        perturb(mj, desc.actuated_joints, cfg.sim_perturbation)
     data = mujoco.MjData(mj)
     smap = StateMap(robot.model, mj, desc.actuated_joints)
     rec = Recorder(

@@ -38,7 +38,7 @@ def run_scenario(
     exp = experiment(cfg.scenario)
     planner = exp.planner(cfg, robot)
     ctrl = WholeBodyController(desc, robot=robot, formulation=cfg.formulation, barriers=specs)
-    sim = MujocoSimulator(desc, robot.model, cfg.sim_dt, cfg.floor_friction)
+    sim = MujocoSimulator(desc, robot.model, cfg.sim_dt, cfg.floor_friction, cfg.sim_perturbation)
     sim.reset(planner.q0)
     measured = MeasuredBarriers.for_description(sim.model, specs, desc)
     rec = Recorder(desc, cfg.settle_s, specs=specs, measured=measured)

@@ -18,6 +18,7 @@ from ..barrier_specs import BarrierSpec
 from ..control.references import References, TaskReference
 from ..robot.description import RobotDescription, load_description
 from ..robot.model import RobotModel
+from ..sim.perturbation import SimPerturbation
 
 if TYPE_CHECKING:
     from ..evaluation.summary import Summary
@@ -64,6 +65,9 @@ class RunConfig(BaseModel):
     disabled_barriers: list[str] = Field(default_factory=list, description="names of barriers to leave out")
     pushes: list[PushSpec] = Field(
         default_factory=list, description="external pushes applied by the simulator"
+    )
+    sim_perturbation: SimPerturbation | None = Field(
+        None, description="a simulated robot that is not its model (seeded; the controller stays nominal)"
     )
 
     def default_barriers(self, standing_com_z: float) -> list:

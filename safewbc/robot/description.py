@@ -116,6 +116,11 @@ class JointGains(_Strict):
     kd: float = Field(ge=0, description="N m s/rad")
 
 
+class JointArmature(_Strict):
+    joints: list[str] = Field(min_length=1)
+    armature: float = Field(ge=0, description="reflected rotor inertia of the drive, kg m^2")
+
+
 class SafeStopSpec(_Strict):
     """The gateway's controlled stop (`safewbc.safety.safe_stop`): joint PD holding the posture at
     the fault, then moving to `crouch_posture`."""
@@ -152,6 +157,11 @@ class RobotDescription(_Strict):
     regularization: Regularization = Regularization()
     damping_gain: float = Field(2.0, gt=0, description="N m s/rad of the safe fallback command tau = -D qdot")
     safe_stop: SafeStopSpec | None = Field(None, description="PD gains and crouch of the controlled stop")
+    drive_armature: list[JointArmature] = Field(
+        default_factory=list,
+        description="drives' reflected inertia per joint (both the simulator and the controller's model "
+        "carry it); joints not listed: 0",
+    )
     loop_closures: list[LoopClosureSpec] = Field(
         default_factory=list, description="closed kinematic chains (rows of J, eq. 2)"
     )
@@ -191,6 +201,11 @@ class RobotDescription(_Strict):
         names = [c.name for c in self.contacts]
         if len(set(names)) != len(names):
             raise ValueError("contact names must be unique")
+        arm = [j for g in self.drive_armature for j in g.joints]
+        if twice := sorted({j for j in arm if arm.count(j) > 1}):
+            raise ValueError(f"drive_armature lists joints more than once: {twice}")
+        if unknown := sorted(set(arm) - act):
+            raise ValueError(f"drive_armature names joints not in actuated_joints: {unknown}")
         if self.safe_stop is not None:
             listed = [j for g in self.safe_stop.gains for j in g.joints]
             if twice := sorted({j for j in listed if listed.count(j) > 1}):
@@ -202,6 +217,10 @@ class RobotDescription(_Strict):
             if unknown := sorted(set(self.safe_stop.crouch_posture) - act):
                 raise ValueError(f"safe_stop.crouch_posture names joints not in actuated_joints: {unknown}")
         return self
+
+    def armature(self) -> dict[str, float]:
+        """joint -> drive armature (kg m^2), the joints the description lists."""
+        return {j: g.armature for g in self.drive_armature for j in g.joints}
 
     def safe_stop_arrays(self):
         """(kp, kd, crouch posture) per actuated joint, in description order; None without safe_stop."""

@@ -63,6 +63,8 @@ def build_pinocchio(desc: RobotDescription) -> PinocchioRobot:
     for f in [desc.torso_frame, *desc.hand_frames.values()]:
         if not model.existFrame(f):
             raise DescriptionError(f"robot {desc.name!r}: frame {f!r} is not in the URDF")
+    for j, a in desc.armature().items():  # the drives' reflected inertia (crba adds it to M)
+        model.armature[model.joints[model.getJointId(j)].idx_v] = a
     ids = []
     for c in desc.contacts:
         if not model.existFrame(c.parent_link):
@@ -171,4 +173,6 @@ def build_mujoco(
             raise DescriptionError(f"robot {desc.name!r}: joint {j!r} has no effort limit in the URDF")
         model.actuator_ctrlrange[i] = lim
         model.actuator_ctrllimited[i] = 1
+    for j, a in desc.armature().items():  # the drives' reflected inertia (as in build_pinocchio)
+        model.dof_armature[model.jnt_dofadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j)]] = a
     return model

@@ -15,6 +15,7 @@ import pinocchio as pin
 from ..robot.conventions import StateMap
 from ..robot.description import RobotDescription
 from ..robot.loader import FLOOR_GEOM, build_mujoco
+from .perturbation import perturb
 
 
 def sync_kinematics(model: mujoco.MjModel, data: mujoco.MjData) -> None:
@@ -38,9 +39,12 @@ class MujocoSimulator:
         pin_model: pin.Model,
         timestep: float = 1e-3,
         floor_friction: float = 1.0,
+        perturbation=None,
     ):
+        """`perturbation` (a `SimPerturbation`): the simulated robot differs from the description."""
         self.desc = desc
         self.model = build_mujoco(desc, timestep, floor_friction)
+        self.perturbation = perturb(self.model, desc.actuated_joints, perturbation) if perturbation else None
         self.data = mujoco.MjData(self.model)
         self.map = StateMap(pin_model, self.model, desc.actuated_joints)
         self.timestep = timestep

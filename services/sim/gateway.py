@@ -48,7 +48,9 @@ class Gateway:
         self.cfg = stack.run_config()
         self.desc = load_description(self.cfg.robot)
         self.robot = RobotModel(self.desc)
-        self.sim = MujocoSimulator(self.desc, self.robot.model, self.cfg.sim_dt, self.cfg.floor_friction)
+        self.sim = MujocoSimulator(
+            self.desc, self.robot.model, self.cfg.sim_dt, self.cfg.floor_friction, self.cfg.sim_perturbation
+        )
         self.q0 = self.robot.standing_configuration()
         self.sim.reset(self.q0)
         self.limit = self.robot.torque_limit

@@ -1,0 +1,88 @@
+"""The main job's experiments against a simulated robot that is not its model (one process).
+
+Each seed perturbs only the simulator (`safewbc.sim.perturbation`: masses and inertias, link CoM
+offsets, joint friction; defaults ±10 %, 1 cm, up to 0.2 N m); the controller keeps the nominal
+description. Every run is judged by its experiment's acceptance checks, measured in MuJoCo on the
+perturbed robot.
+
+    .venv/bin/python benchmarks/perturbed_robot.py [--seeds 0 1 2 3 4] [--experiments squat walk ...]
+        [--mass-scale 0.1] [--com-offset 0.01] [--friction 0.2]
+
+Prints one line per run and writes results/perturbed_robot.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from safewbc.evaluation.runner import run_scenario
+from safewbc.experiments import acceptance, make_config
+from safewbc.sim.perturbation import SimPerturbation
+
+RUNS = {  # experiment -> overrides, as in the main job (push: the collision magnitude, barrier on)
+    "squat": {"duration": 20.0},
+    "bow": {"duration": 8.0},
+    "arms": {"duration": 30.0},
+    "squat_com_floor": {"duration": 20.0},
+    "walk": {"duration": 20.0},
+    "push": {"push_force": 50.0},
+}
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
+    p.add_argument("--experiments", nargs="+", default=list(RUNS), choices=list(RUNS))
+    p.add_argument("--mass-scale", type=float, default=0.1)
+    p.add_argument("--com-offset", type=float, default=0.01)
+    p.add_argument("--friction", type=float, default=0.2)
+    p.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "perturbed_robot.json")
+    args = p.parse_args()
+    runs = []
+    for seed in args.seeds:
+        pert = SimPerturbation(
+            seed=seed,
+            mass_scale=args.mass_scale,
+            com_offset_m=args.com_offset,
+            joint_friction_nm=args.friction,
+        )
+        for name in args.experiments:
+            cfg = make_config(name, [], **RUNS[name], sim_perturbation=pert)
+            with tempfile.TemporaryDirectory() as d:
+                s = run_scenario(cfg, Path(d), plots=False).summary
+            failed = [f"{c.name}: {c.measured}" for c in acceptance(s) if c.passed is False]
+            r = {
+                "seed": seed,
+                "experiment": name,
+                "passed": not failed,
+                "failed": failed,
+                "com_rmse_mm": [None if x is None else round(1e3 * x, 2) for x in s.tasks.com.rmse or []],
+                "speed_mps": s.speed_mean_mps,
+                "fell": s.fell,
+                "qp_failures": s.qp_failures,
+                "degraded_ticks": s.degraded_ticks,
+            }
+            runs.append(r)
+            print(json.dumps(r), flush=True)
+    what = f"mass ±{args.mass_scale:g}, CoM {args.com_offset:g} m, friction {args.friction:g} N m"
+    print(f"\nperturbed robot ({what}):")
+    for name in args.experiments:
+        rs = [r for r in runs if r["experiment"] == name]
+        print(f"  {name:16s} passed {sum(r['passed'] for r in rs)} of {len(rs)} seeds")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    out = {
+        "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+        "args": vars(args) | {"out": None},
+        "runs": runs,
+    }
+    args.out.write_text(json.dumps(out, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

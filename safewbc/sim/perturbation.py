@@ -1,0 +1,47 @@
+"""A simulated robot that is not its model: seeded changes to the MuJoCo model only.
+
+The controller keeps the nominal description; the simulator's model is changed after it is built:
+every body's mass and inertia scaled by (1 + e), e ~ U(−mass_scale, mass_scale); every body's
+centre of mass moved by U(−com_offset_m, com_offset_m) per axis; every actuated joint given dry
+friction U(0, joint_friction_nm) N m; the drives' armature scaled by U(1 − armature_scale,
+1 + armature_scale). The same seed gives the same robot. Measurements that judge the run (the
+summary's CoM, contact wrenches) come from this perturbed model: it is the robot.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+
+class SimPerturbation(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    seed: int = Field(0, ge=0)
+    mass_scale: float = Field(0.1, ge=0, le=0.5, description="relative, per body")
+    com_offset_m: float = Field(0.01, ge=0, le=0.05, description="per body and axis, m")
+    joint_friction_nm: float = Field(0.2, ge=0, le=5.0, description="dry friction per actuated joint, N m")
+    armature_scale: float = Field(0.2, ge=0, le=1.0, description="relative, per drive")
+
+
+def perturb(model, actuated_joints: list[str], p: SimPerturbation) -> dict:
+    """Apply `p` to a MuJoCo model in place; returns what was applied (for the log)."""
+    import mujoco
+
+    rng = np.random.default_rng(p.seed)
+    bodies = np.arange(1, model.nbody)  # not the world
+    scale = 1.0 + rng.uniform(-p.mass_scale, p.mass_scale, len(bodies))
+    model.body_mass[bodies] *= scale
+    model.body_inertia[bodies] *= scale[:, None]
+    model.body_ipos[bodies] += rng.uniform(-p.com_offset_m, p.com_offset_m, (len(bodies), 3))
+    dofs = np.array(
+        [model.jnt_dofadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j)] for j in actuated_joints]
+    )
+    model.dof_frictionloss[dofs] = rng.uniform(0.0, p.joint_friction_nm, len(dofs))
+    model.dof_armature[dofs] *= rng.uniform(1.0 - p.armature_scale, 1.0 + p.armature_scale, len(dofs))
+    data = mujoco.MjData(model)
+    mujoco.mj_setConst(model, data)
+    return {
+        "seed": p.seed,
+        "mass_kg": round(float(model.body_mass.sum()), 4),
+        "mass_scale_range": [round(float(scale.min()), 4), round(float(scale.max()), 4)],
+    }
