@@ -48,3 +48,25 @@ def test_second_derivative_matches_jacobian_and_drift(robot, kind):
         ]
         fd = (ys[2] - 2 * ys[1] + ys[0]) / h**2
         assert np.allclose(pred, fd, atol=2e-3 * max(1.0, np.abs(fd).max())), (kind, pred, fd)
+
+
+def test_integral_action_integrates_clamps_and_resets_free_axes():
+    from safewbc.control.tasks import IntegralAction
+
+    ia = IntegralAction(3, ki=100.0, limit=0.01, dt=0.002)
+    out = ia.update(np.array([1.0, -1.0, 0.5]))
+    np.testing.assert_allclose(out, -100.0 * np.array([0.002, -0.002, 0.001]))
+    for _ in range(100):  # anti-windup: never beyond the limit
+        out = ia.update(np.array([1.0, -1.0, 0.5]))
+    np.testing.assert_allclose(ia.value, [0.01, -0.01, 0.01])
+    ia.update(np.ones(3), active=(False, True, True))  # an axis that is not a task starts again
+    assert ia.value[0] == 0.0 and ia.value[1] == pytest.approx(-0.008)
+
+
+def test_torso_integral_needs_the_control_period(g1_desc):
+    from safewbc.control.controller import WholeBodyController
+
+    assert g1_desc.gains.torso.ki > 0
+    assert WholeBodyController(g1_desc).torso_task.integral is None  # no dt: pure PD (eq. 15)
+    ctrl = WholeBodyController(g1_desc, control_dt=0.002)
+    assert ctrl.torso_task.integral is not None and ctrl.com_task.integral is None

@@ -37,7 +37,7 @@ from .barriers import (
 from .contacts import contact_wrench_rows, support_polygon, world_wrench_map, zmp_from_wrench, zmp_rows
 from .qp import INF, QPSolution, make_qp
 from .references import References
-from .tasks import ComTask, EulerZYXTask, FramePoseTask, JointTask, Task
+from .tasks import ComTask, EulerZYXTask, FramePoseTask, IntegralAction, JointTask, Task
 
 
 @dataclass
@@ -208,7 +208,10 @@ class _Domain:
 
 
 class WholeBodyController:
-    """The paper's task-space inverse-dynamics controller (Section III-A)."""
+    """The paper's task-space inverse-dynamics controller (Section III-A).
+
+    `control_dt` (s, the tick's duration) enables the integral action of the CoM and torso tasks
+    whose description gains have `ki > 0` (`tasks.IntegralAction`); without it, pure PD (15)."""
 
     def __init__(
         self,
@@ -216,6 +219,7 @@ class WholeBodyController:
         robot: RobotModel | None = None,
         formulation: str = "reduced",
         barriers=(),
+        control_dt: float | None = None,
     ):
         self.desc = desc
         self.formulation = formulation
@@ -230,6 +234,10 @@ class WholeBodyController:
         r = self.robot
         self.com_task = ComTask(g.com.kp, g.com.kd, g.com.weight)
         self.torso_task = EulerZYXTask(r.frame_id(desc.torso_frame), g.torso.kp, g.torso.kd, g.torso.weight)
+        if control_dt is not None:  # integral action needs the tick's duration
+            for task, gains in ((self.com_task, g.com), (self.torso_task, g.torso)):
+                if gains.ki > 0:
+                    task.integral = IntegralAction(3, gains.ki, gains.integral_limit, control_dt)
         self.arm_task = (
             JointTask(r, desc.arm_joints, g.arms.kp, g.arms.kd, g.arms.weight, "arms")
             if desc.arm_joints

@@ -37,6 +37,26 @@ class TaskTerm(NamedTuple):
     weight: float
 
 
+class IntegralAction:
+    """The integral of a task error, I = ∫ y dt, clamped to ±limit per axis (anti-windup): the
+    output dynamics (15) become y* = −Kp y − Kd ẏ − Ki I + ÿ_d, which removes the steady error a
+    model mismatch leaves (masses, CoM offsets, friction the controller does not know). An axis
+    that is not a task this tick starts again from zero."""
+
+    def __init__(self, dim: int, ki: float, limit: float, dt: float):
+        if ki <= 0 or limit <= 0 or dt <= 0:
+            raise ValueError(f"integral action needs ki, limit and dt > 0 (got {ki}, {limit}, {dt})")
+        self.ki, self.limit, self.dt = float(ki), float(limit), float(dt)
+        self.value = np.zeros(dim)
+
+    def update(self, y: np.ndarray, active=None) -> np.ndarray:
+        """Integrate one tick of the error `y`; returns −Ki I (the term added to y*)."""
+        np.clip(self.value + self.dt * y, -self.limit, self.limit, out=self.value)
+        if active is not None and not all(active):
+            self.value[~np.asarray(active, bool)] = 0.0
+        return -self.ki * self.value
+
+
 class Task:
     """Base class: a reference (position, velocity, acceleration) and PD gains.
 
@@ -59,6 +79,7 @@ class Task:
         self.acc_ref = self._zeros
         self.error = np.zeros(self.dim)
         self.error_rate = np.zeros(self.dim)
+        self.integral: IntegralAction | None = None  # optional, set by the controller
 
     def set_reference(self, pos, vel=None, acc=None) -> None:
         pos = np.asarray(pos, dtype=float)
@@ -87,6 +108,8 @@ class ComTask(Task):
         y = robot.com() - self.pos_ref
         yd = robot.com_velocity() - self.vel_ref
         target = self._target(y, yd)
+        if self.integral is not None:
+            target = target + self.integral.update(y, self.axes)
         if all(self.axes):
             return TaskTerm(robot.com_jacobian(), None, robot.com_drift(), target, self.weight)
         sel = np.flatnonzero(self.axes)
@@ -124,7 +147,10 @@ class EulerZYXTask(Task):
             yd.append(e_dot)
             target.append(-kp * e - kd * e_dot + acc)
         self.error, self.error_rate = np.array(y), np.array(yd)
-        return TaskTerm(np.array(E_inv) @ J_omega, None, np.array(drift), np.array(target), self.weight)
+        target = np.array(target)
+        if self.integral is not None:
+            target += self.integral.update(self.error)
+        return TaskTerm(np.array(E_inv) @ J_omega, None, np.array(drift), target, self.weight)
 
 
 class JointTask(Task):

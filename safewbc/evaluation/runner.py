@@ -37,7 +37,9 @@ def run_scenario(
     desc, robot, specs = setup.desc, setup.robot, setup.specs
     exp = experiment(cfg.scenario)
     planner = exp.planner(cfg, robot)
-    ctrl = WholeBodyController(desc, robot=robot, formulation=cfg.formulation, barriers=specs)
+    ctrl = WholeBodyController(
+        desc, robot=robot, formulation=cfg.formulation, barriers=specs, control_dt=1.0 / cfg.control_hz
+    )
     sim = MujocoSimulator(desc, robot.model, cfg.sim_dt, cfg.floor_friction, cfg.sim_perturbation)
     sim.reset(planner.q0)
     measured = MeasuredBarriers.for_description(sim.model, specs, desc)

@@ -83,6 +83,8 @@ class TaskGains(_Strict):
     kp: float = Field(gt=0)
     kd: float = Field(ge=0)
     weight: float = Field(gt=0)
+    ki: float = Field(0.0, ge=0, description="integral gain (CoM and torso tasks; 0: none)")
+    integral_limit: float = Field(0.01, gt=0, description="anti-windup bound of the error integral")
 
 
 class Gains(_Strict):

@@ -39,7 +39,9 @@ class WbcService:
         specs = [b for b in setup.specs if b.name not in stack.wbc_disabled_barriers]
         if stack.wbc_disabled_barriers:
             log.warning("fault injection: barriers left out of the QP: %s", stack.wbc_disabled_barriers)
-        self.ctrl = WholeBodyController(desc, robot=robot, formulation=cfg.formulation, barriers=specs)
+        self.ctrl = WholeBodyController(
+            desc, robot=robot, formulation=cfg.formulation, barriers=specs, control_dt=1.0 / cfg.control_hz
+        )
         self.robot = robot
         self.decode = ReferencesDecoder(desc)
         self.states: queue.Queue = queue.Queue()

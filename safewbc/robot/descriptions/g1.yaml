@@ -87,9 +87,12 @@ friction:
   fz_min: 5.0
 # PD output dynamics (eq. 15) and cost weights (eq. 16). The posture task only regularizes the
 # redundancy left by the other tasks; a larger weight fights the CoM task while squatting.
+# The torso's integral gain (s^3 + kd s^2 + kp s + ki stable: ki < kp kd) removes the steady tilt
+# a robot heavier or lighter than its model leaves (benchmarks/perturbed_robot.py); the CoM has
+# none: its integral winds up while a CoM-floor barrier holds the CoM above its reference.
 gains:
   com: {kp: 100.0, kd: 20.0, weight: 10.0}
-  torso: {kp: 100.0, kd: 20.0, weight: 5.0}
+  torso: {kp: 100.0, kd: 20.0, weight: 5.0, ki: 800.0, integral_limit: 0.01}
   arms: {kp: 100.0, kd: 20.0, weight: 1.0}
   swing_foot: {kp: 400.0, kd: 40.0, weight: 10.0}
   posture: {kp: 25.0, kd: 10.0, weight: 0.001}
