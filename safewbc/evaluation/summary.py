@@ -154,6 +154,11 @@ class Summary(_Part):
     def read(cls, path: str | Path) -> "Summary":
         return cls.model_validate_json(Path(path).read_text())
 
+    def barrier_h_min(self, name: str) -> float | None:
+        """The smallest measured h of barrier `name`; None when the run has no such barrier."""
+        b = self.barriers.get(name)
+        return None if b is None else b.h_min
+
     def end_reason(self) -> str | None:
         """One line on why the run failed physically (a fall), or None."""
         if not self.fell:

@@ -102,9 +102,7 @@ class Arms(Experiment):
     suite_overrides = {"duration": 30.0}
 
     def checks(self, s, cfg) -> list[Check]:
-        left, right = s.barriers.get("left_fist_height"), s.barriers.get("right_fist_height")
-        h_left = left.h_min if left is not None else None
-        h_right = right.h_min if right is not None else None
+        h_left, h_right = s.barrier_h_min("left_fist_height"), s.barrier_h_min("right_fist_height")
         return (
             common_checks(s, cfg)
             + [

@@ -92,8 +92,7 @@ class SquatComFloor(Experiment):
     suite_overrides = {"duration": 20.0}
 
     def checks(self, s, cfg) -> list[Check]:
-        floor = s.barriers.get("com_floor")
-        h = floor.h_min if floor is not None else None
+        h = s.barrier_h_min("com_floor")
         away = s.tasks.com_away_from_floor
         rmse = away.rmse if away is not None else None
         return common_checks(s, cfg) + [

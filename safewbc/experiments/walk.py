@@ -194,7 +194,7 @@ def walking_checks(s, cfg: WalkConfig) -> list[Check]:
     """Common checks, no leg-leg contact, and the swing clearance (judged when enforced)."""
     legs = s.leg_collisions
     b = s.barriers.get("swing_clearance")
-    h = b.h_min if b is not None else None
+    h = s.barrier_h_min("swing_clearance")
     checks = common_checks(s, cfg) + [
         Check("no leg-leg contact", legs == 0, f"{fmt(legs)} MuJoCo contacts"),
     ]
