@@ -40,6 +40,9 @@ class PushSpec(BaseModel):
     duration: float = Field(gt=0, le=5)
     force: tuple[float, float, float] = Field((0.0, 0.0, 0.0), description="N, world frame")
     toward_stance: bool = False
+    away: bool = Field(
+        False, description="with toward_stance: the opposite direction (toward the swing side)"
+    )
     magnitude: float = Field(0.0, ge=0)
     body: str = "torso_link"
 

@@ -1,9 +1,9 @@
 """The lateral push (paper IV-D): walking, a push toward the stance leg, and the swing-clearance
 barrier h = y_sw - d that keeps the swing foot from crossing it.
 
-In the suite: the smallest magnitude (from 30 N up) that makes the unconstrained controller
-cross the clearance or touch the other leg, then the barrier at that magnitude and at 30 N, and
-the runs side by side (Fig. 12).
+In the suite (the paper's result, Fig. 12): the smallest magnitude (from 30 N up) at which the
+unconstrained controller makes the legs really collide (MuJoCo contacts between the legs), then
+the barrier at that magnitude and at 30 N (no leg contact, h >= -1 mm, no fall), side by side.
 """
 
 from __future__ import annotations
@@ -26,6 +26,9 @@ class PushConfig(WalkConfig):
     scenario: Literal["push"] = "push"
     duration: float = Field(8.0, gt=0, le=3600)
     push_force: float = Field(30.0, ge=0, le=500, description="N, toward the stance leg of the step it hits")
+    push_away: bool = Field(
+        False, description="push away from the stance leg instead (toward the swing side)"
+    )
     push_time: float = Field(4.0, ge=0, description="s")
     push_duration: float = Field(0.15, gt=0, le=1.0)
 
@@ -42,6 +45,7 @@ class PushConfig(WalkConfig):
                         t=self.push_time,
                         duration=self.push_duration,
                         toward_stance=True,
+                        away=self.push_away,
                         magnitude=self.push_force,
                     )
                 ],

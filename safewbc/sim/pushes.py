@@ -42,4 +42,5 @@ class PushInjector:
         stance = loaded[0]
         swing = next(c for c in wrenches if c != stance)
         dy = sim.site_pose(stance)[0][1] - sim.site_pose(swing)[0][1]
-        return np.array([0.0, np.sign(dy) * p.magnitude, 0.0])
+        sign = -1.0 if p.away else 1.0
+        return np.array([0.0, sign * np.sign(dy) * p.magnitude, 0.0])
