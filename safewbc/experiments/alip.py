@@ -218,7 +218,7 @@ class WalkPlanner(ScenarioPlanner):
         # a step lasts the single support plus the force-blending double support (the CoM keeps
         # moving about the old contact meanwhile): T_step = T + T_ds; the next one is nominal
         T = cfg.step_period + cfg.ds_period
-        xc, yc, Ly, Lx = self.alip_state(self.stance_pos)
+        xc, yc, Ly, Lx = self._alip  # this tick's ALIP state (set in `references`)
         x_end, Ly_end = self._predict(xc, Ly, remaining)
         y_end, Lx_end = self._predict(yc, Lx, remaining)
         mH, mHl = self.m * self.H, self.m * self.H * self.ell
@@ -281,6 +281,7 @@ class WalkPlanner(ScenarioPlanner):
             }
             com, com_axes = self._ds_com_reference(a, com_z), (True, True, True)
         else:
+            self._alip = self.alip_state(self.stance_pos)  # once per tick, for every placement below
             self._adapt_step_time()
             self.target = self.foot_target(t)
             swing_refs[self.swing()] = (self._swing_ref(self.x, self.step_T), R_heading)
