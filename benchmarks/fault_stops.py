@@ -1,11 +1,11 @@
-"""Faults during a squat: SIGKILL of the wbc, the planner or the safety monitor at a random time,
-then 5 s of the gateway's safe stop. Each run is judged from the states the gateway published
-(an observer on the wire, since the monitor may be the one killed): the robot is standing when,
-over the last second, the base stays above 80 % of its standing height, no body but the feet
-touches the floor and both feet carry load.
+"""Faults during a squat (or a walk, `--scenario walk`): SIGKILL of the wbc, the planner or the
+safety monitor at a random time, then 5 s of the gateway's safe stop. Each run is judged from
+the states the gateway published (an observer on the wire, since the monitor may be the one
+killed): the robot is standing when, over the last second, the base stays above 80 % of its
+standing height, no body but the feet touches the floor and both feet carry load.
 
     .venv/bin/python benchmarks/fault_stops.py [--runs 10] [--modes lockstep realtime]
-        [--services wbc planner safety_monitor] [--stop hold|damping] [--seed 0]
+        [--services wbc planner safety_monitor] [--stop hold|damping] [--seed 0] [--scenario squat]
 
 Prints one line per run and a table; writes results/fault_stops.json.
 """
@@ -32,7 +32,7 @@ from safewbc.runtime.stack import StackConfig
 AFTER_S = 5.0
 
 
-def one_run(service: str, mode: str, at_s: float, stop: str) -> dict:
+def one_run(service: str, mode: str, at_s: float, stop: str, scenario: str = "squat") -> dict:
     seen: dict = {"states": []}
 
     def observe(launch):
@@ -43,7 +43,7 @@ def one_run(service: str, mode: str, at_s: float, stop: str) -> dict:
         seen["killed_at"] = launch.sim_t
         os.kill(launch.procs[service].pid, signal.SIGKILL)
 
-    cfg = make_config("squat", duration=at_s + AFTER_S)
+    cfg = make_config(scenario, duration=at_s + AFTER_S)
     stack = StackConfig.for_run(cfg, mode, safe_stop=stop)
     with tempfile.TemporaryDirectory() as d:
         launch = Launch(
@@ -70,6 +70,7 @@ def one_run(service: str, mode: str, at_s: float, stop: str) -> dict:
         and all(all(w[2] > 50.0 for w in m.wrenches.values()) for m in last)
     )
     return {
+        "scenario": scenario,
         "service": service,
         "mode": mode,
         "stop": stop,
@@ -88,6 +89,7 @@ def main() -> int:
     p.add_argument("--services", nargs="+", default=["wbc", "planner", "safety_monitor"])
     p.add_argument("--stop", default="hold", choices=["hold", "damping"])
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--scenario", default="squat", choices=["squat", "walk"])
     p.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "fault_stops.json")
     args = p.parse_args()
     rng = np.random.default_rng(args.seed)
@@ -96,10 +98,10 @@ def main() -> int:
         for service in args.services:
             for _ in range(args.runs):
                 at = float(rng.uniform(1.5, 8.0))  # across the squat's down-and-up cycles
-                r = one_run(service, mode, at, args.stop)
+                r = one_run(service, mode, at, args.stop, args.scenario)
                 runs.append(r)
                 print(json.dumps(r), flush=True)
-    print(f"\nsafe stop '{args.stop}': robot standing 5 s after the kill")
+    print(f"\n{args.scenario}, safe stop '{args.stop}': robot standing 5 s after the kill")
     for mode in args.modes:
         for service in args.services:
             rs = [r for r in runs if r["mode"] == mode and r["service"] == service]
