@@ -42,6 +42,12 @@ class _BarrierBase(BaseModel):
         ),
     )
     enforce: bool = Field(True, description="False: only observed (measured and reported), not in the QP")
+    margin: float = Field(
+        0.0,
+        ge=0,
+        description="the controller keeps h >= margin (units of h): room for a robot that is not its model; "
+        "the monitor and the summary still judge h >= 0",
+    )
     domains: list[Domain] = Field(default_factory=lambda: [Domain.DOUBLE, Domain.SINGLE])
 
     # mirrors the built barrier class's r (the source of truth; build_barriers checks), needs no robot

@@ -441,7 +441,8 @@ class WholeBodyController:
                 self._activate(b, st)
             b.state = st
             dom.G[i] = st.G
-            dom.lower[i] = -b.gains @ st.eta - st.F  # (30): G q̈ >= -K_α η - F
+            # (30): G q̈ >= -K_α η - F, on h - margin (the controller's set is h >= margin)
+            dom.lower[i] = -b.gains @ st.eta - st.F + b.gains[0] * b.spec.margin
             active.add(id(b))
         for b in self.barriers:
             if id(b) not in active:
@@ -449,12 +450,14 @@ class WholeBodyController:
 
     def _activate(self, b: BarrierInstance, st: BarrierState) -> None:
         poles = b.spec.default_poles()
+        eta = st.eta.copy()
+        eta[0] -= b.spec.margin  # Theorem 1 on the set the controller keeps
         try:
-            check_theorem1(b.name, st.eta, poles)
+            check_theorem1(b.name, eta, poles)
         except TheoremOneError:
-            if not b.spec.auto_poles or st.eta[0] < 0:
+            if not b.spec.auto_poles or eta[0] < 0:
                 raise
-            fixed = auto_poles(st.eta, poles)
+            fixed = auto_poles(eta, poles)
             self.barrier_log.append(
                 f"barrier {b.name!r}: poles {poles} -> {[round(p, 4) for p in fixed]} (Theorem 1, auto_poles)"
             )

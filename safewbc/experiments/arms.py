@@ -43,6 +43,9 @@ class ArmsConfig(RunConfig):
     fist_frame_left: str = "left_rubber_hand"
     fist_frame_right: str = "right_rubber_hand"
     base_frame: str = "torso_link"
+    barrier_margin: float = Field(
+        0.008, ge=0, le=0.05, description="m the controller keeps below the fist limit (room for model error)"
+    )
     fist_limit: float = Field(0.07, description="m: p_z^L <= fist_limit in the base frame (the paper's -c)")
 
     def default_barriers(self, standing_com_z: float) -> list:
@@ -53,6 +56,7 @@ class ArmsConfig(RunConfig):
                 relative_to=self.base_frame,
                 axis="z",
                 max=self.fist_limit,
+                margin=self.barrier_margin,
             ),
             FramePositionSpec(
                 name="right_fist_height",

@@ -43,12 +43,17 @@ class SquatComFloorConfig(SquatConfig):
     """The squat with a CoM-height floor (barrier) set above the reference's lowest point."""
 
     scenario: Literal["squat_com_floor"] = "squat_com_floor"
+    barrier_margin: float = Field(
+        0.008, ge=0, le=0.05, description="m the controller keeps above the CoM floor (room for model error)"
+    )
     floor_drop: float = Field(
         0.085, gt=0, le=0.3, description="CoM floor this far below the standing CoM height, m"
     )
 
     def default_barriers(self, standing_com_z: float) -> list:
-        return [ComHeightSpec(name="com_floor", min=standing_com_z - self.floor_drop)]
+        return [
+            ComHeightSpec(name="com_floor", min=standing_com_z - self.floor_drop, margin=self.barrier_margin)
+        ]
 
 
 class SquatPlanner(ScenarioPlanner):
