@@ -13,6 +13,7 @@ safewbc scenarios                        list scenarios and their parameters
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from pathlib import Path
 
@@ -129,7 +130,6 @@ def cmd_router(args) -> int:
         flush=True,
     )
     stop = threading.Event()
-    import signal
 
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
@@ -149,6 +149,8 @@ def cmd_scenarios(_args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    if argv is None and hasattr(signal, "SIGPIPE"):  # `safewbc scenarios | head`: end quietly
+        signal.signal(signal.SIGPIPE, signal.SIG_DFL)
     p = argparse.ArgumentParser(
         prog="safewbc", description="Safe whole-body task-space control (Paredes & Hereid) on MuJoCo"
     )

@@ -163,3 +163,10 @@ def test_non_tty_progress_writes_no_redraws(tmp_path):
 
 def test_g1_description_loads():
     assert load_description("g1").name == "g1"
+
+
+def test_a_closed_pipe_ends_the_listing_quietly():
+    """`safewbc scenarios | head -1`: no BrokenPipeError traceback."""
+    cmd = f"{sys.executable} -m safewbc.cli scenarios | head -1"
+    out = subprocess.run(cmd, shell=True, capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert out.stdout.startswith("squat") and "Traceback" not in out.stderr, out.stderr
