@@ -18,6 +18,7 @@ import sys
 from pathlib import Path
 
 from . import __version__
+from .control.barriers import BarrierConfigError
 from .evaluation.console import print_loop, print_summary
 from .experiments import EXPERIMENTS, ConfigError, make_config
 from .robot.description import DescriptionError
@@ -234,8 +235,12 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     try:
         return args.func(args)
-    except (ConfigError, DescriptionError) as e:
+    except (ConfigError, DescriptionError, BarrierConfigError) as e:
         print(f"safewbc: error: {e}", file=sys.stderr)
+        return 2
+    except OSError as e:  # an output directory that cannot be written, a file that cannot be read
+        where = f": {e.filename}" if e.filename else ""
+        print(f"safewbc: error: {e.strerror or e}{where}", file=sys.stderr)
         return 2
 
 

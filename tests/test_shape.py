@@ -170,3 +170,14 @@ def test_a_closed_pipe_ends_the_listing_quietly():
     cmd = f"{sys.executable} -m safewbc.cli scenarios | head -1"
     out = subprocess.run(cmd, shell=True, capture_output=True, text=True, timeout=120, cwd=ROOT)
     assert out.stdout.startswith("squat") and "Traceback" not in out.stderr, out.stderr
+
+
+def test_unwritable_output_and_unknown_barrier_frame_are_one_line_errors(tmp_path, capsys):
+    blocked = tmp_path / "file"
+    blocked.write_text("not a directory")
+    assert main(["run", "squat", "--duration", "0.1", "--out", str(blocked / "out")]) == 2
+    bad = "barriers=[{type: frame_position, name: x, frame: nope, axis: z, max: 0.1}]"
+    assert main(["run", "squat", "--duration", "0.1", "--out", str(tmp_path / "o"), "--set", bad]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and all(e.startswith("safewbc: error: ") for e in err), err
+    assert "unknown frame 'nope'" in err[1]
