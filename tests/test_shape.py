@@ -11,6 +11,7 @@ import pytest
 
 from safewbc.cli import main
 from safewbc.control.references import References, TaskReference
+from safewbc.evaluation.summary import Summary
 from safewbc.experiments import EXPERIMENTS, make_config
 from safewbc.robot.description import load_description
 from safewbc.runtime.wire import ReferencesDecoder, WireError, references_fields
@@ -130,6 +131,8 @@ def test_a_fall_is_reported_in_one_line_without_placeholders(tmp_path, capsys):
     assert re.search(r"FAILED: fell at 0\.\d\d s: \d+ floor contact\(s\) on non-foot bodies", line), line
     assert "CoM RMSE <= 5 mm per axis        not measured" in out
     assert "1000" not in out and "-1 " not in out
+    written = Summary.read(tmp_path / "summary.json")  # what other tools read: the same verdict
+    assert written.fell and written.fall.reason in line and written.tasks.com.rmse is None
 
 
 def test_cli_errors_are_one_line(tmp_path, capsys):

@@ -137,18 +137,18 @@ class _Domain:
             soft=soft,
             slack_weight=max(weights, default=1e4),
         )
-        self._diagnostic_qp = None
+        self._relaxed_qp = None
         self.has_hard_barriers = any(b.spec.mode == "hard" for b in self.barriers)
         self.torque_fraction: dict[str, float] = {}  # what the QP's torque limits were set for
         self.torque_limit = robot.torque_limit.copy()
         self._force_limits = (INF,) * nc  # the bounds set above
 
-    def diagnostic_qp(self, robot: RobotModel):
+    def relaxed_qp(self, robot: RobotModel):
         """The same problem with every barrier soft (the degraded problem): a hard barrier that
         cannot hold together with the balance constraints gives way by its slack, and the slacks
         name the barriers that bind."""
-        if self._diagnostic_qp is None:
-            self._diagnostic_qp = make_qp(
+        if self._relaxed_qp is None:
+            self._relaxed_qp = make_qp(
                 self.formulation,
                 robot.nv,
                 robot.nu,
@@ -160,14 +160,14 @@ class _Domain:
                 self.gamma,
                 soft=[True] * len(self.barriers),
             )
-        return self._diagnostic_qp
+        return self._relaxed_qp
 
     def set_torque_limit(self, limit: np.ndarray) -> None:
         """Per-tick torque bounds, for the nominal and the degraded problem alike."""
         self.torque_limit[:] = limit
         self.qp.set_torque_limit(limit)
-        if self._diagnostic_qp is not None:
-            self._diagnostic_qp.set_torque_limit(limit)
+        if self._relaxed_qp is not None:
+            self._relaxed_qp.set_torque_limit(limit)
 
     def set_force_limits(self, limits: dict[str, float]) -> None:
         """Upper bounds on the contacts' normal forces (lower bound min(fz_min, fz_max))."""
@@ -364,7 +364,7 @@ class WholeBodyController:
         if not ok and dom.has_hard_barriers:
             # degrade, in order: the hard barriers' decay (bounded slack), never the dynamics,
             # contact, friction, CoP/ZMP or torque rows; the binding barriers are named
-            soft = dom.diagnostic_qp(r).solve(
+            soft = dom.relaxed_qp(r).solve(
                 r.M, r.h, dom.J, dom.drift, terms, dom.rows, dom.bounds, dom.G, dom.lower
             )
             if soft.ok:

@@ -90,10 +90,6 @@ class SafeStop:
         self.start_torque = np.zeros_like(self.limit)
         self.q_hold = np.zeros_like(self.limit)
 
-    @property
-    def active(self) -> bool:
-        return self.t0 is not None
-
     def begin(self, t: float, last_torque: np.ndarray, q_joints: np.ndarray) -> None:
         self.t0 = float(t)
         self.start_torque = np.array(last_torque, float)

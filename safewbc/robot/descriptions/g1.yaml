@@ -100,7 +100,8 @@ damping_gain: 2.0
 # The gateway's controlled stop (docs/gateway-contract.md): joint PD holding the posture at the
 # fault, then a minimum-jerk move to a crouch (hip -Δ, knee ≈ 2Δ, ankle -Δ keeps the feet flat
 # and the hips over the ankles). Gains chosen for this project and checked in MuJoCo by the fault
-# tests (tests/test_safe_stop.py); wrists are soft because their links are light (kd/I·dt < 1).
+# tests (tests/test_safe_stop.py); wrists are soft because their links are light: kd / M_jj · dt
+# is at most 0.82 (wrist roll, standing posture, 1 ms physics step), below the explicit limit 2.
 safe_stop:
   gains:
     - joints: [left_hip_pitch_joint, left_hip_roll_joint, left_hip_yaw_joint,
