@@ -94,6 +94,24 @@ class SwingFootRef(_Msg):
     rotation: FloatList = Field(min_length=9, max_length=9, description="row-major 3x3 desired orientation")
 
 
+class GaitMsg(_Msg):
+    """A walking planner's step in progress (`WalkPlanner.gait_state`): what the gateway's balance
+    stop needs to finish that step if the planner or the wbc is lost."""
+
+    phase: Literal["start", "ss", "ds", "stand"]
+    stance: str = Field(max_length=64)
+    previous_stance: str = Field(max_length=64)
+    phase_t0: float = Field(ge=0, description="robot time the phase began, s")
+    x: float = Field(ge=0, le=10, description="progress through the single support (1 = its planned end)")
+    step_T: float = Field(gt=0, le=5, description="planned single-support time, s")
+    x_anchor: list[float] = Field(min_length=2, max_length=2, description="(x, t) where step_T last changed")
+    swing_start: list[float] = Field(min_length=3, max_length=3)
+    target: list[float] = Field(min_length=3, max_length=3, description="swing sole touchdown point, world")
+    stance_pos: list[float] = Field(min_length=3, max_length=3, description="stance pivot, world")
+    ground_z: float
+    yaw: float
+
+
 class TaskReferences(_Msg):
     """planner -> wbc, one per state (lockstep) or per control period."""
 
@@ -115,6 +133,7 @@ class TaskReferences(_Msg):
     touchdown: Literal["contact", "time"] | None = Field(
         None, description="walking: a touchdown was detected at this state, and how"
     )
+    gait: GaitMsg | None = Field(None, description="walking: the step in progress (for the safe stop)")
 
 
 class TorqueCommand(_Msg):
@@ -319,6 +338,7 @@ __all__ = [
     "RobotState",
     "TaskRef",
     "SwingFootRef",
+    "GaitMsg",
     "TaskReferences",
     "TorqueCommand",
     "BarrierDiag",

@@ -6,8 +6,10 @@ import pytest
 
 from safewbc.control.controller import WholeBodyController
 from safewbc.experiments import RunSetup, make_config, make_planner
+from safewbc.physics import fall_reason
 from safewbc.robot.description import DescriptionError, RobotDescription, load_description
 from safewbc.robot.model import RobotModel
+from safewbc.safety.balance_stop import BalanceStop
 from safewbc.safety.safe_stop import SafeStop, StandingGravity, StopKind, make_safe_stop
 from safewbc.sim.mujoco_sim import MujocoSimulator
 
@@ -104,3 +106,62 @@ def test_the_description_gives_every_joint_exactly_one_gain(tmp_path):
     path.write_text(yaml.safe_dump(data))
     with pytest.raises(DescriptionError, match="no gains for \\['right_knee_joint'\\]"):
         load_description(path)
+
+
+def _walk_until(cfg, setup, planner, ctrl, sim, fault_s):
+    while sim.time < fault_s:
+        q, v = sim.state()
+        torque = ctrl.compute(q, v, planner.references(sim.time, q, v, sim.foot_contacts()[0])).torque
+        sim.set_torque(torque)
+        sim.step(cfg.decimation)
+    return torque
+
+
+@pytest.mark.parametrize("fault_s", [2.43, 3.31])
+def test_balance_stop_finishes_the_step_and_stands_where_the_hold_falls(fault_s):
+    """Mid-step (single support), the controller stops. The hold alone from that state falls;
+    the balance stop (its own planner and QP, from the planner's gait) lands the swing foot,
+    brings the CoM to rest and hands over to the hold, which keeps G1 up: measured in MuJoCo."""
+    cfg = make_config("walk")
+    setup = RunSetup.of(cfg)
+    robot, desc = setup.robot, setup.desc
+    qi, vi = robot.joint_q_indices(desc.actuated_joints), robot.actuated_v_index
+    results = {}
+    for law in ("hold", "balance"):
+        planner = make_planner(cfg, robot)
+        ctrl = WholeBodyController(desc, robot=robot, barriers=setup.specs, control_dt=1 / cfg.control_hz)
+        sim = MujocoSimulator(desc, robot.model, cfg.sim_dt)
+        sim.reset(planner.q0)
+        torque = _walk_until(cfg, setup, planner, ctrl, sim, fault_s)
+        assert planner.phase == "ss", planner.phase  # the fault comes in single support
+        stop = make_safe_stop(RobotModel(desc), StopKind.HOLD, 0.02)
+        q, v = sim.state()
+        balancing = law == "balance"
+        if balancing:
+            balance = BalanceStop(cfg, desc, setup.specs)
+            balance.begin(sim.time, q, v, sim.foot_contacts()[0], planner.gait_state())
+        else:
+            stop.begin(sim.time, torque, q[qi])
+        fell = None
+        while sim.time < fault_s + 4.0 and fell is None:
+            q, v = sim.state()
+            if balancing:
+                tau = balance.torque(sim.time, q, v, sim.foot_contacts()[0])
+                assert tau is not None, balance.failed
+                if balance.done(sim.time):
+                    balancing = False
+                    stop.begin(sim.time, torque, q[qi], crouch=False)
+                else:
+                    torque = tau
+                    sim.set_torque(torque)
+                    sim.step(cfg.decimation)
+                    continue
+            sim.set_torque(stop.torque(sim.time, q, q[qi], v[vi]))
+            sim.step(1)
+            fell = fall_reason(sim.foot_contacts()[1], float(sim.state()[0][2]), float(planner.q0[2]))
+        results[law] = (fell, sim.foot_contacts()[0], sim.state(), balancing)
+    assert results["hold"][0] is not None  # the hold alone cannot keep a stepping robot up
+    fell, wrenches, (q, v), still_balancing = results["balance"]
+    assert fell is None and not still_balancing
+    assert all(w[2] > 50.0 for w in wrenches.values())  # on both feet
+    assert np.max(np.abs(v)) < 0.05  # at rest

@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 
 from safewbc.cli import main
-from safewbc.control.references import References, TaskReference
+from safewbc.control.references import GaitState, References, TaskReference
 from safewbc.evaluation.summary import Summary
 from safewbc.experiments import EXPERIMENTS, make_config
 from safewbc.robot.description import load_description
-from safewbc.runtime.wire import ReferencesDecoder, WireError, references_fields
+from safewbc.runtime.wire import ReferencesDecoder, WireError, decode_gait, references_fields
 from schemas import Header, TaskReferences
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -75,6 +75,19 @@ def test_the_decoder_rejects_what_does_not_fit_the_robot(g1_desc, change, reason
     with pytest.raises(WireError, match=reason) as e:
         ReferencesDecoder(g1_desc)(_message(fields))
     assert e.value.reason == "wrong_schema"
+
+
+def test_the_gait_survives_the_wire_and_unknown_feet_are_rejected(g1_desc):
+    left, right = g1_desc.contacts[0].name, g1_desc.contacts[1].name
+    gait = GaitState("ss", right, left, 2.0, 0.4, 0.36, (0.1, 2.02), [0.0, 0.1, 0.0], [0.1, 0.12, 0.0],
+                     [0.0, -0.1, 0.0], 0.0, 0.05)  # fmt: skip
+    msg = _message(references_fields(_walking_refs(g1_desc), gait=gait))
+    assert decode_gait(msg.gait, g1_desc) == gait
+    assert decode_gait(_message(references_fields(_walking_refs(g1_desc))).gait, g1_desc) is None
+    fields = references_fields(_walking_refs(g1_desc), gait=gait)
+    fields["gait"]["stance"] = "pelvis"
+    with pytest.raises(WireError, match="unknown feet"):
+        decode_gait(_message(fields).gait, g1_desc)
 
 
 def test_the_planner_side_loads_no_solver():

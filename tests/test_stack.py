@@ -137,10 +137,20 @@ def test_killing_the_wbc_makes_the_gateway_stop(tmp_path):
     assert set(after) == {"hold"}
 
 
-@pytest.mark.parametrize("service, at_s", [("wbc", 1.7), ("planner", 2.9), ("safety_monitor", 4.3)])
-def test_a_dead_peer_during_a_squat_leaves_the_robot_standing(tmp_path, service, at_s):
-    """SIGKILL of a service mid-squat: the gateway's hold stop keeps G1 up. Judged from the states
-    the gateway published (an observer on the wire: the monitor may be the one killed), 5 s after
+@pytest.mark.parametrize(
+    "scenario, service, at_s",
+    [
+        ("squat", "wbc", 1.7),
+        ("squat", "planner", 2.9),
+        ("squat", "safety_monitor", 4.3),
+        ("walk", "wbc", 2.47),
+        ("walk", "safety_monitor", 3.13),
+    ],
+)
+def test_a_dead_peer_leaves_the_robot_standing(tmp_path, scenario, service, at_s):
+    """SIGKILL of a service mid-squat or mid-step: the gateway's hold stop (walking: its balance
+    stop first, which finishes the step and stands) keeps G1 up. Judged from the states the
+    gateway published (an observer on the wire: the monitor may be the one killed), 5 s after
     the kill: base above 80 % of its standing height, no floor contact but the feet."""
     seen = {"states": []}
 
@@ -154,7 +164,7 @@ def test_a_dead_peer_during_a_squat_leaves_the_robot_standing(tmp_path, service,
     def kill(launch):
         os.kill(launch.procs[service].pid, signal.SIGKILL)
 
-    stack = _stack("squat", at_s + 5.0)
+    stack = _stack(scenario, at_s + 5.0)
     try:
         rc, _ = _launch(stack, tmp_path, hooks=[(0.2, observe), (at_s, kill)], stop_on_failure=False)
     finally:

@@ -35,3 +35,22 @@ class References:
     contact_force_max: dict[str, float] = field(default_factory=dict)
     # joint -> share of its motor limit this tick (else 1); 0 = passive (ALIP's stance ankle)
     torque_fraction: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass
+class GaitState:
+    """A walking planner's step in progress (`WalkPlanner.gait_state`): what another planner
+    needs to finish it (`WalkPlanner.take_over`, the gateway's balance stop). Phases as `Phase`."""
+
+    phase: str
+    stance: str
+    previous_stance: str
+    phase_t0: float
+    x: float
+    step_T: float
+    x_anchor: tuple[float, float]
+    swing_start: list[float]
+    target: list[float]
+    stance_pos: list[float]
+    ground_z: float
+    yaw: float

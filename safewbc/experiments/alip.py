@@ -39,10 +39,25 @@ from enum import StrEnum
 import numpy as np
 import pinocchio as pin
 
+from ..control.references import GaitState
 from ..physics import GRAVITY as G
 from ..physics import weight
 from ..robot.model import RobotModel
 from .base import References, RunConfig, ScenarioPlanner, TaskReference, smoothstep5
+
+
+def _quintic_to_rest(p0, v0, goal, tau: float, T: float):
+    """Quintic from (p0, v0, a = 0) at τ = 0 to rest at `goal` at τ = T (held after T):
+    position, velocity, acceleration at τ."""
+    if tau >= T:
+        return goal.copy(), np.zeros_like(goal), np.zeros_like(goal)
+    d, v = goal - p0, v0 * T  # in the normalised time x = τ / T
+    c3, c4, c5 = 10 * d - 6 * v, -15 * d + 8 * v, 6 * d - 3 * v
+    x = tau / T
+    pos = p0 + v * x + c3 * x**3 + c4 * x**4 + c5 * x**5
+    vel = (v + 3 * c3 * x**2 + 4 * c4 * x**3 + 5 * c5 * x**4) / T
+    acc = (6 * c3 * x + 12 * c4 * x**2 + 20 * c5 * x**3) / T**2
+    return pos, vel, acc
 
 
 def _rz(yaw: float) -> np.ndarray:
@@ -56,6 +71,7 @@ class Phase(StrEnum):
     START = "start"
     SINGLE = "ss"
     DOUBLE = "ds"
+    STAND = "stand"  # the end of a stop: both feet, the CoM brought to rest over their middle
 
 
 class WalkPlanner(ScenarioPlanner):
@@ -96,6 +112,11 @@ class WalkPlanner(ScenarioPlanner):
         self.bias_vx = self.bias_vy = self.bias_width = 0.0
         self._integral_hold = 0  # touchdowns to wait before integrating again (after a new command)
         self._touchdown_com: list[tuple[float, np.ndarray]] = []
+        self.stopping = False  # `stop_walking`: the next touchdown ends in STAND
+        self._stop_anchor = np.zeros(2)  # a stop's target stays within reach of this (`_target_rel`)
+        self.previous_stance = self.swing()
+        self.swing_z0 = 0.0  # height of the swing foot above the ground when its swing began
+        self._stand_from = (np.zeros(3), np.zeros(3))  # CoM position, velocity when STAND began
 
     # --- commands --------------------------------------------------------------------------
     def set_velocity(self, vx: float, vy: float, yaw_rate: float) -> str | None:
@@ -119,6 +140,138 @@ class WalkPlanner(ScenarioPlanner):
             self._integral_hold = 3
         self.vel_cmd = new
         return None
+
+    # --- stopping ----------------------------------------------------------------------------
+    def stop_walking(self) -> None:
+        """Come to a stand: the step in progress ends with a placement for the stand
+        (`_stop_placement`, within reach of its current target), and its touchdown begins STAND
+        (both feet; the CoM brought to rest over the middle of the pivots) instead of the next
+        single support. The speed integrators are cleared (they correct a walking speed)."""
+        self.stopping = True
+        self.vel_cmd = np.zeros(3)
+        self.bias_vx = self.bias_vy = 0.0
+        self._schedule = []
+        self._stop_anchor = self._rel_of(self.target)
+
+    def gait_state(self) -> GaitState:
+        return GaitState(
+            str(self.phase),
+            self.stance,
+            self.previous_stance,
+            self.phase_t0,
+            self.x,
+            self.step_T,
+            tuple(self._x_anchor),
+            self.swing_start.tolist(),
+            self.target.tolist(),
+            self.stance_pos.tolist(),
+            self.ground_z,
+            self.yaw,
+        )
+
+    def take_over(self, t: float, q, v, wrenches, gait: GaitState | None = None) -> None:
+        """Start this planner in the middle of someone else's gait and stop (the gateway's balance
+        stop, when the planner or the wbc that walked the robot is gone).
+
+        With `gait` (the other planner's last `gait_state`), its step is finished: same stance,
+        timing and target, the target then free to move toward the stop placement only as far
+        as the swing can still reach. Without it, the state decides: a foot carrying more than
+        `touchdown_force_ratio` of the weight is a stance foot; one: a new single support on it
+        whose swing starts where the other foot is (in the air: `swing_z0` above the ground),
+        with the single-support time `_stop_step_time` picks; both (or none): STAND at once."""
+        r = self.robot
+        r.update(np.asarray(q), np.asarray(v))
+        self.last_t = t
+        if gait is not None and gait.phase in (Phase.SINGLE, Phase.DOUBLE):
+            self.phase, self.stance, self.previous_stance = (
+                Phase(gait.phase),
+                gait.stance,
+                gait.previous_stance,
+            )
+            self.phase_t0, self.x, self.step_T = gait.phase_t0, gait.x, gait.step_T
+            self._x_anchor = tuple(gait.x_anchor)
+            self.swing_start, self.target = np.array(gait.swing_start), np.array(gait.target)
+            self.stance_pos, self.ground_z, self.yaw = np.array(gait.stance_pos), gait.ground_z, gait.yaw
+            self.stop_walking()
+            if self.phase == Phase.DOUBLE:
+                self._begin_stand(gait.phase_t0)
+            return
+        base_R = r.placement(r.frame_id(r.desc.base_link)).rotation
+        self.yaw = float(math.atan2(base_R[1, 0], base_R[0, 0]))
+        loaded = [n for n in self.fid if float(wrenches[n][2]) > self.cfg.touchdown_force_ratio * self.weight]
+        if len(loaded) == 1:
+            self.stance = loaded[0]
+            self._begin_ss(t)
+            self.swing_z0 = max(0.0, float(self.swing_start[2]) - self.ground_z)
+            self.stop_walking()
+            self._alip = self.alip_state(self.stance_pos)
+            self.step_T = self._stop_step_time()
+        else:  # both feet (or, in the air, none: STAND asks for both and the QP does what it can)
+            self.stop_walking()
+            self.previous_stance = self.stance
+            self._begin_stand(t)
+
+    def _rel_of(self, sole_world: np.ndarray) -> np.ndarray:
+        """A sole position (world) as a pivot placement relative to the stance pivot (heading)."""
+        rel = _rz(self.yaw).T @ (np.asarray(sole_world) - self.stance_pos)
+        return rel[:2] - self.sole_offset
+
+    def _stop_placement(self, remaining: float) -> tuple[np.ndarray, float]:
+        """Placement that ends a gait (capture point): with ξ = c + ċ/ℓ the ALIP's capture point
+        about the stance pivot, ξ(r) = x(r) + L(r) / (m H ℓ) at touchdown (r from now), the new
+        pivot goes to u = 2 ξ(r), so that ξ lies midway between the feet: in the double support
+        that follows, the CoM can come to rest over the middle of the two feet (`_stand_refs`)."""
+        xc, yc, Ly, Lx = self._alip
+        mHl = self.m * self.H * self.ell
+        x_end, Ly_end = self._predict(xc, Ly, remaining)
+        y_end, Lx_end = self._predict(yc, Lx, remaining)
+        xi = np.array([x_end + Ly_end / mHl, y_end + Lx_end / mHl])
+        return 2.0 * xi, self.side(self.swing())
+
+    def _stop_step_time(self) -> float:
+        """The single-support time of a take-over step: the T in [0.1 s, step_period] whose
+        reachable target u(T) (`_target_rel`) leaves the capture point at touchdown closest to the
+        middle of the two feet, |ξ(T) - u(T) / 2| (ξ grows as e^{ℓT}: a take-over late in someone
+        else's step lands at once near where the foot is, one early in it can wait)."""
+        best, best_cost = self.cfg.step_period, math.inf
+        for T in np.arange(self.cfg.step_period, self.cfg.min_step_period - 1e-9, -0.02):
+            self.step_T = float(T)
+            r = self.remaining(self.step_T)
+            xi = self._stop_placement(r)[0] / 2.0
+            cost = float(np.linalg.norm(xi - self._target_rel(r) / 2.0))
+            if cost < best_cost - 1e-4:
+                best, best_cost = self.step_T, cost
+        return best
+
+    def _begin_stand(self, t: float) -> None:
+        self.phase, self.phase_t0 = Phase.STAND, t
+        self._stand_from = (self.robot.com().copy(), self.robot.com_velocity().copy())
+
+    def _stand_refs(self, t: float, torso: TaskReference, com_z: float) -> References:
+        """STAND: the loads blend onto the new stance foot over `ds_period` (as in double support),
+        and the CoM moves from where it was at touchdown, with its velocity, to rest over the
+        middle of the two pivots in `stand_s` (a quintic with matched start velocity)."""
+        cfg = self.cfg
+        tau = t - self.phase_t0
+        c0, cd0 = self._stand_from
+        goal = 0.5 * (self.pivot(self.left) + self.pivot(self.right))
+        goal[2] = com_z
+        pos, vel, acc = _quintic_to_rest(c0, cd0, goal, tau, cfg.stand_s)
+        pos[2], vel[2], acc[2] = com_z, 0.0, 0.0
+        limits = {}
+        if cfg.ds_period > 0 and tau < cfg.ds_period and self.previous_stance != self.stance:
+            a = min(1.0, (tau + 1.0 / cfg.control_hz) / cfg.ds_period)
+            limits = {
+                self.stance: max(a, 0.05) * 2 * self.weight,
+                self.previous_stance: max(1 - a, 0.0) * 2 * self.weight,
+            }
+        return References(
+            contacts=(self.left, self.right),
+            com=TaskReference(pos, vel, acc),
+            torso=torso,
+            arms=self.arms_reference(t),
+            contact_force_max=limits,
+        )
 
     def pivot(self, foot: str) -> np.ndarray:
         """ALIP contact point of a foot: its ankle origin projected on the sole plane."""
@@ -177,14 +330,28 @@ class WalkPlanner(ScenarioPlanner):
 
     def foot_target(self, t: float) -> np.ndarray:
         """The swing foot's touchdown point (world, sole frame), clamped to the allowed region."""
-        rel, sign = self._placement(self.remaining())
-        lo, hi = self.lateral_bounds()
-        rel[0] = float(np.clip(rel[0], -self.cfg.max_step_length, self.cfg.max_step_length))
-        rel[1] = sign * float(np.clip(sign * rel[1], lo, hi))
+        rel = self._target_rel(self.remaining())
         pivot = self.stance_pos + _rz(self.yaw) @ np.array([rel[0], rel[1], 0.0])
         world = pivot + _rz(self.yaw) @ np.array([*self.sole_offset, 0.0])  # the swing task's frame: the sole
         world[2] = self.ground_z
         return world
+
+    def _target_rel(self, remaining: float) -> np.ndarray:
+        """The new pivot relative to the stance pivot (heading frame): the placement clamped to the
+        step-length and width bounds; in a stop also to the swing's reach, |u - u_0| <= v_s T
+        (u_0 where the swing began, v_s = `stop_swing_speed`): a take-over late in a step puts
+        the foot down near where it is instead of throwing it across."""
+        rel, sign = self._placement(remaining)
+        lo, hi = self.lateral_bounds()
+        rel[0] = float(np.clip(rel[0], -self.cfg.max_step_length, self.cfg.max_step_length))
+        rel[1] = sign * float(np.clip(sign * rel[1], lo, hi))
+        if self.stopping:
+            d = rel - self._stop_anchor
+            reach = self.cfg.stop_swing_speed * max(0.0, 1.0 - self.x) * self.step_T
+            if (n := float(np.linalg.norm(d))) > reach:
+                rel = self._stop_anchor + d * (reach / n)
+                rel[1] = sign * max(sign * rel[1], lo)  # never into the clearance band
+        return rel
 
     def _adapt_step_time(self) -> None:
         """Quicker step when the placement the ALIP needs is out of the allowed region (after a
@@ -194,7 +361,7 @@ class WalkPlanner(ScenarioPlanner):
         demand is reachable is chosen (or the one with the smallest excess); it only shortens,
         and only in the first 60 % of the step, so the swing never has to be undone."""
         cfg = self.cfg
-        if cfg.min_step_period >= self.step_T or self.x > 0.6:
+        if cfg.min_step_period >= self.step_T or self.x > 0.6 or self.stopping:
             return
         lo, hi = self.lateral_bounds()
 
@@ -213,7 +380,10 @@ class WalkPlanner(ScenarioPlanner):
 
     def _placement(self, remaining: float) -> tuple[np.ndarray, float]:
         """Deadbeat placement (x, y) of the swing pivot relative to the stance pivot (heading
-        frame), unclamped, for a single support ending in `remaining` s; and the swing side."""
+        frame), unclamped, for a single support ending in `remaining` s; and the swing side.
+        A stop (`stop_walking`) places for the stand instead (`_stop_placement`)."""
+        if self.stopping:
+            return self._stop_placement(remaining)
         cfg = self.cfg
         # a step lasts the single support plus the force-blending double support (the CoM keeps
         # moving about the old contact meanwhile): T_step = T + T_ds; the next one is nominal
@@ -266,6 +436,8 @@ class WalkPlanner(ScenarioPlanner):
         com_z = self.ground_z + self.H
         if self.phase == Phase.START:
             return self._start_refs(t, torso, com_z)
+        if self.phase == Phase.STAND:
+            return self._stand_refs(t, torso, com_z)
         contacts = (self.stance,) if self.phase == Phase.SINGLE else (self.left, self.right)
         limits = {}
         swing_refs = {}
@@ -373,9 +545,10 @@ class WalkPlanner(ScenarioPlanner):
                 6 * x * (1 - x) * (1 - 5 * x + 5 * x * x),
             )
             g, gd, gdd = x**4 - x**3, 4 * x**3 - 3 * x**2, 12 * x**2 - 6 * x  # g(1) = 0, g'(1) = 1
-            z = 64 * a * b - vt * T * g
-            zd = (64 * a * bd - vt * T * gd) / T
-            zdd = (64 * a * bdd - vt * T * gdd) / T**2
+            z0 = self.swing_z0  # a swing that starts in the air descends from there: z0 (1 - s)
+            z = 64 * a * b - vt * T * g + z0 * (1 - s)
+            zd = (64 * a * bd - vt * T * gd) / T - z0 * sd
+            zdd = (64 * a * bdd - vt * T * gdd) / T**2 - z0 * sdd
         else:  # late touchdown: keep going down at the same speed until contact
             z, zd, zdd = -vt * (tau - T), -vt, 0.0
         pos[2], vel[2], acc[2] = self.ground_z + z, zd, zdd
@@ -391,6 +564,8 @@ class WalkPlanner(ScenarioPlanner):
             if t - self.phase_t0 >= cfg.ds_period:
                 self._begin_ss(t)
             return
+        if self.phase == Phase.STAND:
+            return
         # progress x through the single support: dx/dt = 1/step_T, anchored where step_T changed
         self.x = self._x_anchor[0] + (t - self._x_anchor[1]) / self.step_T
         sw = self.swing()
@@ -402,7 +577,10 @@ class WalkPlanner(ScenarioPlanner):
             self.touchdowns.append((t, sw, "contact" if by_contact else "time"))
             self.previous_stance = self.stance
             self.stance = sw
-            self.phase, self.phase_t0 = Phase.DOUBLE, t
+            if self.stopping:
+                self._begin_stand(t)
+            else:
+                self.phase, self.phase_t0 = Phase.DOUBLE, t
 
     def _correct_from_steps(self, t: float, landed: str) -> None:
         """Integral action from step to step on what the robot actually did: the mean CoM velocity
@@ -437,6 +615,7 @@ class WalkPlanner(ScenarioPlanner):
         self.ground_z = float(r.placement(self.fid[self.stance]).translation[2])
         self.stance_pos = self.pivot(self.stance)
         self.swing_start = r.placement(self.fid[self.swing()]).translation.copy()
+        self.swing_z0 = 0.0
         self.target = self.swing_start.copy()
 
     def arms_reference(self, t: float) -> TaskReference:

@@ -15,7 +15,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from ..barrier_specs import BarrierSpec
-from ..control.references import References, TaskReference
+from ..control.references import GaitState, References, TaskReference
 from ..robot.description import RobotDescription, load_description
 from ..robot.model import RobotModel
 from ..sim.perturbation import SimPerturbation
@@ -181,6 +181,10 @@ class ScenarioPlanner:
             torso=self.torso_reference(t),
             arms=self.arms_reference(t),
         )
+
+    def gait_state(self) -> GaitState | None:
+        """The step in progress, for planners that step (None: both feet stay on the floor)."""
+        return None
 
 
 def parse_value(text: str):

@@ -83,6 +83,12 @@ class WalkConfig(RunConfig):
     start_shift: float = Field(
         0.7, ge=0.0, le=0.9, description="fraction of the way toward the first stance foot"
     )
+    stand_s: float = Field(
+        0.8, gt=0, le=5, description="a stop: time to bring the CoM to rest over the feet after touchdown, s"
+    )
+    stop_swing_speed: float = Field(
+        1.0, gt=0, le=5, description="a stop: mean horizontal speed of the swing foot it may ask for, m/s"
+    )
     first_stance: Literal["left", "right"] = "right"
     clearance: float = Field(
         0.10, ge=0.0, le=0.3, description="swing-clearance barrier d, m (paper 0.07 on Digit)"

@@ -7,11 +7,13 @@ A message that fails them raises `WireError(reason, detail)`; the receiver drops
 
 from __future__ import annotations
 
+from dataclasses import asdict
+
 import numpy as np
 
-from schemas import TaskReferences
+from schemas import GaitMsg, TaskReferences
 
-from ..control.references import References, TaskReference
+from ..control.references import GaitState, References, TaskReference
 from ..robot.description import RobotDescription
 
 
@@ -31,9 +33,10 @@ def _task_ref_fields(r: TaskReference) -> dict:
     return {"pos": pos.tolist(), "vel": vel.tolist(), "acc": acc.tolist()}
 
 
-def references_fields(refs: References, touchdown: str | None = None) -> dict:
+def references_fields(refs: References, touchdown: str | None = None, gait: GaitState | None = None) -> dict:
     """The fields of a `TaskReferences` message (all but header and tick) for `refs`."""
     return {
+        "gait": None if gait is None else {**asdict(gait), "x_anchor": list(gait.x_anchor)},
         "contacts": list(refs.contacts),
         "com": _task_ref_fields(refs.com),
         "torso": _task_ref_fields(refs.torso),
@@ -89,3 +92,13 @@ class ReferencesDecoder:
             contact_force_max=dict(msg.contact_force_max),
             torque_fraction=dict(msg.torque_fraction),
         )
+
+
+def decode_gait(msg: GaitMsg | None, desc: RobotDescription) -> GaitState | None:
+    """The gait of a `TaskReferences` message, checked against the robot's contacts."""
+    if msg is None:
+        return None
+    contacts = {c.name for c in desc.contacts}
+    if msg.stance not in contacts or msg.previous_stance not in contacts:
+        raise WireError("wrong_schema", f"gait names unknown feet {msg.stance!r}, {msg.previous_stance!r}")
+    return GaitState(**{**msg.model_dump(), "x_anchor": tuple(msg.x_anchor)})

@@ -89,14 +89,21 @@ class SafeStop:
         self.t0: float | None = None
         self.start_torque = np.zeros_like(self.limit)
         self.q_hold = np.zeros_like(self.limit)
+        self.crouch_on = True
 
-    def begin(self, t: float, last_torque: np.ndarray, q_joints: np.ndarray) -> None:
+    def begin(self, t: float, last_torque: np.ndarray, q_joints: np.ndarray, crouch: bool = True) -> None:
+        """Start at time t from the last applied torque and the posture to hold; `crouch=False`
+        holds that posture for good (after a balance stop the feet are not where the crouch
+        posture puts them)."""
         self.t0 = float(t)
+        self.crouch_on = bool(crouch)
         self.start_torque = np.array(last_torque, float)
         self.q_hold = np.array(q_joints, float)
 
     def reference(self, t: float) -> np.ndarray:
         """The PD reference of a hold stop at time t: the fault posture, then the crouch."""
+        if not self.crouch_on:
+            return self.q_hold
         s = _smoothstep5((t - self.t0 - self.hold_s) / self.crouch_s)
         return self.q_hold + s * (self.crouch - self.q_hold)
 

@@ -64,7 +64,9 @@ class PlannerService:
             )
             tds = self.planner.touchdowns
             touchdown = tds[-1][2] if len(tds) > n_td else None
-            self.p_refs.put(msg.header.t, tick=msg.tick, **references_fields(refs, touchdown))
+            self.p_refs.put(
+                msg.header.t, tick=msg.tick, **references_fields(refs, touchdown, self.planner.gait_state())
+            )
         return 0
 
 

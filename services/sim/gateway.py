@@ -27,12 +27,16 @@ import time
 
 import numpy as np
 
-from safewbc.physics import fall_reason
+from safewbc.experiments import RunSetup
+from safewbc.experiments.walk import WalkConfig
+from safewbc.physics import fall_reason, weight
 from safewbc.robot.description import load_description
 from safewbc.robot.model import RobotModel
 from safewbc.runtime.stack import StackConfig
 from safewbc.runtime.transport import Node
-from safewbc.safety.safe_stop import make_safe_stop
+from safewbc.runtime.wire import WireError, decode_gait
+from safewbc.safety.balance_stop import BalanceStop
+from safewbc.safety.safe_stop import StopKind, make_safe_stop
 from safewbc.sim.mujoco_sim import MujocoSimulator
 from safewbc.sim.pushes import PushInjector
 from schemas import ActuationMode, LoopReport, RunMode
@@ -61,6 +65,14 @@ class Gateway:
         # its own model: the stop's gravity compensation updates it while the loop uses self.robot
         self.safe_stop = make_safe_stop(RobotModel(self.desc), stack.safe_stop, stack.damping_ramp_s)
         self.stop_mode = ActuationMode(str(self.safe_stop.kind))  # hold or damping
+        # a walking robot's hold stop begins with a balance stop (finish the step, stand)
+        self.balance = None
+        if self.safe_stop.kind == StopKind.HOLD and isinstance(self.cfg, WalkConfig):
+            self.balance = BalanceStop(self.cfg, self.desc, RunSetup.of(self.cfg).specs)
+            self.balance.warm_up(self.q0)
+        self.balancing = False
+        self.gait = None  # the planner's latest step in progress (TaskReferences.gait)
+        self.loaded_force = self.cfg.touchdown_force_ratio * weight(self.robot.mass) if self.balance else 0.0
         self.joint_q = self.robot.joint_q_indices(self.desc.actuated_joints)
         self.torque = np.zeros(self.robot.nu)
         self.cond = threading.Condition()
@@ -82,6 +94,8 @@ class Gateway:
         self.p_status = node.publisher("gateway/status")
         self.p_events = node.publisher("events")
         node.subscribe("command", self._on_command)
+        if self.balance is not None:
+            node.subscribe("references", self._on_references)
         node.subscribe("safety/estop", self._on_estop)
         node.subscribe("gateway/rearm", self._on_rearm)
         node.watch_liveliness(self._on_liveliness)
@@ -109,6 +123,15 @@ class Gateway:
             self.commands[msg.tick] = (torque, now)
             self.latest_cmd = (msg.tick, torque, now)
             self.cond.notify_all()
+
+    def _on_references(self, msg, _raw) -> None:
+        try:
+            gait = decode_gait(msg.gait, self.desc)
+        except WireError as e:
+            self.node.drop("references", e.reason, e.detail)
+            return
+        with self.cond:
+            self.gait = gait
 
     def _on_estop(self, msg, _raw) -> None:
         with self.cond:
@@ -147,10 +170,45 @@ class Gateway:
         if self.mode != ActuationMode.TORQUE:
             return
         self.mode, self.reason = self.stop_mode, reason
-        q, _ = self.sim.state()
-        self.safe_stop.begin(self.sim.time, self.torque, q[self.joint_q])
-        log.warning("SAFE STOP (%s) at t=%.3f s: %s", self.stop_mode, self.sim.time, reason)
+        q, v = self.sim.state()
+        wrenches, _ = self.sim.foot_contacts()
+        if self._stepping(wrenches):
+            what = self.balance.begin(self.sim.time, q, v, wrenches, self.gait)
+            self.balancing, self.reason = True, f"{reason}; balance stop: {what}"
+        else:
+            self.safe_stop.begin(self.sim.time, self.torque, q[self.joint_q])
+        log.warning("SAFE STOP (%s) at t=%.3f s: %s", self.stop_mode, self.sim.time, self.reason)
         self._publish_status()
+
+    def _stepping(self, wrenches: dict) -> bool:
+        """Whether the hold stop must begin with the balance stop: the planner's step is in single
+        or double support, or (no gait known) fewer than two feet carry load."""
+        if self.balance is None:
+            return False
+        if self.gait is not None:
+            return self.gait.phase in ("ss", "ds")
+        return sum(float(w[2]) > self.loaded_force for w in wrenches.values()) < 2
+
+    def _stop_torque(self, sub: int) -> np.ndarray:
+        """The safe stop's torque for this physics step: the balance stop's (once per control
+        period, held between) until it is done or fails, then the hold's."""
+        q, v = self.sim.state()
+        if self.balancing:
+            if sub != 0:
+                return self.torque
+            t = self.sim.time
+            wrenches, _ = self.sim.foot_contacts()
+            tau = self.balance.torque(t, q, v, wrenches)
+            if tau is not None and not self.balance.done(t):
+                return np.clip(tau, -self.limit, self.limit)
+            with self.cond:
+                self.balancing = False
+                why = self.balance.failed or "standing at rest"
+                self.reason = f"{self.reason}; holding ({why})"
+                self.safe_stop.begin(t, self.torque, q[self.joint_q], crouch=False)
+                log.warning("balance stop ends at t=%.3f s: %s", t, why)
+                self._publish_status()
+        return self.safe_stop.torque(self.sim.time, q, q[self.joint_q], v[self.robot.actuated_v_index])
 
     def _check_rearm(self) -> None:
         """Under the lock: leave the safe stop on a re-arm request only if the wbc is alive, no e-stop
@@ -173,7 +231,7 @@ class Gateway:
             self.reason = f"re-arm refused: {refused}"
             log.warning("re-arm refused at t=%.3f s: %s", self.sim.time, refused)
         else:
-            self.mode, self.reason = ActuationMode.TORQUE, "re-armed"
+            self.mode, self.reason, self.balancing = ActuationMode.TORQUE, "re-armed", False
             log.info("re-armed at t=%.3f s", self.sim.time)
         self._publish_status()
 
@@ -277,10 +335,7 @@ class Gateway:
                         time.sleep(d)
                     self._realtime_command(tick, sub)
                 if self.mode != ActuationMode.TORQUE:
-                    q, v = self.sim.state()
-                    self.torque = self.safe_stop.torque(
-                        self.sim.time, q, q[self.joint_q], v[self.robot.actuated_v_index]
-                    )
+                    self.torque = self._stop_torque(sub)
                 self.sim.set_torque(self.torque)
                 self.pushes(self.sim, self.sim.time)
                 self.sim.step(1)
