@@ -1,8 +1,9 @@
 """Faults during a squat (or a walk, `--scenario walk`): SIGKILL of the wbc, the planner or the
-safety monitor at a random time, then 5 s of the gateway's safe stop. Each run is judged from
-the states the gateway published (an observer on the wire, since the monitor may be the one
-killed): the robot is standing when, over the last second, the base stays above 80 % of its
-standing height, no body but the feet touches the floor and both feet carry load.
+safety monitor at a random time, then 5 s of the gateway's safe stop (walking: the balance stop
+first). Each run is judged from the states the gateway published (an observer on the wire,
+since the monitor may be the one killed): the robot is standing when, over the last second, the
+base stays above 80 % of its standing height, no body but the feet touches the floor and both
+feet carry load.
 
     .venv/bin/python benchmarks/fault_stops.py [--runs 10] [--modes lockstep realtime]
         [--services wbc planner safety_monitor] [--stop hold|damping] [--seed 0] [--scenario squat]

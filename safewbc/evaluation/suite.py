@@ -1,9 +1,11 @@
 """The main job (`safewbc suite`, `python3 dev.py run`): every experiment with its acceptance checks.
 
 Each experiment runs its own part (`Experiment.run_suite`): one run for most, the push search and
-the barrier runs for `push`. A run goes through the distributed stack (the four services over
-Zenoh, lockstep) and is judged from the summary rebuilt from its log, or in one process with
-`--local`. `suite.json` in the output directory lists every run and whether it passed.
+the barrier runs for `push`; then the parts that are not one experiment (`PARTS`: the
+push-recovery envelope, in-process, `experiments/push_envelope.py`). A run goes through the
+distributed stack (the four services over Zenoh, lockstep) and is judged from the summary rebuilt
+from its log, or in one process with `--local`. `suite.json` in the output directory lists every
+run and whether it passed.
 """
 
 from __future__ import annotations
@@ -11,13 +13,15 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from ..experiments import EXPERIMENTS, make_config
+from ..experiments import EXPERIMENTS, ConfigError, make_config, push_envelope
 from .console import print_loop, print_summary
 from .summary import Summary
 
 # realtime timing depends on the machine (benchmarks/loop_benchmark.py measures it); --realtime
 # adds this run: (name, scenario, overrides)
 REALTIME = ("squat_realtime", "squat", {"duration": 20.0})
+# parts of the suite that are not one experiment's runs: name -> procedure(suite) -> passed
+PARTS = {"push_envelope": push_envelope.run_suite_part}
 
 
 class Suite:
@@ -25,6 +29,8 @@ class Suite:
         self, root: Path, local: bool = False, only: list[str] | None = None, realtime: bool = False
     ):
         self.root, self.local, self.only, self.realtime = Path(root), local, list(only or []), realtime
+        if unknown := sorted(set(self.only) - set(self.names())):
+            raise ConfigError(f"--only names unknown suite parts {unknown}; known: {self.names()}")
         self.results: dict[str, dict] = {}
         self.all_ok = True
 
@@ -87,6 +93,11 @@ class Suite:
         return summary is not None and self.results[name]["passed"]
 
     # --- the whole suite ------------------------------------------------------------------
+    @staticmethod
+    def names() -> list[str]:
+        """What `--only` may name: the experiments, the other parts, the realtime run."""
+        return [*EXPERIMENTS, *PARTS, REALTIME[0]]
+
     def selected(self, name: str) -> bool:
         return not self.only or name in self.only
 
@@ -94,6 +105,9 @@ class Suite:
         for exp in EXPERIMENTS.values():
             if self.selected(exp.name):
                 self.all_ok = exp.run_suite(self) and self.all_ok
+        for name, part in PARTS.items():
+            if self.selected(name):
+                self.all_ok = part(self) and self.all_ok
         name, scenario, overrides = REALTIME
         if self.realtime and not self.local and self.selected(name):
             self.run_checked(name, scenario, overrides, mode="realtime")
