@@ -51,7 +51,7 @@ class _Msg(BaseModel):
 
 class Header(_Msg):
     schema_version: Literal[1] = SCHEMA_VERSION
-    seq: int = Field(ge=0, description="sender's monotonic sequence number")
+    seq: int = Field(ge=0, le=2**32 - 1, description="sender's monotonic sequence number (MCAP's uint32)")
     stamp_ns: int = Field(ge=0, description="sender wall clock at send, ns since epoch")
     t: float = Field(ge=0, description="robot/simulation time the content refers to, s")
     source: str = Field(min_length=1, max_length=64)

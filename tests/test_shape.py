@@ -14,8 +14,9 @@ from safewbc.control.references import GaitState, References, TaskReference
 from safewbc.evaluation.summary import Summary
 from safewbc.experiments import EXPERIMENTS, make_config
 from safewbc.robot.description import load_description
-from safewbc.runtime.wire import ReferencesDecoder, WireError, decode_gait, references_fields
-from schemas import Header, TaskReferences
+from safewbc.robot.model import RobotModel
+from safewbc.runtime.wire import ReferencesDecoder, StateChecker, WireError, decode_gait, references_fields
+from schemas import Header, RobotState, TaskReferences
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -88,6 +89,35 @@ def test_the_gait_survives_the_wire_and_unknown_feet_are_rejected(g1_desc):
     fields["gait"]["stance"] = "pelvis"
     with pytest.raises(WireError, match="unknown feet"):
         decode_gait(_message(fields).gait, g1_desc)
+
+
+def _state(desc, **change):
+    robot = RobotModel(desc)
+    q = robot.standing_configuration()
+    fields = {"tick": 3, "q": q.tolist(), "v": [0.0] * robot.nv,
+              "wrenches": {c.name: [0.0] * 6 for c in desc.contacts}}  # fmt: skip
+    fields.update(change)
+    header = Header(seq=1, stamp_ns=1, t=0.5, source="sim")
+    return RobotState(header=header, **fields), robot
+
+
+@pytest.mark.parametrize(
+    "change, reason",
+    [
+        ({"q": [0.0] * 7}, "wrong_size"),
+        ({"v": [0.0] * 3}, "wrong_size"),
+        ({"wrenches": {"tail": [0.0] * 6}}, "wrong_schema"),
+        ({"q": [0.0, 0.0, 0.7, 0.0, 0.0, 0.0, 3.0] + [0.0] * 29}, "out_of_range"),
+    ],
+)
+def test_a_state_that_does_not_fit_the_robot_is_refused(g1_desc, change, reason):
+    good, robot = _state(g1_desc)
+    check = StateChecker(g1_desc, robot.nq, robot.nv)
+    check(good)  # the standing state passes
+    bad, _ = _state(g1_desc, **change)
+    with pytest.raises(WireError) as e:
+        check(bad)
+    assert e.value.reason == reason
 
 
 def test_the_planner_side_loads_no_solver():

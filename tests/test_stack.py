@@ -225,6 +225,43 @@ def test_garbage_on_every_topic_is_counted_and_survived(tmp_path):
         assert stops[svc].rejected.get("malformed", 0) >= 3
 
 
+def test_states_that_do_not_fit_the_robot_are_refused_by_every_consumer(tmp_path):
+    """Schema-valid states with the wrong content (a short q — it crashed the walking planner —,
+    a non-unit quaternion, a foot that does not exist), sent while G1 walks: the planner, the
+    wbc and the monitor each drop and count every one, by its reason; the same states claiming
+    to be the sim's, stamped 1 s in the past, are refused as going back in robot time. The walk
+    goes on."""
+    desc = load_description("g1")
+    q0 = RobotModel(desc).standing_configuration().tolist()
+    bad = [
+        {"q": q0[:20], "v": [0.0] * 35, "wrenches": {}},
+        {"q": q0[:3] + [0.0, 0.0, 0.0, 2.0] + q0[7:], "v": [0.0] * 35, "wrenches": {}},
+        {"q": q0, "v": [0.0] * 35, "wrenches": {"third_foot": [0.0] * 6}},
+    ]
+
+    def inject(launch):
+        node = launch.join("impostor")
+        try:
+            node.publisher("state").wait_matched(10.0)
+            for source, t in (("impostor", 1.0), ("sim", launch.sim_t - 1.0)):
+                for fields in bad:
+                    header = {"schema_version": 1, "seq": 0, "stamp_ns": time.time_ns(), "t": t}
+                    msg = {"header": {**header, "source": source}, "tick": 1, **fields}
+                    node.session.put("safewbc/g1/state", json.dumps(msg))
+        finally:
+            node.close()
+
+    rc, _ = _launch(_stack("walk", 2.5), tmp_path, hooks=[(1.5, inject)])
+    assert rc == 0, "a service died on a bad state"
+    s = build_report(tmp_path / "run.mcap", tmp_path)
+    assert not s.fell and s.qp_failures == 0
+    stops = {m.service: m.data for _, m in _parse(tmp_path, "events") if m.event == "stop" and m.data}
+    for svc in ("planner", "wbc", "safety_monitor"):
+        r = stops[svc].rejected
+        counts = [r.get(k, 0) for k in ("wrong_size", "out_of_range", "wrong_schema", "time_backwards")]
+        assert counts == [1, 1, 1, 3], (svc, r)
+
+
 def test_sigkilled_monitor_log_is_recoverable(tmp_path):
     def kill_monitor(launch):
         os.kill(launch.procs["safety_monitor"].pid, signal.SIGKILL)

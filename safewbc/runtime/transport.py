@@ -22,6 +22,8 @@ from pydantic import BaseModel, ConfigDict, ValidationError
 
 from schemas import SCHEMA_VERSION, TOPICS, Header, key, liveliness_key
 
+from .streams import RESYNC_AFTER, StreamGuard
+
 log = logging.getLogger("safewbc.runtime.transport")
 
 
@@ -58,7 +60,7 @@ class Node:
         self.rejected: Counter = Counter()
         self.stats: dict = {}  # service-specific counters reported in the stop event
         self._seq: dict[str, int] = {}
-        self._last_seq: dict[tuple[str, str], int] = {}
+        self._streams = StreamGuard()  # per-sender sequence and robot-time continuity
         self._lock = threading.Lock()
         self._undeclare: list = []
         self._token = None
@@ -136,12 +138,19 @@ class Node:
             return (None, *self._why_invalid(model, raw))
         h = msg.header
         if check_order:
-            k = (topic, h.source)
             with self._lock:
-                last = self._last_seq.get(k)
-                if last is not None and h.seq <= last and h.seq != 0:  # seq 0: the sender restarted
-                    return None, "out_of_order", f"seq {h.seq} after {last}"
-                self._last_seq[k] = h.seq
+                resyncs = self._streams.resyncs
+                why = self._streams.check(topic, h.source, h.seq, h.t, TOPICS[topic].robot_clock)
+                resynced = self._streams.resyncs > resyncs
+                if resynced:
+                    self.stats["stream_resyncs"] = self._streams.resyncs
+            if why is not None:
+                return None, *why
+            if resynced:
+                log.warning(
+                    "%s: %s from %r re-baselined at seq %d, t %.6g s after %d consistent refused samples",
+                    self.name, topic, h.source, h.seq, h.t, RESYNC_AFTER,
+                )  # fmt: skip
         if max_age_s is not None:
             age = (time.time_ns() - h.stamp_ns) * 1e-9
             if age > max_age_s:

@@ -102,3 +102,24 @@ def decode_gait(msg: GaitMsg | None, desc: RobotDescription) -> GaitState | None
     if msg.stance not in contacts or msg.previous_stance not in contacts:
         raise WireError("wrong_schema", f"gait names unknown feet {msg.stance!r}, {msg.previous_stance!r}")
     return GaitState(**{**msg.model_dump(), "x_anchor": tuple(msg.x_anchor)})
+
+
+class StateChecker:
+    """What every consumer of `state` checks beyond the schema, before the state reaches
+    Pinocchio, MuJoCo or a planner: the sizes of q and v, wrenches only for known contacts, and
+    a unit base quaternion (|‖quat‖ − 1| ≤ 1e-3). Raises `WireError`."""
+
+    QUAT_TOL = 1e-3
+
+    def __init__(self, desc: RobotDescription, nq: int, nv: int):
+        self.contacts = {c.name for c in desc.contacts}
+        self.nq, self.nv = nq, nv
+
+    def __call__(self, msg) -> None:
+        if len(msg.q) != self.nq or len(msg.v) != self.nv:
+            raise WireError("wrong_size", f"q/v sizes {len(msg.q)}/{len(msg.v)} != {self.nq}/{self.nv}")
+        if unknown := sorted(set(msg.wrenches) - self.contacts):
+            raise WireError("wrong_schema", f"wrenches for unknown contacts {unknown}")
+        norm = float(np.linalg.norm(msg.q[3:7]))
+        if abs(norm - 1.0) > self.QUAT_TOL:
+            raise WireError("out_of_range", f"base quaternion norm {norm:.6g} is not 1")

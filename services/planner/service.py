@@ -15,7 +15,7 @@ import numpy as np
 from safewbc.experiments import RunSetup, make_planner
 from safewbc.runtime.stack import StackConfig
 from safewbc.runtime.transport import Node
-from safewbc.runtime.wire import references_fields
+from safewbc.runtime.wire import StateChecker, WireError, references_fields
 from schemas import RunMode
 
 log = logging.getLogger("safewbc.planner")
@@ -25,15 +25,25 @@ class PlannerService:
     def __init__(self, node: Node, stack: StackConfig, stop: threading.Event):
         self.node, self.stack, self.stop = node, stack, stop
         cfg = stack.run_config()
-        self.robot = RunSetup.of(cfg).robot
+        setup = RunSetup.of(cfg)
+        self.robot = setup.robot
         self.planner = make_planner(cfg, self.robot)
+        self.check_state = StateChecker(setup.desc, self.robot.nq, self.robot.nv)
         self.states: queue.Queue = queue.Queue()
         self.p_refs = node.publisher("references")
-        node.subscribe("state", lambda msg, _raw: self.states.put(msg))
+        node.subscribe("state", self._on_state)
         if self.planner.accepts_velocity_commands:
             node.subscribe("cmd_vel", self._on_cmd_vel)
         node.stop_when_run_ends(stop)
         node.announce()
+
+    def _on_state(self, msg, _raw) -> None:
+        try:
+            self.check_state(msg)
+        except WireError as e:
+            self.node.drop("state", e.reason, e.detail)
+            return
+        self.states.put(msg)
 
     def _on_cmd_vel(self, msg, _raw) -> None:
         """Velocity command from a joystick or a higher-level planner (schema-validated already)."""
@@ -56,12 +66,17 @@ class PlannerService:
                 while not self.states.empty():
                     msg = self.states.get_nowait()
             n_td = len(self.planner.touchdowns)
-            refs = self.planner.references(
-                msg.header.t,
-                np.asarray(msg.q),
-                np.asarray(msg.v),
-                {k: np.asarray(w) for k, w in msg.wrenches.items()},
-            )
+            try:
+                refs = self.planner.references(
+                    msg.header.t,
+                    np.asarray(msg.q),
+                    np.asarray(msg.v),
+                    {k: np.asarray(w) for k, w in msg.wrenches.items()},
+                )
+            except Exception as e:  # no single state may stop the planner: counted, logged, skipped
+                log.exception("planner failed on the state of tick %d", msg.tick)
+                self.node.drop("state", "planner_error", f"tick {msg.tick}: {type(e).__name__}: {e}")
+                continue
             tds = self.planner.touchdowns
             touchdown = tds[-1][2] if len(tds) > n_td else None
             self.p_refs.put(

@@ -34,6 +34,7 @@ from safewbc.robot.loader import build_mujoco
 from safewbc.runtime.mcap_log import McapLogger
 from safewbc.runtime.stack import StackConfig
 from safewbc.runtime.transport import Node
+from safewbc.runtime.wire import StateChecker, WireError
 from safewbc.safety.measured_barriers import MeasuredBarriers
 from safewbc.sim.mujoco_sim import load_state
 from schemas import MonitorAccount
@@ -53,6 +54,7 @@ class SafetyChecker:
         self.model = build_mujoco(self.desc, cfg.sim_dt)
         self.data = mujoco.MjData(self.model)
         self.map = StateMap(setup.robot.model, self.model, self.desc.actuated_joints)
+        self.check_state = StateChecker(self.desc, setup.robot.nq, setup.robot.nv)
         self.specs = setup.specs
         self.measured = MeasuredBarriers.for_description(self.model, self.specs, self.desc)
         self.site = {
@@ -94,9 +96,8 @@ class SafetyChecker:
             self.status["torque_ratio"] = float(np.max(np.abs(u) / self.limit_ctrl))
 
     def on_state(self, msg) -> bool:
-        """Evaluate one measured state; True when the e-stop condition is reached."""
-        if len(msg.q) != self.model.nq or len(msg.v) != self.model.nv:
-            return False
+        """Evaluate one measured state (checked by `check_state` first); True when the e-stop
+        condition is reached."""
         d = self.data
         load_state(self.model, d, self.map, np.asarray(msg.q), np.asarray(msg.v))
         self.last_state_wall = time.monotonic()
@@ -210,6 +211,13 @@ class MonitorService:
             self.logger.write_rejected(key_expr, raw, f"{reason}: {detail}")
             self.node.drop(topic.name, reason, detail)
             return
+        if topic.name == "state":
+            try:
+                self.checker.check_state(msg)
+            except WireError as e:
+                self.logger.write_rejected(key_expr, raw, f"{e.reason}: {e.detail}")
+                self.node.drop(topic.name, e.reason, e.detail)
+                return
         self._log(key_expr, raw, msg.header)
         if topic.name == "state":
             self.t = msg.header.t

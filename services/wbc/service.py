@@ -24,7 +24,7 @@ from safewbc.control.references import References
 from safewbc.experiments import RunSetup
 from safewbc.runtime.stack import StackConfig, WbcWait
 from safewbc.runtime.transport import Node
-from safewbc.runtime.wire import ReferencesDecoder, WireError
+from safewbc.runtime.wire import ReferencesDecoder, StateChecker, WireError
 from schemas import RunMode
 
 log = logging.getLogger("safewbc.wbc")
@@ -44,6 +44,7 @@ class WbcService:
         )
         self.robot = robot
         self.decode = ReferencesDecoder(desc)
+        self.check_state = StateChecker(desc, robot.nq, robot.nv)
         self.states: queue.Queue = queue.Queue()
         self.refs: dict[int, References] = {}
         self.latest_refs: References | None = None
@@ -71,12 +72,11 @@ class WbcService:
         node.announce()
 
     def _sized(self, msg) -> bool:
-        if len(msg.q) != self.robot.nq or len(msg.v) != self.robot.nv:
-            self.node.drop(
-                "state",
-                "wrong_schema",
-                f"q/v sizes {len(msg.q)}/{len(msg.v)} != {self.robot.nq}/{self.robot.nv}",
-            )
+        """The state fits this robot (`StateChecker`); else dropped and counted."""
+        try:
+            self.check_state(msg)
+        except WireError as e:
+            self.node.drop("state", e.reason, e.detail)
             return False
         return True
 
