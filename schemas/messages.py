@@ -205,6 +205,7 @@ class SafetyStatus(_Msg):
     torque_ratio: float | None = Field(description="max |u| / limit of the latest command")
     last_state_age_ms: float | None
     rejected: dict[str, int] = Field(default_factory=dict)
+    log_error: str | None = Field(None, max_length=1000, description="why the MCAP logging stopped")
 
 
 class EStop(_Msg):

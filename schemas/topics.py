@@ -22,18 +22,28 @@ class Topic:
     publisher: str
     rate: str
     robot_clock: bool = False  # header.t is robot time, nondecreasing per sender (checked on receipt)
+    # a periodic stream whose next sample supersedes the last: a congested receiver (a hung monitor)
+    # loses samples instead of blocking the sender (the control loop never waits on a slow peer)
+    periodic: bool = False
 
 
 TOPICS: dict[str, Topic] = {
     t.name: t
     for t in [
-        Topic("state", m.RobotState, "sim", "control rate (500 Hz default)", robot_clock=True),
-        Topic("references", m.TaskReferences, "planner", "one per state", robot_clock=True),
-        Topic("command", m.TorqueCommand, "wbc", "one per state", robot_clock=True),
-        Topic("diagnostics", m.WbcDiagnostics, "wbc", "one per state", robot_clock=True),
-        Topic("safety/status", m.SafetyStatus, "safety_monitor", "50 Hz", robot_clock=True),
+        Topic("state", m.RobotState, "sim", "control rate (500 Hz default)", robot_clock=True, periodic=True),
+        Topic("references", m.TaskReferences, "planner", "one per state", robot_clock=True, periodic=True),
+        Topic("command", m.TorqueCommand, "wbc", "one per state", robot_clock=True, periodic=True),
+        Topic("diagnostics", m.WbcDiagnostics, "wbc", "one per state", robot_clock=True, periodic=True),
+        Topic("safety/status", m.SafetyStatus, "safety_monitor", "50 Hz", robot_clock=True, periodic=True),
         Topic("safety/estop", m.EStop, "safety_monitor", "on violation", robot_clock=True),
-        Topic("gateway/status", m.GatewayStatus, "sim", "10 Hz and on mode change", robot_clock=True),
+        Topic(
+            "gateway/status",
+            m.GatewayStatus,
+            "sim",
+            "10 Hz and on mode change",
+            robot_clock=True,
+            periodic=True,
+        ),
         Topic("gateway/rearm", m.Rearm, "operator", "on demand"),
         Topic("events", m.ServiceEvent, "any", "on lifecycle change"),
         Topic("config", m.RunConfigMsg, "safety_monitor", "once per run, first in the log"),

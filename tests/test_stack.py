@@ -262,6 +262,25 @@ def test_states_that_do_not_fit_the_robot_are_refused_by_every_consumer(tmp_path
         assert counts == [1, 1, 1, 3], (svc, r)
 
 
+def test_a_rotated_log_reads_as_one_run_and_each_file_alone(tmp_path):
+    """Rotation at 1 MiB: several files; the set gives the same summary as one file would (every
+    state checked and logged), and `safewbc report` reads each file on its own."""
+    from safewbc.runtime.mcap_log import log_files
+    from safewbc.runtime.stack import MonitorConfig
+
+    stack = _stack("squat", 3.0, monitor=MonitorConfig(mcap_rotate_bytes=1 << 20))
+    rc, _ = _launch(stack, tmp_path)
+    assert rc == 0
+    files = log_files(tmp_path / "run.mcap")
+    assert len(files) >= 2, files
+    s = build_report(tmp_path / "run.mcap", None, plots=False)
+    assert s.safety.monitor_states_checked == 1500 and s.safety.missing_from_log == 0
+    assert len(_parse(tmp_path, "state")) == 1500
+    for f in files:
+        part = build_report(f, None, plots=False)
+        assert part.scenario == "squat" and part.duration_s > 0, f
+
+
 def test_sigkilled_monitor_log_is_recoverable(tmp_path):
     def kill_monitor(launch):
         os.kill(launch.procs["safety_monitor"].pid, signal.SIGKILL)
@@ -388,6 +407,47 @@ def test_spinning_wbc_answers_every_warm_up_state_and_says_how_it_waited(tmp_pat
     assert sum(stops["wbc"].rejected.values()) == 0
 
 
+def test_a_hung_monitor_stops_the_robot_safely(tmp_path):
+    """Alive is not enough: a monitor frozen by SIGSTOP keeps its liveliness token, but its status
+    stops advancing; the gateway enters the safe stop once the newest checked state is
+    `monitor_max_lag_s` (0.5 s) of robot time old, and G1 stays up. Seen by an observer on the
+    wire (the frozen monitor logs nothing meanwhile)."""
+    seen = {"status": [], "states": []}
+    threads = []
+
+    def observe(launch):
+        seen["node"] = node = launch.join("observer")
+        node.subscribe("gateway/status", lambda msg, _raw: seen["status"].append(msg))
+        node.subscribe("state", lambda msg, _raw: seen["states"].append(msg))
+
+    def freeze(launch):
+        def run():
+            pid = launch.procs["safety_monitor"].pid
+            os.kill(pid, signal.SIGSTOP)
+            seen["frozen_t"] = launch.sim_t
+            time.sleep(3.0)
+            os.kill(pid, signal.SIGCONT)
+
+        threads.append(threading.Thread(target=run))
+        threads[-1].start()
+
+    try:
+        _launch(_stack("squat", 4.0), tmp_path, hooks=[(0.2, observe), (1.0, freeze)], stop_on_failure=False)
+    finally:
+        for t in threads:
+            t.join()
+        if "node" in seen:
+            seen["node"].close()
+    stops = [m for m in seen["status"] if m.mode != "torque"]
+    assert stops, "the gateway never stopped"
+    first = stops[0]
+    assert "monitor not keeping up" in first.reason, first.reason
+    # robot time; the launcher's clock (frozen_t) trails the gateway's by up to 0.1 s
+    assert 0.3 <= first.header.t - seen["frozen_t"] <= 0.75, (seen["frozen_t"], first.header.t)
+    base0 = RobotModel(load_description("g1")).standing_configuration()[2]
+    assert all(m.q[2] > 0.8 * base0 and m.other_contacts == 0 for m in seen["states"])
+
+
 def test_hung_monitor_neither_stalls_the_loop_nor_loses_the_log(tmp_path):
     """The monitor is not in the control loop: frozen for 1 s (SIGSTOP), its samples wait in the
     transport and its ring buffer, the loop runs on at full speed, and after it resumes every
@@ -408,7 +468,9 @@ def test_hung_monitor_neither_stalls_the_loop_nor_loses_the_log(tmp_path):
         t.start()
         threads.append(t)
 
-    rc, launch = _launch(_stack("squat", 3.0), tmp_path, hooks=[(0.5, freeze)])
+    # the gateway's watch on the monitor (next test) is relaxed here: this is about the log
+    stack = _stack("squat", 3.0, monitor_max_lag_s=30.0)
+    rc, launch = _launch(stack, tmp_path, hooks=[(0.5, freeze)])
     for t in threads:
         t.join()
     assert rc == 0

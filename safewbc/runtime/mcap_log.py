@@ -10,12 +10,24 @@ current chunk is closed and the file flushed to the OS, so a crash of any other 
 the log intact up to that moment, and a SIGKILL of the logger itself loses at most the last
 chunk (and at most `flush_s` of data). Such a file has no summary/footer; `recover()`
 (`safewbc recover in.mcap out.mcap`) rebuilds a valid file from every complete chunk.
+
+Rotation (`rotate_bytes`): when a file reaches the size, it is finished (valid on its own, with
+its summary) and the log goes on in the next one: `run.mcap`, `run-0001.mcap`, `run-0002.mcap`,
+... Each file starts with the schemas, the channels, the metadata and the sticky messages (the run
+configuration), so `safewbc report` reads any one of them alone, or the whole set from the first
+file or the directory (`log_files`). The writer's indexes are per file: memory stays bounded.
+
+Write errors (a full disk): the logger stops writing, keeps the error in `error` (the monitor
+reports it on `safety/status`) and never raises into its caller: losing the log must not stop
+the safety checks or the robot.
 """
 
 from __future__ import annotations
 
 import base64
 import json
+import logging
+import re
 import threading
 import time
 from pathlib import Path
@@ -26,6 +38,8 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from schemas import TOPICS, key
+
+log = logging.getLogger("safewbc.runtime.mcap_log")
 
 REJECTED_SCHEMA = {
     "title": "RejectedSample",
@@ -39,38 +53,89 @@ REJECTED_SCHEMA = {
 
 
 class McapLogger:
-    """Thread-safe MCAP writer for one robot's topics."""
+    """Thread-safe MCAP writer for one robot's topics (rotating by size, see the module doc)."""
 
-    def __init__(self, path: str | Path, robot: str, chunk_bytes: int = 64 * 1024, flush_s: float = 0.2):
+    def __init__(
+        self,
+        path: str | Path,
+        robot: str,
+        chunk_bytes: int = 64 * 1024,
+        flush_s: float = 0.2,
+        rotate_bytes: int | None = None,
+        sticky_topics: tuple[str, ...] = ("config",),
+    ):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._file = open(self.path, "wb")  # buffered: the mcap Writer breaks on a raw (unbuffered) file
-        self._w = Writer(self._file, chunk_size=chunk_bytes, compression=CompressionType.ZSTD)
-        self._w.start(profile="", library="safewbc")
+        self.robot, self.chunk_bytes, self.rotate_bytes = robot, chunk_bytes, rotate_bytes
+        self.sticky_keys = {key(robot, t) for t in sticky_topics}
+        self._sticky: dict[str, tuple[bytes, int, int]] = {}  # key -> the newest (raw, publish_ns, seq)
+        self._metadata: list[tuple[str, dict]] = []
         self._lock = threading.Lock()
-        self.channels: dict[str, int] = {}
         self.counts: dict[str, int] = {}
-        for name, topic in TOPICS.items():
-            sid = self._w.register_schema(
-                topic.model.__name__, "jsonschema", json.dumps(topic.model.model_json_schema()).encode()
-            )
-            k = key(robot, name)
-            self.channels[k] = self._w.register_channel(k, "json", sid, {"model": topic.model.__name__})
-        sid = self._w.register_schema("RejectedSample", "jsonschema", json.dumps(REJECTED_SCHEMA).encode())
-        self.rejected_channel = self._w.register_channel(key(robot, "_rejected"), "json", sid)
+        self.files: list[Path] = []
+        self.error: str | None = None  # the write error that stopped the logging
         self._closed = False
+        with self._lock:
+            self._guarded(lambda: self._open(self.path))
         self._flush_s = flush_s
         self._flusher = threading.Thread(target=self._flush_loop, daemon=True)
         self._flusher.start()
 
+    def _open(self, path: Path) -> None:
+        """Start a file: schemas, channels, then what every file repeats (metadata, sticky messages)."""
+        self._file = open(path, "wb")  # buffered: the mcap Writer breaks on a raw (unbuffered) file
+        self.files.append(path)
+        self._w = Writer(self._file, chunk_size=self.chunk_bytes, compression=CompressionType.ZSTD)
+        self._w.start(profile="", library="safewbc")
+        self.channels: dict[str, int] = {}
+        for name, topic in TOPICS.items():
+            sid = self._w.register_schema(
+                topic.model.__name__, "jsonschema", json.dumps(topic.model.model_json_schema()).encode()
+            )
+            k = key(self.robot, name)
+            self.channels[k] = self._w.register_channel(k, "json", sid, {"model": topic.model.__name__})
+        sid = self._w.register_schema("RejectedSample", "jsonschema", json.dumps(REJECTED_SCHEMA).encode())
+        self.rejected_channel = self._w.register_channel(key(self.robot, "_rejected"), "json", sid)
+        for name, data in self._metadata:
+            self._w.add_metadata(name, data)
+        now = time.time_ns()
+        for k, (raw, publish_ns, seq) in self._sticky.items():
+            self._w.add_message(self.channels[k], now, raw, publish_ns, seq)
+
+    def _guarded(self, action) -> None:
+        """Under the lock: run a write; on an OS error stop logging for good, loudly."""
+        if self._closed or self.error is not None:
+            return
+        try:
+            action()
+        except OSError as e:
+            where = self.files[-1] if self.files else self.path
+            self.error = f"logging stopped: {e.strerror or e} ({where})"
+            log.error("MCAP %s", self.error)
+            try:
+                self._file.close()
+            except (OSError, AttributeError):  # the buffer cannot be flushed; or it never opened
+                pass
+
+    def _rotate_if_full(self) -> None:
+        if self.rotate_bytes is not None and self._file.tell() >= self.rotate_bytes:
+            self._w.finish()
+            self._file.close()
+            nxt = self.path.with_name(f"{self.path.stem}-{len(self.files):04d}{self.path.suffix}")
+            self._open(nxt)
+
     def write(self, key_expr: str, raw: bytes, publish_ns: int | None = None, seq: int = 0) -> None:
         now = time.time_ns()
         with self._lock:
-            if self._closed:
-                return
-            ch = self.channels.get(key_expr)
-            self._w.add_message(ch, now, raw, publish_ns or now, seq)
-            self.counts[key_expr] = self.counts.get(key_expr, 0) + 1
+            if key_expr in self.sticky_keys:
+                self._sticky[key_expr] = (raw, publish_ns or now, seq)
+
+            def add():
+                self._w.add_message(self.channels.get(key_expr), now, raw, publish_ns or now, seq)
+                self.counts[key_expr] = self.counts.get(key_expr, 0) + 1
+                self._rotate_if_full()
+
+            self._guarded(add)
 
     def write_rejected(self, key_expr: str, raw: bytes, reason: str) -> None:
         data = json.dumps(
@@ -78,15 +143,17 @@ class McapLogger:
         ).encode()
         now = time.time_ns()
         with self._lock:
-            if self._closed:
-                return
-            self._w.add_message(self.rejected_channel, now, data, now, 0)
-            self.counts["_rejected"] = self.counts.get("_rejected", 0) + 1
+
+            def add():
+                self._w.add_message(self.rejected_channel, now, data, now, 0)
+                self.counts["_rejected"] = self.counts.get("_rejected", 0) + 1
+
+            self._guarded(add)
 
     def metadata(self, name: str, data: dict[str, str]) -> None:
         with self._lock:
-            if not self._closed:
-                self._w.add_metadata(name, data)
+            self._metadata.append((name, data))
+            self._guarded(lambda: self._w.add_metadata(name, data))
 
     def _flush_loop(self) -> None:
         while True:
@@ -94,15 +161,19 @@ class McapLogger:
             with self._lock:
                 if self._closed:
                     return
-                self._w.flush()
+                self._guarded(self._w.flush)
 
     def close(self) -> None:
         with self._lock:
             if self._closed:
                 return
+
+            def finish():
+                self._w.finish()
+                self._file.close()
+
+            self._guarded(finish)
             self._closed = True
-            self._w.finish()
-            self._file.close()
 
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
@@ -162,12 +233,35 @@ def recover(src: str | Path, dst: str | Path) -> dict:
     return {"messages": n, "channels": len(cid_map), "schemas": len(sid_map)}
 
 
+def log_files(path: str | Path) -> list[Path]:
+    """The files of a log: a directory -> its `run.mcap` set; the first file of a rotated set
+    (`run.mcap`) -> it and its `run-NNNN.mcap` successors in order; any other file -> itself."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / "run.mcap"
+    pattern = re.compile(re.escape(path.stem) + r"-(\d{4})" + re.escape(path.suffix) + "$")
+    rest = sorted(
+        (p for p in path.parent.glob(f"{path.stem}-*{path.suffix}") if pattern.match(p.name)),
+        key=lambda p: p.name,
+    )
+    return [path, *rest]
+
+
 def messages_by_topic(path: str | Path) -> dict[str, list[tuple[int, bytes]]]:
-    """topic -> [(log_time_ns, raw bytes)] in file order (works on truncated files too)."""
-    _, channels, messages = read_records(path)
+    """topic -> [(log_time_ns, raw bytes)] in file order, over the log's files (`log_files`;
+    works on truncated files too). A sticky message repeated at the start of each rotated file
+    (the run configuration) is kept once per distinct content."""
     out: dict[str, list] = {}
-    for m in messages:
-        ch = channels.get(m.channel_id)
-        if ch is not None:
+    seen_sticky: set[tuple[str, bytes]] = set()
+    for f in log_files(path):
+        _, channels, messages = read_records(f)
+        for m in messages:
+            ch = channels.get(m.channel_id)
+            if ch is None:
+                continue
+            if ch.topic.endswith("/config"):
+                if (ch.topic, m.data) in seen_sticky:
+                    continue
+                seen_sticky.add((ch.topic, m.data))
             out.setdefault(ch.topic, []).append((m.log_time, m.data))
     return out

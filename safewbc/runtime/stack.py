@@ -54,6 +54,11 @@ class MonitorConfig(BaseModel):
     mcap_chunk_bytes: int = Field(
         64 * 1024, ge=1024, description="small chunks bound what a killed logger can lose"
     )
+    mcap_rotate_bytes: int | None = Field(
+        128 * 1024 * 1024,
+        ge=1024 * 1024,
+        description="start the next log file (run-0001.mcap, ...) at this size; None: one file",
+    )
 
 
 class StackConfig(BaseModel):
@@ -68,6 +73,12 @@ class StackConfig(BaseModel):
     )
     stale_command_periods: float = Field(
         10.0, gt=0, description="realtime watchdog: command older than this many control periods"
+    )
+    monitor_max_lag_s: float = Field(
+        0.5,
+        gt=0,
+        description="the gateway's safe stop when the newest safety/status has checked no state for this "
+        "long (robot time: a hung, stalled or silent monitor)",
     )
     damping_ramp_s: float = Field(
         0.02, gt=0, description="torque ramp from the last command into the safe stop (no torque spikes)"

@@ -75,8 +75,9 @@ class Node:
     def publisher(self, topic: str) -> "Pub":
         if topic not in TOPICS:
             raise KeyError(f"unknown topic {topic!r}; registry: {sorted(TOPICS)}")
+        congestion = zenoh.CongestionControl.DROP if TOPICS[topic].periodic else zenoh.CongestionControl.BLOCK
         pub = self.session.declare_publisher(
-            key(self.robot, topic), congestion_control=zenoh.CongestionControl.BLOCK, express=True
+            key(self.robot, topic), congestion_control=congestion, express=True
         )
         self._undeclare.append(pub)
         return Pub(self, topic, pub)

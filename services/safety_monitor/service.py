@@ -163,7 +163,12 @@ class MonitorService:
     def __init__(self, node: Node, stack: StackConfig, stop: threading.Event):
         self.node, self.stack, self.stop = node, stack, stop
         self.checker = SafetyChecker(stack)
-        self.logger = McapLogger(stack.mcap_path, stack.robot, stack.monitor.mcap_chunk_bytes)
+        self.logger = McapLogger(
+            stack.mcap_path,
+            stack.robot,
+            stack.monitor.mcap_chunk_bytes,
+            rotate_bytes=stack.monitor.mcap_rotate_bytes,
+        )
         self.logger.metadata("stack", {"json": json.dumps(stack.model_dump(mode="json"))})
         self.p_status = node.publisher("safety/status")
         self.p_estop = node.publisher("safety/estop")
@@ -269,6 +274,7 @@ class MonitorService:
             torque_ratio=_finite_or_none(st["torque_ratio"]),
             last_state_age_ms=age,
             rejected=dict(self.node.rejected),
+            log_error=None if self.logger.error is None else self.logger.error[:1000],
         )
 
     def _drain(self) -> None:

@@ -10,7 +10,9 @@ Gateway contract (docs/gateway-contract.md has the full text):
 - watchdog: a command older than `stale_command_periods` control periods (realtime), no command
   within `command_timeout_s` (lockstep), an `estop`, or the liveliness token of the wbc, the
   planner (frozen references) or the safety monitor (no one could stop the robot any more)
-  disappearing switch the gateway to its SAFE STOP (`StackConfig.safe_stop`): `hold` (default;
+  disappearing, or a monitor whose newest `safety/status` is about a state older than
+  `monitor_max_lag_s` of robot time (hung or stalled: alive is not enough) switch the gateway
+  to its SAFE STOP (`StackConfig.safe_stop`): `hold` (default;
   joint PD holding the posture at the fault, then a crouch, `safewbc.safety.safe_stop`) or
   `damping` (tau = -D q̇), reached through a `damping_ramp_s` torque ramp (no spikes);
   `gateway/status` announces it; it stays there until a `gateway/rearm` message
@@ -32,6 +34,7 @@ from safewbc.experiments.walk import WalkConfig
 from safewbc.physics import fall_reason, weight
 from safewbc.robot.description import load_description
 from safewbc.robot.model import RobotModel
+from safewbc.runtime.histogram import LogHistogram
 from safewbc.runtime.stack import StackConfig
 from safewbc.runtime.transport import Node
 from safewbc.runtime.wire import WireError, decode_gait
@@ -86,8 +89,9 @@ class Gateway:
         self.applied = 0
         self.pushes = PushInjector(self.cfg.pushes)
         self.leg_contacts = 0
-        self.latency_s: list[float] = []
-        self.command_transit_s: list[float] = []  # command stamp (wbc) -> here; one host's clock
+        # fixed-size histograms, not per-tick lists: memory does not grow with the run
+        self.latency_s = LogHistogram()  # state sent -> its command here
+        self.command_transit_s = LogHistogram()  # command stamp (wbc) -> here; one host's clock
         self.late_ticks: list[int] = []
         self.state_sent_at: dict[int, float] = {}
         self.p_state = node.publisher("state")
@@ -97,6 +101,8 @@ class Gateway:
         if self.balance is not None:
             node.subscribe("references", self._on_references)
         node.subscribe("safety/estop", self._on_estop)
+        self.monitor_t = 0.0  # robot time of the newest state the monitor says it checked
+        node.subscribe("safety/status", self._on_safety_status)
         node.subscribe("gateway/rearm", self._on_rearm)
         node.watch_liveliness(self._on_liveliness)
         node.announce()
@@ -116,8 +122,8 @@ class Gateway:
             if sent is not None and (
                 self.stack.mode == RunMode.LOCKSTEP or msg.tick >= self.stack.realtime_warmup_ticks
             ):
-                self.latency_s.append(now - sent)  # realtime: the wall-clock ticks only (not the warm-up)
-                self.command_transit_s.append((now_ns - msg.header.stamp_ns) * 1e-9)
+                self.latency_s.add(now - sent)  # realtime: the wall-clock ticks only (not the warm-up)
+                self.command_transit_s.add((now_ns - msg.header.stamp_ns) * 1e-9)
             for old in [k for k in self.state_sent_at if k < msg.tick]:
                 del self.state_sent_at[old]  # states whose command never came (realtime skips)
             self.commands[msg.tick] = (torque, now)
@@ -137,6 +143,18 @@ class Gateway:
         with self.cond:
             self.estop_reason = msg.reason
             self.cond.notify_all()
+
+    def _on_safety_status(self, msg, _raw) -> None:
+        with self.cond:
+            self.monitor_t = max(self.monitor_t, msg.header.t)
+
+    def _watch_monitor(self) -> None:
+        """Under the lock: the safe stop when the monitor's newest status is about a state older
+        than `monitor_max_lag_s` of robot time (it is hung, stalled or silent: alive is not
+        enough, it must keep checking)."""
+        lag = self.sim.time - self.monitor_t
+        if self.mode == ActuationMode.TORQUE and lag > self.stack.monitor_max_lag_s:
+            self._enter_stop(f"safety monitor not keeping up: its newest checked state is {lag:.3f} s old")
 
     def _on_rearm(self, msg, _raw) -> None:
         with self.cond:
@@ -223,6 +241,8 @@ class Gateway:
             refused = "wbc not alive"
         elif self.estop_reason is not None:
             refused = f"e-stop latched ({self.estop_reason})"
+        elif self.sim.time - self.monitor_t > self.stack.monitor_max_lag_s:
+            refused = "the safety monitor is not keeping up"
         elif self.stack.mode == RunMode.REALTIME and (
             self.latest_cmd is None or time.perf_counter() - self.latest_cmd[2] > self.stale_s
         ):
@@ -316,6 +336,7 @@ class Gateway:
             with self.cond:
                 self._check_rearm()
                 self._stop_on_estop_or_lost_peer(check_peers=False)
+                self._watch_monitor()
             warmup = realtime and tick < self.stack.realtime_warmup_ticks
             if self.mode == ActuationMode.TORQUE and (not realtime or warmup):
                 # realtime starts with a few lockstep ticks (the wbc's first solves set up the
@@ -381,7 +402,7 @@ class Gateway:
                 self.applied += latest is not None
 
     def timing_stats(self, n_ticks: int) -> dict:
-        lat = np.array(self.latency_s) * 1e6
+        lat, transit = self.latency_s, self.command_transit_s
         out = {
             "mode": self.stack.mode,
             "ticks": n_ticks,
@@ -391,16 +412,15 @@ class Gateway:
             "late_share": self.late / self.realtime_ticks if self.realtime_ticks else None,
             "rejected": dict(self.node.rejected),
         }
-        if lat.size:
+        if lat.count:
             out["state_to_command_us"] = {
-                "median": float(np.median(lat)),
-                "p99": float(np.percentile(lat, 99)),
-                "max": float(lat.max()),
+                "median": lat.quantile(0.5) * 1e6,
+                "p99": lat.quantile(0.99) * 1e6,
+                "max": lat.max * 1e6,
             }
-            transit = np.array(self.command_transit_s) * 1e6
             out["command_transit_us"] = {
-                "median": float(np.median(transit)),
-                "p99": float(np.percentile(transit, 99)),
+                "median": transit.quantile(0.5) * 1e6,
+                "p99": transit.quantile(0.99) * 1e6,
             }
         out["late_ticks"] = self.late_ticks
         return out
