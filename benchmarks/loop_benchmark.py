@@ -78,13 +78,15 @@ def wbc_side_us(rows, stack: StackConfig, late_ticks: list[int]) -> dict:
     return out
 
 
-def run(control_hz: float, duration: float, priorities: dict | None = None, **stack_fields) -> dict:
+def run(
+    control_hz: float, duration: float, priorities: dict | None = None, secure: bool = False, **stack_fields
+) -> dict:
     cfg = make_config("squat", duration=duration, control_hz=control_hz)
     extra = dict(stack_fields) if priorities is None else {"realtime_priority": priorities, **stack_fields}
     stack = StackConfig.for_run(cfg, "realtime", **extra)
     with tempfile.TemporaryDirectory() as d:
         before = cpu_times()
-        rc = Launch(stack, Path(d), progress=False, wall_timeout_s=duration * 4 + 60).run()
+        rc = Launch(stack, Path(d), progress=False, wall_timeout_s=duration * 4 + 60, secure=secure).run()
         used = [b - a for a, b in zip(before, cpu_times())]
         s = build_report(Path(d) / "run.mcap", None, plots=False).model_dump(mode="json")
         by_topic = messages_by_topic(Path(d) / "run.mcap")
@@ -98,6 +100,7 @@ def run(control_hz: float, duration: float, priorities: dict | None = None, **st
     loop = s.get("loop", {})
     return {
         "control_hz": control_hz,
+        "secure": secure,
         "scheduling": loop.get("scheduling"),
         "launch_rc": rc,
         "end": loop.get("end"),
@@ -136,6 +139,12 @@ def main() -> None:
         action="store_true",
         help="only the 500 Hz SCHED_FIFO runs, spin and block interleaved (quick A/B)",
     )
+    p.add_argument(
+        "--tls-ab",
+        action="store_true",
+        help="500 Hz SCHED_FIFO, wbc_wait=block: the plain stack and `--secure` (mTLS + access "
+        "control through a router) interleaved; saved as loop_benchmark_tls.json",
+    )
     args = p.parse_args()
     out = {
         "date": time.strftime("%Y-%m-%d %H:%M"),
@@ -146,18 +155,21 @@ def main() -> None:
     # (control Hz, priorities (None: the default SCHED_FIFO ones, {}: default scheduler), wbc_wait);
     # spin and block interleaved so that a change in the host's noise hits both
     plan = [(500.0, None, w) for _ in range(args.repeat) for w in ("spin", "block")]
-    if not args.fifo_500_only:
+    if args.tls_ab:
+        plan = [(500.0, None, "block", sec) for _ in range(args.repeat) for sec in (False, True)]
+    elif not args.fifo_500_only:
         plan += [(500.0, {}, "block")] * max(1, args.repeat - 1) + [(1000.0, None, "spin")] * max(
             1, args.repeat - 1
         )
-    for hz, prio, wait in plan:
-        r = run(hz, args.duration, prio, wbc_wait=wait)
+    for hz, prio, wait, *sec in plan:
+        secure = bool(sec and sec[0])
+        r = run(hz, args.duration, prio, secure=secure, wbc_wait=wait)
         r["wbc_wait"] = wait
         out["runs"].append(r)
         nan = float("nan")
         lat = r["state_to_command_us"] or {}
         share = 100 * r["late_share"] if r["late_share"] is not None else nan
-        sched = "FIFO sim/wbc" if prio is None else "default scheduler"
+        sched = ("FIFO sim/wbc" if prio is None else "default scheduler") + (", secure" if secure else "")
         damping = r["damping"][0].split("WARNING ")[-1] if r["damping"] else "no damping"
         print(
             f"control {hz:.0f} Hz, {sched}, wbc {wait}: "
@@ -168,7 +180,8 @@ def main() -> None:
             f"largest gaps {r['wbc_side_us'].get('largest_gap_ms')} ms; {damping}",
             flush=True,
         )
-    path = Path(__file__).parent / "results" / "loop_benchmark.json"
+    name = "loop_benchmark_tls.json" if args.tls_ab else "loop_benchmark.json"
+    path = Path(__file__).parent / "results" / name
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(out, indent=2))
     # one line per invocation: the VM's noise varies over the day, keep every window measured

@@ -55,7 +55,13 @@ def cmd_launch(args) -> int:
 
     stack = _stack_from_args(args)
     out = Path(args.out or f"out/launch-{args.scenario}")
-    rc = Launch(stack, out, router=args.router, progress=not args.quiet).run()
+    if args.secure and args.router:
+        print(
+            "safewbc: error: --secure starts its own router; it cannot be combined with --router",
+            file=sys.stderr,
+        )
+        return 2
+    rc = Launch(stack, out, router=args.router, progress=not args.quiet, secure=args.secure).run()
     mcap = out / "run.mcap"
     if not mcap.exists():
         print(f"safewbc: error: no log written ({mcap})", file=sys.stderr)
@@ -124,12 +130,22 @@ def cmd_router(args) -> int:
 
     from .runtime.transport import zenoh_config
 
-    cfg = zenoh_config("router", listen=args.listen or ["tcp/0.0.0.0:7447"], connect=args.connect)
-    session = zenoh.open(cfg)
-    print(
-        f"zenoh router {session.zid()} listening on {args.listen or ['tcp/0.0.0.0:7447']} (Ctrl-C to stop)",
-        flush=True,
-    )
+    if args.config:
+        if args.listen or args.connect:
+            print(
+                "safewbc: error: --config replaces --listen/--connect (put them in the file)", file=sys.stderr
+            )
+            return 2
+        cfg, where = zenoh_config(config_file=args.config), f"as configured in {args.config}"
+    else:
+        listen = args.listen or ["tcp/0.0.0.0:7447"]
+        cfg, where = zenoh_config("router", listen=listen, connect=args.connect), f"listening on {listen}"
+    try:
+        session = zenoh.open(cfg)
+    except Exception as e:  # zenoh.ZError: a bad config or a port in use, said in one line
+        print(f"safewbc: error: the router did not start: {str(e).splitlines()[0]}", file=sys.stderr)
+        return 1
+    print(f"zenoh router {session.zid()} {where} (Ctrl-C to stop)", flush=True)
     stop = threading.Event()
 
     for sig in (signal.SIGINT, signal.SIGTERM):
@@ -193,6 +209,11 @@ def main(argv: list[str] | None = None) -> int:
         "--router", default=None, help="connect all services as clients of this Zenoh router endpoint"
     )
     la.add_argument(
+        "--secure",
+        action="store_true",
+        help="a run's own CA and certificates, a router with mTLS and per-key access control",
+    )
+    la.add_argument(
         "--wbc-disable-barrier",
         action="append",
         default=[],
@@ -230,6 +251,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     ro.add_argument(
         "--connect", action="append", default=[], help="another router to link with (one router per machine)"
+    )
+    ro.add_argument(
+        "--config",
+        default=None,
+        help="a Zenoh json5 config (mTLS, access control; `launch --secure` writes one)",
     )
     ro.set_defaults(func=cmd_router)
     args = p.parse_args(argv)

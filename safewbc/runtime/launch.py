@@ -2,7 +2,9 @@
 
 Embedded default (no broker): every service is a Zenoh peer listening on its own free loopback
 port and connecting to the others' explicit endpoints, multicast scouting off. With
-`--router ENDPOINT` the services are Zenoh clients of that router instead.
+`--router ENDPOINT` the services are Zenoh clients of that router instead. With `secure` (`--secure`)
+the launcher makes the run's own CA and certificates, starts a router with mTLS and per-key access
+control (`runtime/security.py`) and connects every service to it as a client with its identity.
 
 Sequence: write run.json and per-service Zenoh configs -> start the safety monitor (the logger)
 (which logs the run configuration) -> start sim, planner, wbc -> wait for all liveliness tokens ->
@@ -23,9 +25,12 @@ import threading
 import time
 from pathlib import Path
 
+from . import security
 from .progress import progress
 from .stack import SERVICES, StackConfig, write_stack
 from .transport import Node, zenoh_config
+
+IDENTITIES = ("router", *SERVICES, "operator", "launcher")
 
 
 def free_ports(n: int) -> list[int]:
@@ -85,6 +90,7 @@ class Launch:
         hooks=(),
         affinity: dict[str, set[int]] | None = None,
         stop_on_failure: bool = True,
+        secure: bool = False,
     ):
         """`hooks`: (sim_time, fn) pairs; fn(self) runs once when the simulation passes sim_time
         (fault injection in tests). `wall_timeout_s` bounds the whole run. `affinity` pins
@@ -110,14 +116,60 @@ class Launch:
         self.affinity = dict(affinity or {})
         self.stop_on_failure = stop_on_failure
         self.failed: list[str] = []
+        if secure and router:
+            raise ValueError("secure starts its own router: do not pass router as well")
+        self.secure = secure
+        self.pki: security.Pki | None = None
+        self.router_port: int | None = None
+        self.router_proc: subprocess.Popen | None = None
 
-    def join(self, name: str) -> Node:
+    def join(self, name: str, identity: str = "launcher") -> Node:
         """A Zenoh node of this run's network (an operator's rearm, a joystick, fault injection);
-        the caller closes it."""
+        the caller closes it. A secure run connects it with `identity`'s certificate (`operator`
+        may re-arm and command velocities, `launcher` only watches; any service name too)."""
+        if self.secure:
+            cfg = security.client_config(self.pki, identity, self.stack.robot, self.router_port)
+            path = security.write_config(self.out / "zenoh" / f"join-{name}.json5", cfg)
+            return Node(name, self.stack.robot, zenoh_config(config_file=path))
         endpoints = json.loads((self.out / "zenoh" / "launcher.json5").read_text())["connect"]["endpoints"]
         return Node(
             name, self.stack.robot, zenoh_config("client" if self.router else "peer", connect=endpoints)
         )
+
+    def _start_secure_router(self) -> dict[str, Path]:
+        """The run's PKI, its router (a process of its own), and each identity's client config."""
+        zdir = self.out / "zenoh"
+        self.pki = security.make_pki(zdir / "pki", IDENTITIES)
+        self.router_port = free_ports(1)[0]
+        rcfg = security.write_config(
+            zdir / "router.json5", security.router_config(self.pki, self.stack.robot, self.router_port)
+        )
+        log = open(self.out / "logs" / "router.log", "wb")
+        cmd = [sys.executable, "-m", "safewbc.cli", "router", "--config", str(rcfg)]
+        self.router_proc = subprocess.Popen(
+            cmd, stdout=log, stderr=subprocess.STDOUT, env=self.env, start_new_session=True
+        )
+        deadline = time.monotonic() + 20.0
+        while True:  # the router is up when its TLS port accepts connections
+            if self.router_proc.poll() is not None:
+                raise RuntimeError(
+                    f"the router exited with code {self.router_proc.returncode} (logs/router.log)"
+                )
+            try:
+                socket.create_connection(("127.0.0.1", self.router_port), timeout=0.2).close()
+                break
+            except OSError:
+                if time.monotonic() > deadline:
+                    raise RuntimeError(
+                        "the router did not listen within 20 s (see logs/router.log)"
+                    ) from None
+                time.sleep(0.05)
+        return {
+            n: security.write_config(
+                zdir / f"{n}.json5", security.client_config(self.pki, n, self.stack.robot, self.router_port)
+            )
+            for n in (*SERVICES, "launcher")
+        }
 
     def start(self, name: str, cfg_path: Path) -> None:
         log = open(self.out / "logs" / f"{name}.log", "wb")
@@ -158,7 +210,15 @@ class Launch:
         self.stack.mcap_path = str((out / "run.mcap").resolve())
         write_stack(self.stack, out / "run.json")
         names = [*SERVICES, "launcher"]
-        cfgs = client_configs(out, names, self.router) if self.router else peer_configs(out, names)
+        if self.secure:
+            try:
+                cfgs = self._start_secure_router()
+            except RuntimeError as e:
+                sys.stderr.write(f"launch: {e}\n")
+                self._stop_router()
+                return 1
+        else:
+            cfgs = client_configs(out, names, self.router) if self.router else peer_configs(out, names)
         node = Node("launcher", self.stack.robot, zenoh_config(config_file=cfgs["launcher"]))
         node.watch_liveliness(lambda s, up: self.alive.__setitem__(s, up))
         node.subscribe("events", self._on_event)
@@ -208,12 +268,23 @@ class Launch:
         finally:
             rc = max(rc, self.shutdown())
             node.close()
+            self._stop_router()
             for s, h in old.items():
                 signal.signal(s, h)
         if self.interrupted:
             sys.stderr.write("launch: interrupted; services stopped, log finalized\n")
             return 130 if rc == 0 else rc
         return rc
+
+    def _stop_router(self) -> None:
+        p = self.router_proc
+        if p is not None and p.poll() is None:
+            p.send_signal(signal.SIGTERM)
+            try:
+                p.wait(10.0)
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait()
 
     def shutdown(self, timeout: float = 15.0) -> int:
         """SIGTERM every service (the monitor last, so it logs the others' stop events), then wait."""
