@@ -92,7 +92,8 @@ def run(
         by_topic = messages_by_topic(Path(d) / "run.mcap")
         rows = lambda name: [json.loads(raw) for _, raw in by_topic.get(key(stack.robot, name), [])]  # noqa: E731
         wbc_side = wbc_side_us(rows, stack, s.get("loop", {}).get("late_ticks", []))
-        damping = [ln for ln in (Path(d) / "logs" / "sim.log").read_text().splitlines() if "DAMPING" in ln]
+        sim_log = (Path(d) / "logs" / "sim.log").read_text().splitlines()
+        damping = [ln for ln in sim_log if "SAFE STOP" in ln or "DAMPING" in ln]  # why torque control ended
         monitor_stop = [e for e in s["service_events"] if e.startswith("safety_monitor:stop")]
         n = {t: len(by_topic.get(key(stack.robot, t), [])) for t in ("state", "references", "command")}
         stops = [(e["service"], e["data"]) for e in rows("events") if e["event"] == "stop" and e.get("data")]

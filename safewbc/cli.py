@@ -140,6 +140,10 @@ def cmd_router(args) -> int:
     else:
         listen = args.listen or ["tcp/0.0.0.0:7447"]
         cfg, where = zenoh_config("router", listen=listen, connect=args.connect), f"listening on {listen}"
+    if args.fifo is not None:  # before the session opens: its threads inherit the scheduling class
+        from .runtime.realtime import request_fifo
+
+        print(f"router scheduling: {request_fifo(args.fifo)}", flush=True)
     try:
         session = zenoh.open(cfg)
     except Exception as e:  # zenoh.ZError: a bad config or a port in use, said in one line
@@ -256,6 +260,9 @@ def main(argv: list[str] | None = None) -> int:
         "--config",
         default=None,
         help="a Zenoh json5 config (mTLS, access control; `launch --secure` writes one)",
+    )
+    ro.add_argument(
+        "--fifo", type=int, default=None, metavar="PRIORITY", help="SCHED_FIFO priority (1-99) for the router"
     )
     ro.set_defaults(func=cmd_router)
     args = p.parse_args(argv)

@@ -66,10 +66,10 @@ def test_only_authenticated_owners_reach_the_robot(tmp_path, secure):
             return
         other = security.make_pki(tmp_path / "other_ca", ["sim"])
         for name, c in (
-            ("foreign CA", security.client_config(other, "sim", "g1", launch.router_port)),
+            ("foreign CA", security.client_config(other, "sim", "g1", launch.ports["sim"])),
             (
                 "plain tcp",
-                {"mode": "client", "connect": {"endpoints": [f"tcp/127.0.0.1:{launch.router_port}"]}},
+                {"mode": "client", "connect": {"endpoints": [f"tcp/127.0.0.1:{launch.ports['sim']}"]}},
             ),
         ):
             path = security.write_config(tmp_path / f"{name.replace(' ', '_')}.json5", c)

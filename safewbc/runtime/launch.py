@@ -3,8 +3,8 @@
 Embedded default (no broker): every service is a Zenoh peer listening on its own free loopback
 port and connecting to the others' explicit endpoints, multicast scouting off. With
 `--router ENDPOINT` the services are Zenoh clients of that router instead. With `secure` (`--secure`)
-the launcher makes the run's own CA and certificates, starts a router with mTLS and per-key access
-control (`runtime/security.py`) and connects every service to it as a client with its identity.
+the launcher makes the run's own CA and certificates and the peers speak mTLS only, each one
+enforcing the per-key access control on what it receives (`runtime/security.py`).
 
 Sequence: write run.json and per-service Zenoh configs -> start the safety monitor (the logger)
 (which logs the run configuration) -> start sim, planner, wbc -> wait for all liveliness tokens ->
@@ -120,15 +120,14 @@ class Launch:
             raise ValueError("secure starts its own router: do not pass router as well")
         self.secure = secure
         self.pki: security.Pki | None = None
-        self.router_port: int | None = None
-        self.router_proc: subprocess.Popen | None = None
+        self.ports: dict[str, int] = {}  # secure: each service's TLS port
 
     def join(self, name: str, identity: str = "launcher") -> Node:
         """A Zenoh node of this run's network (an operator's rearm, a joystick, fault injection);
         the caller closes it. A secure run connects it with `identity`'s certificate (`operator`
         may re-arm and command velocities, `launcher` only watches; any service name too)."""
         if self.secure:
-            cfg = security.client_config(self.pki, identity, self.stack.robot, self.router_port)
+            cfg = security.peer_config(self.pki, identity, self.stack.robot, self.ports)
             path = security.write_config(self.out / "zenoh" / f"join-{name}.json5", cfg)
             return Node(name, self.stack.robot, zenoh_config(config_file=path))
         endpoints = json.loads((self.out / "zenoh" / "launcher.json5").read_text())["connect"]["endpoints"]
@@ -136,37 +135,15 @@ class Launch:
             name, self.stack.robot, zenoh_config("client" if self.router else "peer", connect=endpoints)
         )
 
-    def _start_secure_router(self) -> dict[str, Path]:
-        """The run's PKI, its router (a process of its own), and each identity's client config."""
+    def _secure_configs(self) -> dict[str, Path]:
+        """The run's PKI and each participant's config: a mesh of TLS peers, each carrying the
+        access control (`security.peer_config`): no router, so no extra hop on the loop's path."""
         zdir = self.out / "zenoh"
         self.pki = security.make_pki(zdir / "pki", IDENTITIES)
-        self.router_port = free_ports(1)[0]
-        rcfg = security.write_config(
-            zdir / "router.json5", security.router_config(self.pki, self.stack.robot, self.router_port)
-        )
-        log = open(self.out / "logs" / "router.log", "wb")
-        cmd = [sys.executable, "-m", "safewbc.cli", "router", "--config", str(rcfg)]
-        self.router_proc = subprocess.Popen(
-            cmd, stdout=log, stderr=subprocess.STDOUT, env=self.env, start_new_session=True
-        )
-        deadline = time.monotonic() + 20.0
-        while True:  # the router is up when its TLS port accepts connections
-            if self.router_proc.poll() is not None:
-                raise RuntimeError(
-                    f"the router exited with code {self.router_proc.returncode} (logs/router.log)"
-                )
-            try:
-                socket.create_connection(("127.0.0.1", self.router_port), timeout=0.2).close()
-                break
-            except OSError:
-                if time.monotonic() > deadline:
-                    raise RuntimeError(
-                        "the router did not listen within 20 s (see logs/router.log)"
-                    ) from None
-                time.sleep(0.05)
+        self.ports = dict(zip(SERVICES, free_ports(len(SERVICES))))
         return {
             n: security.write_config(
-                zdir / f"{n}.json5", security.client_config(self.pki, n, self.stack.robot, self.router_port)
+                zdir / f"{n}.json5", security.peer_config(self.pki, n, self.stack.robot, self.ports)
             )
             for n in (*SERVICES, "launcher")
         }
@@ -211,12 +188,7 @@ class Launch:
         write_stack(self.stack, out / "run.json")
         names = [*SERVICES, "launcher"]
         if self.secure:
-            try:
-                cfgs = self._start_secure_router()
-            except RuntimeError as e:
-                sys.stderr.write(f"launch: {e}\n")
-                self._stop_router()
-                return 1
+            cfgs = self._secure_configs()
         else:
             cfgs = client_configs(out, names, self.router) if self.router else peer_configs(out, names)
         node = Node("launcher", self.stack.robot, zenoh_config(config_file=cfgs["launcher"]))
@@ -268,23 +240,12 @@ class Launch:
         finally:
             rc = max(rc, self.shutdown())
             node.close()
-            self._stop_router()
             for s, h in old.items():
                 signal.signal(s, h)
         if self.interrupted:
             sys.stderr.write("launch: interrupted; services stopped, log finalized\n")
             return 130 if rc == 0 else rc
         return rc
-
-    def _stop_router(self) -> None:
-        p = self.router_proc
-        if p is not None and p.poll() is None:
-            p.send_signal(signal.SIGTERM)
-            try:
-                p.wait(10.0)
-            except subprocess.TimeoutExpired:
-                os.killpg(p.pid, signal.SIGKILL)
-                p.wait()
 
     def shutdown(self, timeout: float = 15.0) -> int:
         """SIGTERM every service (the monitor last, so it logs the others' stop events), then wait."""

@@ -244,6 +244,32 @@ def client_config(pki: Pki, name: str, robot: str, port: int, host: str = "127.0
     }
 
 
+def peer_config(pki: Pki, name: str, robot: str, ports: dict[str, int], host: str = "127.0.0.1") -> dict:
+    """A peer of a secure local mesh: it listens on its own TLS port (if it has one in `ports`),
+    connects to every other one, and carries the access control itself (in a mesh every receiver
+    must: there is no router to enforce it); gossip is off, so no peer learns routes around it."""
+    ident = pki.identities[name]
+    names = [n for n in pki.identities if n != "router"]
+    tls = {
+        "root_ca_certificate": str(pki.ca_cert),
+        "connect_certificate": str(ident.cert),
+        "connect_private_key": str(ident.key),
+        "listen_certificate": str(ident.cert),
+        "listen_private_key": str(ident.key),
+        "enable_mtls": True,
+        "verify_name_on_connect": True,
+    }
+    return {
+        "mode": "peer",
+        "listen": {"endpoints": [f"tls/{host}:{ports[name]}"] if name in ports else []},
+        "connect": {"endpoints": [f"tls/{host}:{p}" for n, p in ports.items() if n != name]},
+        "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
+        "transport": {"link": {"protocols": ["tls"], "tls": tls}, "shared_memory": {"enabled": False}},
+        "access_control": access_control(robot, names),
+        "low_pass_filter": _size_filter(robot),
+    }
+
+
 def write_config(path: Path, cfg: dict) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(cfg, indent=2))

@@ -94,7 +94,8 @@ class StackConfig(BaseModel):
     realtime_priority: dict[str, int] = Field(
         default_factory=lambda: {"sim": 80, "wbc": 70},
         description=(
-            "realtime: SCHED_FIFO priority (1-99) per service; services not listed keep the default scheduler"
+            "realtime: SCHED_FIFO priority (1-99) per service (and the router of a --secure run: it carries "
+            "every state and command); services not listed keep the default scheduler"
         ),
     )
     wbc_wait: WbcWait = Field(
@@ -116,9 +117,9 @@ class StackConfig(BaseModel):
     @classmethod
     def _priorities(cls, v: dict[str, int]) -> dict[str, int]:
         for name, prio in v.items():
-            if name not in SERVICES:
+            if name not in (*SERVICES, "router"):
                 raise ValueError(
-                    f"realtime_priority: unknown service {name!r} (services: {', '.join(SERVICES)})"
+                    f"realtime_priority: unknown service {name!r} (services: {', '.join(SERVICES)}, router)"
                 )
             if not 1 <= prio <= 99:
                 raise ValueError(f"realtime_priority: {name} priority {prio} outside 1-99")
