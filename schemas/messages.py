@@ -24,7 +24,12 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 SCHEMA_VERSION = 1
 
-FloatList = list[float]
+# generic caps on every list and string (the robot-specific sizes are checked by the receivers:
+# `safewbc.runtime.wire`); with the transport's cap on a sample's bytes, no message is unbounded
+MAX_ITEMS = 1024
+Name = Annotated[str, Field(min_length=1, max_length=64)]  # frames, contacts, joints, services
+Text = Annotated[str, Field(max_length=2000)]  # reasons, details, statuses
+FloatList = Annotated[list[float], Field(max_length=MAX_ITEMS)]
 
 
 class RunMode(StrEnum):
@@ -64,8 +69,9 @@ class RobotState(_Msg):
     tick: int = Field(ge=0, description="control tick index")
     q: FloatList
     v: FloatList
-    wrenches: dict[str, FloatList] = Field(
-        description="measured contact wrench per contact frame (world frame, about the sole origin)"
+    wrenches: dict[Name, FloatList] = Field(
+        max_length=16,
+        description="measured contact wrench per contact frame (world frame, about the sole origin)",
     )
     other_contacts: int = Field(0, ge=0, description="floor contacts on bodies other than the feet")
     leg_contacts: int = Field(
@@ -89,7 +95,7 @@ class TaskRef(_Msg):
 
 
 class SwingFootRef(_Msg):
-    frame: str
+    frame: Name
     ref: TaskRef
     rotation: FloatList = Field(min_length=9, max_length=9, description="row-major 3x3 desired orientation")
 
@@ -99,8 +105,8 @@ class GaitMsg(_Msg):
     stop needs to finish that step if the planner or the wbc is lost."""
 
     phase: Literal["start", "ss", "ds", "stand"]
-    stance: str = Field(max_length=64)
-    previous_stance: str = Field(max_length=64)
+    stance: Name
+    previous_stance: Name
     phase_t0: float = Field(ge=0, description="robot time the phase began, s")
     x: float = Field(ge=0, le=10, description="progress through the single support (1 = its planned end)")
     step_T: float = Field(gt=0, le=5, description="planned single-support time, s")
@@ -117,16 +123,16 @@ class TaskReferences(_Msg):
 
     header: Header
     tick: int = Field(ge=0)
-    contacts: list[str] = Field(min_length=1)
+    contacts: list[Name] = Field(min_length=1, max_length=16)
     com: TaskRef
     torso: TaskRef
     arms: TaskRef | None = None
-    swing_feet: list[SwingFootRef] = Field(default_factory=list)
+    swing_feet: list[SwingFootRef] = Field(default_factory=list, max_length=16)
     com_axes: list[bool] = Field(default_factory=lambda: [True, True, True], min_length=3, max_length=3)
-    contact_force_max: dict[str, float] = Field(
+    contact_force_max: dict[Name, float] = Field(
         default_factory=dict, description="N, normal-force upper bounds (contact blending)"
     )
-    torque_fraction: dict[str, Annotated[float, Field(ge=0, le=1)]] = Field(
+    torque_fraction: dict[Name, Annotated[float, Field(ge=0, le=1)]] = Field(
         default_factory=dict,
         description="joint -> share of its motor limit this tick; 0 = passive (ALIP's stance ankle)",
     )
@@ -158,13 +164,13 @@ class WbcDiagnostics(_Msg):
 
     header: Header
     tick: int = Field(ge=0)
-    status: str
+    status: Text
     ok: bool
     fallback: bool
     iterations: int
     dynamics_residual: float | None
-    timings_us: dict[str, float]
-    pipeline_us: dict[str, float] = Field(
+    timings_us: dict[Name, float]
+    pipeline_us: dict[Name, float] = Field(
         default_factory=dict,
         description=(
             "where this tick's state waited before the QP, µs: state_transit (state stamp -> the wbc has it: "
@@ -174,8 +180,8 @@ class WbcDiagnostics(_Msg):
             "fresh references)"
         ),
     )
-    barriers: dict[str, BarrierDiag] = Field(default_factory=dict)
-    binding: list[str] = Field(default_factory=list)
+    barriers: dict[Name, BarrierDiag] = Field(default_factory=dict)
+    binding: list[Name] = Field(default_factory=list, max_length=MAX_ITEMS)
     degraded: Literal["nominal", "barrier_slack", "damping"] = Field(
         "nominal", description="nominal QP, hard barriers relaxed by their slack, or the damping fallback"
     )
@@ -183,8 +189,8 @@ class WbcDiagnostics(_Msg):
     zmp: FloatList = Field(
         default_factory=list, description="ZMP of the QP wrenches (world xy); empty if undefined"
     )
-    task_errors: dict[str, FloatList] = Field(default_factory=dict)
-    rejected: dict[str, int] = Field(default_factory=dict, description="inputs dropped so far, by reason")
+    task_errors: dict[Name, FloatList] = Field(default_factory=dict)
+    rejected: dict[Name, int] = Field(default_factory=dict, description="inputs dropped so far, by reason")
 
 
 class SafetyStatus(_Msg):
@@ -192,19 +198,19 @@ class SafetyStatus(_Msg):
 
     header: Header
     ok: bool
-    violations: list[str]
-    barriers: dict[str, float] = Field(
+    violations: list[Text] = Field(max_length=64)
+    barriers: dict[Name, float] = Field(
         description="h evaluated from the measured state (monitor's own kinematics)"
     )
     zmp_margin: float | None = Field(
         description="m, > 0 inside the measured support polygon; None if unloaded or not checked"
     )
     zmp_enforced: bool = True
-    cop_margins: dict[str, float] = Field(default_factory=dict)
+    cop_margins: dict[Name, float] = Field(default_factory=dict)
     friction_margin: float | None
     torque_ratio: float | None = Field(description="max |u| / limit of the latest command")
     last_state_age_ms: float | None
-    rejected: dict[str, int] = Field(default_factory=dict)
+    rejected: dict[Name, int] = Field(default_factory=dict)
     log_error: str | None = Field(None, max_length=1000, description="why the MCAP logging stopped")
 
 
@@ -212,7 +218,7 @@ class EStop(_Msg):
     """safety_monitor -> sim/gateway: damp now; latched until re-armed."""
 
     header: Header
-    reason: str
+    reason: Text
 
 
 class GatewayStatus(_Msg):
@@ -220,17 +226,19 @@ class GatewayStatus(_Msg):
 
     header: Header
     mode: ActuationMode
-    reason: str
+    reason: Text
     late_commands: int = 0
     commands_applied: int = 0
-    rejected: dict[str, int] = Field(default_factory=dict)
+    rejected: dict[Name, int] = Field(default_factory=dict)
 
 
 class Rearm(_Msg):
-    """operator -> sim/gateway: leave damping mode and accept torque commands again."""
+    """operator -> sim/gateway: leave the safe stop and accept torque commands again. A latched
+    e-stop is cleared only when the operator says so (`clear_estop`), never by a plain re-arm."""
 
     header: Header
-    reason: str = "operator"
+    reason: Text = "operator"
+    clear_estop: bool = Field(False, description="also clear a latched e-stop (the operator checked why)")
 
 
 class Latency(_Msg):
@@ -245,7 +253,7 @@ class PushRecord(_Msg):
     """A push the simulator applied: when it started, on which body, the force (N, world)."""
 
     t: float
-    body: str
+    body: Name
     force: list[float] = Field(min_length=3, max_length=3)
 
 
@@ -253,7 +261,7 @@ class ServiceStart(_Msg):
     """Data of a `start` event: the scheduling class the service obtained."""
 
     kind: Literal["start"] = "start"
-    scheduling: str
+    scheduling: Text
 
 
 class ServiceStop(_Msg):
@@ -263,10 +271,10 @@ class ServiceStop(_Msg):
 
     kind: Literal["stop"] = "stop"
     exit_code: int
-    rejected: dict[str, int] = Field(default_factory=dict)
-    thread_policies: dict[str, int] = Field(default_factory=dict)
+    rejected: dict[Name, int] = Field(default_factory=dict)
+    thread_policies: dict[Name, int] = Field(default_factory=dict)
     cpu_s: float
-    stats: dict[str, int | float | str | list[float]] = Field(default_factory=dict)
+    stats: dict[Name, int | float | str | list[float]] = Field(default_factory=dict)
 
 
 class MonitorAccount(_Msg):
@@ -275,7 +283,7 @@ class MonitorAccount(_Msg):
     kind: Literal["monitor_account"] = "monitor_account"
     states_checked: int
     missing_from_log: int
-    rejected: dict[str, int] = Field(default_factory=dict)
+    rejected: dict[Name, int] = Field(default_factory=dict)
     cpu_s: float
 
 
@@ -289,13 +297,15 @@ class LoopReport(_Msg):
     late_commands: int
     realtime_ticks: int = Field(description="ticks run on the wall clock (after the lockstep warm-up)")
     late_share: float | None
-    rejected: dict[str, int] = Field(default_factory=dict)
+    rejected: dict[Name, int] = Field(default_factory=dict)
     state_to_command_us: Latency | None = None
     command_transit_us: Latency | None = None
-    late_ticks: list[int] = Field(default_factory=list, description="late ticks, the first 2000")
+    late_ticks: list[int] = Field(
+        default_factory=list, max_length=2000, description="late ticks, the first 2000"
+    )
     end: Literal["duration reached", "fell", "stopped"]
-    fall_reason: str | None = None
-    pushes: list[PushRecord] = Field(default_factory=list)
+    fall_reason: Text | None = None
+    pushes: list[PushRecord] = Field(default_factory=list, max_length=MAX_ITEMS)
     leg_collisions: int = 0
 
 
@@ -307,7 +317,7 @@ class ServiceEvent(_Msg):
     (`detail`) and, for start, stop and done, typed data."""
 
     header: Header
-    service: str
+    service: Name
     event: Literal["start", "ready", "stop", "error", "done"]
     detail: str = Field("", max_length=2000)
     data: EventData | None = None
@@ -317,7 +327,7 @@ class RunConfigMsg(_Msg):
     """launcher -> log: the run configuration (scenario config as JSON)."""
 
     header: Header
-    scenario: str
+    scenario: Name
     mode: RunMode
     config: dict
 

@@ -22,8 +22,8 @@ class Topic:
     publisher: str
     rate: str
     robot_clock: bool = False  # header.t is robot time, nondecreasing per sender (checked on receipt)
-    # a periodic stream whose next sample supersedes the last: a congested receiver (a hung monitor)
-    # loses samples instead of blocking the sender (the control loop never waits on a slow peer)
+    # a periodic stream whose next sample supersedes the last: in realtime, a congested receiver (a
+    # hung monitor) loses samples instead of blocking the sender (the loop never waits on a slow peer)
     periodic: bool = False
 
 

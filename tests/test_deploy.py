@@ -126,7 +126,7 @@ def test_service_entry_point_parses_the_compose_arguments(compose, name, monkeyp
     class FakeNode:
         rejected: dict = {}
 
-        def __init__(self, node_name, robot, cfg):
+        def __init__(self, node_name, robot, cfg, **_options):
             seen["node"] = (node_name, robot, cfg)
 
         def publisher(self, _topic):

@@ -262,6 +262,36 @@ def test_states_that_do_not_fit_the_robot_are_refused_by_every_consumer(tmp_path
         assert counts == [1, 1, 1, 3], (svc, r)
 
 
+def test_an_estop_stays_latched_until_the_operator_clears_it(tmp_path):
+    """An e-stop; then a plain re-arm is refused (the latch holds), and a re-arm with
+    `clear_estop` returns the gateway to torque control."""
+    seen = {}
+
+    def estop(launch):
+        seen["node"] = node = launch.join("operator")
+        rearm, pub = node.publisher("gateway/rearm"), node.publisher("safety/estop")
+        assert pub.wait_matched(10.0) and rearm.wait_matched(10.0)  # routes known first
+        pub.put(launch.sim_t, reason="test e-stop")
+        time.sleep(0.3)
+        rearm.put(0.0, reason="test operator")
+        time.sleep(0.3)
+        rearm.put(0.0, reason="test operator", clear_estop=True)
+
+    try:
+        rc, _ = _launch(_stack("squat", 8.0), tmp_path, hooks=[(1.0, estop)])
+    finally:
+        if "node" in seen:
+            seen["node"].close()
+    assert rc == 0
+    status = [m for _, m in _parse(tmp_path, "gateway/status")]
+    modes = [(round(m.header.t, 2), m.mode, m.reason) for m in status if m.reason != "start"]
+    refused = [m for m in status if "re-arm refused: e-stop latched" in m.reason]
+    assert refused and refused[0].mode == "hold", modes
+    rearmed = [m for m in status if m.reason == "re-armed"]
+    assert rearmed and rearmed[0].mode == "torque" and rearmed[0].header.t > refused[0].header.t, modes
+    assert status[-1].mode == "torque", modes[-3:]
+
+
 def test_a_rotated_log_reads_as_one_run_and_each_file_alone(tmp_path):
     """Rotation at 1 MiB: several files; the set gives the same summary as one file would (every
     state checked and logged), and `safewbc report` reads each file on its own."""
@@ -409,9 +439,10 @@ def test_spinning_wbc_answers_every_warm_up_state_and_says_how_it_waited(tmp_pat
 
 def test_a_hung_monitor_stops_the_robot_safely(tmp_path):
     """Alive is not enough: a monitor frozen by SIGSTOP keeps its liveliness token, but its status
-    stops advancing; the gateway enters the safe stop once the newest checked state is
-    `monitor_max_lag_s` (0.5 s) of robot time old, and G1 stays up. Seen by an observer on the
-    wire (the frozen monitor logs nothing meanwhile)."""
+    stops advancing; the realtime gateway (which never blocks on it: congestion DROP) enters the
+    safe stop once the newest checked state is `monitor_max_lag_s` (0.5 s) of robot time old,
+    and G1 stays up. Seen by an observer on the wire (the frozen monitor logs nothing meanwhile).
+    In lockstep a hung receiver pauses the simulation instead (every sample is delivered)."""
     seen = {"status": [], "states": []}
     threads = []
 
@@ -432,7 +463,8 @@ def test_a_hung_monitor_stops_the_robot_safely(tmp_path):
         threads[-1].start()
 
     try:
-        _launch(_stack("squat", 4.0), tmp_path, hooks=[(0.2, observe), (1.0, freeze)], stop_on_failure=False)
+        stack = _stack("squat", 4.0, mode="realtime")
+        _launch(stack, tmp_path, hooks=[(0.2, observe), (1.0, freeze)], stop_on_failure=False)
     finally:
         for t in threads:
             t.join()

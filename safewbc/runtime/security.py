@@ -42,7 +42,7 @@ SERVICE_KEYS = {
     "operator": ("gateway/rearm", "cmd_vel"),
     "launcher": (),  # watches the run: subscribe only
 }
-MAX_MESSAGE_BYTES = 256 * 1024  # a state is ~3 kB, the run configuration ~20 kB
+MAX_MESSAGE_BYTES = 256 * 1024  # a state is ~3 kB, the run configuration ~20 kB (= MAX_SAMPLE_BYTES)
 
 
 @dataclass(frozen=True)

@@ -77,7 +77,12 @@ def service_main(
         scheduling = request_fifo(stack.realtime_priority[name])
         (log.info if scheduling.startswith("SCHED_FIFO") else log.warning)("scheduling: %s", scheduling)
     try:
-        node = Node(name, stack.robot, zenoh_config(args.mode, args.listen, args.connect, args.zenoh_config))
+        node = Node(
+            name,
+            stack.robot,
+            zenoh_config(args.mode, args.listen, args.connect, args.zenoh_config),
+            drop_when_congested=stack.mode == RunMode.REALTIME,
+        )
     except Exception as e:
         log.error("cannot open the Zenoh session: %s", e)
         return 3

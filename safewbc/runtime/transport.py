@@ -25,6 +25,7 @@ from schemas import SCHEMA_VERSION, TOPICS, Header, key, liveliness_key
 from .streams import RESYNC_AFTER, StreamGuard
 
 log = logging.getLogger("safewbc.runtime.transport")
+MAX_SAMPLE_BYTES = 256 * 1024  # a state is ~3 kB, the run configuration ~20 kB (see also security.py)
 
 
 class _Envelope(BaseModel):
@@ -54,8 +55,13 @@ def zenoh_config(
 class Node:
     """One service's Zenoh session with validated publishers and subscribers."""
 
-    def __init__(self, name: str, robot: str, config: zenoh.Config):
+    def __init__(self, name: str, robot: str, config: zenoh.Config, drop_when_congested: bool = False):
+        """`drop_when_congested` (realtime runs): periodic streams are published with congestion
+        control DROP, so a receiver that stops reading loses samples instead of blocking this
+        sender. Otherwise (lockstep) everything blocks: every sample is delivered and a hung
+        receiver pauses the simulation instead (robot time does not advance meanwhile)."""
         self.name, self.robot = name, robot
+        self.drop_when_congested = drop_when_congested
         self.session = zenoh.open(config)
         self.rejected: Counter = Counter()
         self.stats: dict = {}  # service-specific counters reported in the stop event
@@ -75,7 +81,8 @@ class Node:
     def publisher(self, topic: str) -> "Pub":
         if topic not in TOPICS:
             raise KeyError(f"unknown topic {topic!r}; registry: {sorted(TOPICS)}")
-        congestion = zenoh.CongestionControl.DROP if TOPICS[topic].periodic else zenoh.CongestionControl.BLOCK
+        drop = self.drop_when_congested and TOPICS[topic].periodic
+        congestion = zenoh.CongestionControl.DROP if drop else zenoh.CongestionControl.BLOCK
         pub = self.session.declare_publisher(
             key(self.robot, topic), congestion_control=congestion, express=True
         )
@@ -133,6 +140,8 @@ class Node:
         Fast path: one `model_validate_json` (pydantic's own JSON parser: 8 µs for a RobotState
         against 32 µs for json.loads + model_validate, benchmarks/loop_probes.py). Only a sample
         that fails it is parsed again, to name the reason (malformed / wrong_version / wrong_schema)."""
+        if len(raw) > MAX_SAMPLE_BYTES:  # before parsing: a 13 MB sample took 253 ms to validate
+            return None, "too_large", f"{len(raw)} bytes > {MAX_SAMPLE_BYTES}"
         try:
             msg = model.model_validate_json(raw)
         except ValidationError:
@@ -181,6 +190,8 @@ class Node:
         """Light check for pass-through (logging): valid JSON with a valid current-version header
         (the rest of the message is parsed, not validated). Returns (Header, None) or
         (None, "reason: detail")."""
+        if len(raw) > MAX_SAMPLE_BYTES:
+            return None, f"too_large: {len(raw)} bytes > {MAX_SAMPLE_BYTES}"
         try:
             return _Envelope.model_validate_json(raw).header, None
         except ValidationError:

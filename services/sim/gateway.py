@@ -84,6 +84,7 @@ class Gateway:
         self.alive: dict[str, bool] = {}
         self.estop_reason: str | None = None
         self.rearm_requested = False
+        self.clear_estop_requested = False
         self.late = 0
         self.realtime_ticks = 0  # ticks run on the wall clock (after the lockstep warm-up)
         self.applied = 0
@@ -147,18 +148,32 @@ class Gateway:
     def _on_safety_status(self, msg, _raw) -> None:
         with self.cond:
             self.monitor_t = max(self.monitor_t, msg.header.t)
+            self.cond.notify_all()
 
     def _watch_monitor(self) -> None:
-        """Under the lock: the safe stop when the monitor's newest status is about a state older
-        than `monitor_max_lag_s` of robot time (it is hung, stalled or silent: alive is not
-        enough, it must keep checking)."""
+        """Under the lock: the monitor must keep checking (alive is not enough). Realtime: the safe
+        stop when its newest status is about a state older than `monitor_max_lag_s` of robot
+        time (hung, stalled or silent). Lockstep: the simulation does not run more than half that
+        ahead of the monitor (it waits for it, as for the wbc); a monitor that does not catch up
+        within `command_timeout_s` is the same fault."""
+        limit = self.stack.monitor_max_lag_s
+        if self.stack.mode == RunMode.LOCKSTEP:
+            limit /= 2
+            deadline = time.monotonic() + self.stack.command_timeout_s
+            while self.sim.time - self.monitor_t > limit and time.monotonic() < deadline:
+                if self.stop.is_set() or not self.alive.get("safety_monitor", False):
+                    break  # a dead monitor is the liveliness path's fault, not a wait
+                if self.mode == ActuationMode.TORQUE and self._stop_on_estop_or_lost_peer():
+                    return
+                self.cond.wait(0.01)
         lag = self.sim.time - self.monitor_t
-        if self.mode == ActuationMode.TORQUE and lag > self.stack.monitor_max_lag_s:
+        if self.mode == ActuationMode.TORQUE and lag > limit:
             self._enter_stop(f"safety monitor not keeping up: its newest checked state is {lag:.3f} s old")
 
     def _on_rearm(self, msg, _raw) -> None:
         with self.cond:
             self.rearm_requested = True
+            self.clear_estop_requested = bool(msg.clear_estop)
             self.cond.notify_all()
 
     def _on_liveliness(self, service: str, alive: bool) -> None:
@@ -236,13 +251,17 @@ class Gateway:
         self.rearm_requested = False
         if self.mode == ActuationMode.TORQUE:
             return
+        if self.estop_reason is not None and self.clear_estop_requested:
+            log.warning("e-stop cleared by the operator at t=%.3f s: %s", self.sim.time, self.estop_reason)
+            self.estop_reason = None
+        self.clear_estop_requested = False
         refused = None
         if not self.alive.get("wbc"):
             refused = "wbc not alive"
         elif self.estop_reason is not None:
             refused = f"e-stop latched ({self.estop_reason})"
         elif self.sim.time - self.monitor_t > self.stack.monitor_max_lag_s:
-            refused = "the safety monitor is not keeping up"
+            refused = "the safety monitor is not keeping up"  # (lockstep: it was waited for already)
         elif self.stack.mode == RunMode.REALTIME and (
             self.latest_cmd is None or time.perf_counter() - self.latest_cmd[2] > self.stale_s
         ):
@@ -259,7 +278,7 @@ class Gateway:
         self.p_status.put(
             self.sim.time,
             mode=self.mode,
-            reason=self.reason,
+            reason=self.reason[:2000],  # part of it may come from outside (an e-stop reason)
             late_commands=self.late,
             commands_applied=self.applied,
             rejected=dict(self.node.rejected),

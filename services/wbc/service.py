@@ -181,7 +181,7 @@ class WbcService:
             self.p_diag.put(
                 t,
                 tick=msg.tick,
-                status=out.status,
+                status=out.status[:2000],
                 ok=out.ok,
                 fallback=out.fallback,
                 iterations=out.iterations,
