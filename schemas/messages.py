@@ -275,6 +275,8 @@ class ServiceStop(_Msg):
     thread_policies: dict[Name, int] = Field(default_factory=dict)
     cpu_s: float
     stats: dict[Name, int | float | str | list[float]] = Field(default_factory=dict)
+    rss_kb: int | None = Field(None, description="resident memory at the stop (None: not on this OS)")
+    rss_growth_kb: int | None = Field(None, description="resident memory at the stop minus after start-up")
 
 
 class MonitorAccount(_Msg):
@@ -285,6 +287,8 @@ class MonitorAccount(_Msg):
     missing_from_log: int
     rejected: dict[Name, int] = Field(default_factory=dict)
     cpu_s: float
+    rss_kb: int | None = None
+    rss_growth_kb: int | None = None
 
 
 class LoopReport(_Msg):

@@ -512,3 +512,86 @@ def test_hung_monitor_neither_stalls_the_loop_nor_loses_the_log(tmp_path):
     assert n == 1500 and s.safety.monitor_states_checked == n
     assert s.safety.missing_from_log == 0
     assert not s.fell and s.safety.gateway_modes == ["torque"]
+
+
+def _mutations(rng, valid: bytes, n: int):
+    """`n` payloads derived from one valid sample: random bytes, truncations, and JSON edits at a
+    random place (a value replaced by another type, an extreme number or a long string; a key
+    deleted or added)."""
+    doc = json.loads(valid)
+    odd = [None, "", "x" * 5000, 2**70, -(2**64), 1e308, -1, 0.5, [], {}, [[[[]]]], True, "NaN", [1e9] * 2000]
+
+    def paths(x, prefix=()):
+        yield prefix
+        if isinstance(x, dict):
+            for k, v in x.items():
+                yield from paths(v, (*prefix, k))
+        elif isinstance(x, list) and x:
+            i = int(rng.integers(len(x)))
+            yield from paths(x[i], (*prefix, i))
+
+    for _ in range(n):
+        kind = rng.integers(10)
+        if kind == 0:
+            yield bytes(rng.integers(0, 256, int(rng.integers(0, 300)), dtype=np.uint8))
+        elif kind == 1:
+            yield valid[: int(rng.integers(len(valid)))]
+        else:
+            d = json.loads(json.dumps(doc))
+            ps = [p for p in paths(d) if p]
+            p = ps[int(rng.integers(len(ps)))]
+            parent = d
+            for k in p[:-1]:
+                parent = parent[k]
+            if kind == 2 and isinstance(parent, dict):
+                del parent[p[-1]]
+            elif kind == 3 and isinstance(parent, dict):
+                parent["unexpected"] = 1
+            else:
+                parent[p[-1]] = odd[int(rng.integers(len(odd)))]
+            yield json.dumps(d).encode()
+
+
+def test_fuzz_ten_thousand_payloads_per_topic_are_each_applied_or_rejected(lockstep_squat):
+    """10⁴ seeded payloads per topic, derived from real samples of a run: every one goes through
+    the transport's checks and, for state and references, the robot's content checks; each is
+    either accepted or rejected with a reason, none raises."""
+    from safewbc.runtime.transport import Node, zenoh_config
+    from safewbc.runtime.wire import ReferencesDecoder, StateChecker, WireError, decode_gait
+
+    _, out = lockstep_squat
+    by_topic = messages_by_topic(out / "run.mcap")
+    header = {"schema_version": 1, "seq": 5, "stamp_ns": 1, "t": 1.0, "source": "op"}
+    samples = {t: by_topic[f"safewbc/g1/{t}"][len(by_topic[f"safewbc/g1/{t}"]) // 2][1]
+               for t in TOPICS if f"safewbc/g1/{t}" in by_topic}  # fmt: skip
+    samples.setdefault("safety/estop", json.dumps({"header": header, "reason": "x"}).encode())
+    samples.setdefault("gateway/rearm", json.dumps({"header": header, "clear_estop": False}).encode())
+    samples.setdefault(
+        "cmd_vel", json.dumps({"header": header, "vx": 0.1, "vy": 0.0, "yaw_rate": 0.0}).encode()
+    )
+    assert set(samples) == set(TOPICS)
+    desc = load_description("g1")
+    robot = RobotModel(desc)
+    check_state, decode = StateChecker(desc, robot.nq, robot.nv), ReferencesDecoder(desc)
+    node = Node("fuzz", "g1", zenoh_config("peer"))
+    rng = np.random.default_rng(12)
+    try:
+        for topic, valid in samples.items():
+            model = TOPICS[topic].model
+            assert node.check(topic, model, valid, check_order=False)[0] is not None, topic
+            accepted = rejected = 0
+            for raw in _mutations(rng, valid, 10_000):
+                msg, reason, _detail = node.check(topic, model, raw, check_order=False)
+                if msg is not None and topic in ("state", "references"):
+                    try:
+                        check_state(msg) if topic == "state" else (decode(msg), decode_gait(msg.gait, desc))
+                    except WireError as e:
+                        msg, reason = None, e.reason
+                if msg is None:
+                    assert reason, topic
+                    rejected += 1
+                else:
+                    accepted += 1
+            assert accepted + rejected == 10_000 and rejected > 0, (topic, accepted, rejected)
+    finally:
+        node.close()

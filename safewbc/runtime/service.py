@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import signal
 import sys
 import threading
@@ -27,6 +28,21 @@ from .transport import Node, zenoh_config
 
 class Service(Protocol):
     def run(self) -> int: ...
+
+
+def resident_kb() -> int | None:
+    """This process's resident memory in kB (Linux /proc), None elsewhere."""
+    try:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") // 1024
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def memory_account(rss0: int | None) -> dict:
+    """`rss_kb` now and `rss_growth_kb` since `rss0` (the stop events' memory fields)."""
+    now = resident_kb()
+    return {"rss_kb": now, "rss_growth_kb": None if now is None or rss0 is None else now - rss0}
 
 
 def service_main(
@@ -94,6 +110,7 @@ def service_main(
         )
         service = build(node, stack, stop, args)
         settle_heap()  # after building the models, before the loop
+        node.rss0_kb = resident_kb()  # memory growth is measured from here (the loop's)
         rc = service.run()
     except Exception as e:  # report, then exit non-zero
         log.exception("failed")
@@ -115,6 +132,7 @@ def service_main(
                     thread_policies=thread_policies(),
                     cpu_s=round(time.process_time(), 3),
                     stats=dict(node.stats),
+                    **memory_account(node.rss0_kb),
                 ),
             )
         except Exception:

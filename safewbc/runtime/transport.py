@@ -65,6 +65,7 @@ class Node:
         self.session = zenoh.open(config)
         self.rejected: Counter = Counter()
         self.stats: dict = {}  # service-specific counters reported in the stop event
+        self.rss0_kb: int | None = None  # resident memory after start-up (set by service_main)
         self._seq: dict[str, int] = {}
         self._streams = StreamGuard()  # per-sender sequence and robot-time continuity
         self._lock = threading.Lock()

@@ -120,6 +120,7 @@ class StateChecker:
             raise WireError("wrong_size", f"q/v sizes {len(msg.q)}/{len(msg.v)} != {self.nq}/{self.nv}")
         if unknown := sorted(set(msg.wrenches) - self.contacts):
             raise WireError("wrong_schema", f"wrenches for unknown contacts {unknown}")
-        norm = float(np.linalg.norm(msg.q[3:7]))
+        with np.errstate(over="ignore"):  # a huge entry: an infinite norm, refused below
+            norm = float(np.linalg.norm(msg.q[3:7]))
         if abs(norm - 1.0) > self.QUAT_TOL:
             raise WireError("out_of_range", f"base quaternion norm {norm:.6g} is not 1")

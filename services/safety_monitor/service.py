@@ -32,6 +32,7 @@ from safewbc.physics import domain_of, loaded_feet, weight
 from safewbc.robot.conventions import StateMap
 from safewbc.robot.loader import build_mujoco
 from safewbc.runtime.mcap_log import McapLogger
+from safewbc.runtime.service import memory_account
 from safewbc.runtime.stack import StackConfig
 from safewbc.runtime.transport import Node
 from safewbc.runtime.wire import StateChecker, WireError
@@ -307,6 +308,7 @@ class MonitorService:
                     missing_from_log=self.missing,
                     rejected=dict(self.node.rejected),
                     cpu_s=round(time.process_time(), 3),
+                    **memory_account(self.node.rss0_kb),
                 ),
             )
             self._drain()  # Zenoh delivers a session's own samples to its subscribers synchronously

@@ -1,0 +1,69 @@
+"""Memory of each service over a long lockstep run: resident memory after start-up and at the
+stop, from the services' own stop accounts in the log (`rss_kb`, `rss_growth_kb`).
+
+    .venv/bin/python benchmarks/memory_growth.py [--duration 60] [--scenario squat]
+        [--rotate-mib 64]
+
+Prints one line per service; writes results/memory_growth.json. The issue's bound: no service
+grows by more than 5 MB over a 60 s lockstep squat.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from safewbc.experiments import make_config
+from safewbc.runtime.launch import Launch
+from safewbc.runtime.mcap_log import log_files, messages_by_topic
+from safewbc.runtime.stack import MonitorConfig, StackConfig
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--duration", type=float, default=60.0)
+    p.add_argument("--scenario", default="squat")
+    p.add_argument("--rotate-mib", type=int, default=64, help="MCAP rotation size (MiB)")
+    p.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "memory_growth.json")
+    args = p.parse_args()
+    cfg = make_config(args.scenario, duration=args.duration)
+    stack = StackConfig.for_run(
+        cfg, "lockstep", monitor=MonitorConfig(mcap_rotate_bytes=args.rotate_mib << 20)
+    )
+    with tempfile.TemporaryDirectory() as d:
+        wall0 = time.perf_counter()
+        rc = Launch(stack, Path(d), progress=False, wall_timeout_s=args.duration * 10 + 120).run()
+        wall = time.perf_counter() - wall0
+        files = log_files(Path(d) / "run.mcap")
+        sizes = [f.stat().st_size for f in files]
+        events = [json.loads(raw) for _, raw in messages_by_topic(Path(d) / "run.mcap")["safewbc/g1/events"]]
+    services = {}
+    for e in events:
+        data = e.get("data") or {}
+        if e["event"] == "stop" and data.get("rss_kb") is not None:
+            services[e["service"]] = {"rss_kb": data["rss_kb"], "rss_growth_kb": data["rss_growth_kb"]}
+    for name, m in sorted(services.items()):
+        print(f"{name:15s} resident {m['rss_kb'] / 1024:7.1f} MB, grew {m['rss_growth_kb'] / 1024:6.2f} MB")
+    print(f"log: {len(files)} file(s), {sum(sizes) / 2**20:.1f} MiB; launch rc {rc}; {wall:.0f} s wall")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(
+        json.dumps(
+            {
+                "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+                "args": vars(args) | {"out": None},
+                "services": services,
+                "log_files_bytes": sizes,
+                "launch_rc": rc,
+            },
+            indent=1,
+        )
+    )
+    return 0 if rc == 0 else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
