@@ -17,6 +17,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from safewbc.evaluation.report import ReportError, build_report
 from safewbc.experiments import make_config
 from safewbc.runtime.launch import Launch
 from safewbc.runtime.mcap_log import log_files, messages_by_topic
@@ -29,18 +30,34 @@ def main() -> int:
     p.add_argument("--scenario", default="squat")
     p.add_argument("--rotate-mib", type=int, default=64, help="MCAP rotation size (MiB)")
     p.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "memory_growth.json")
+    p.add_argument(
+        "--log-dir",
+        type=Path,
+        default=None,
+        help="keep the run here and check every log file with the report",
+    )
     args = p.parse_args()
     cfg = make_config(args.scenario, duration=args.duration)
     stack = StackConfig.for_run(
         cfg, "lockstep", monitor=MonitorConfig(mcap_rotate_bytes=args.rotate_mib << 20)
     )
-    with tempfile.TemporaryDirectory() as d:
+    with tempfile.TemporaryDirectory() as tmp:
+        d = args.log_dir or Path(tmp)
         wall0 = time.perf_counter()
-        rc = Launch(stack, Path(d), progress=False, wall_timeout_s=args.duration * 10 + 120).run()
+        rc = Launch(stack, d, progress=False, wall_timeout_s=args.duration * 10 + 120).run()
         wall = time.perf_counter() - wall0
-        files = log_files(Path(d) / "run.mcap")
+        files = log_files(d / "run.mcap")
         sizes = [f.stat().st_size for f in files]
-        events = [json.loads(raw) for _, raw in messages_by_topic(Path(d) / "run.mcap")["safewbc/g1/events"]]
+        events = [json.loads(raw) for _, raw in messages_by_topic(d / "run.mcap")["safewbc/g1/events"]]
+        reports = {}
+        if args.log_dir is not None:  # every file alone must pass `safewbc report`
+            for f in files:
+                try:
+                    s = build_report(f, None, plots=False)
+                    reports[f.name] = f"ok: {s.duration_s:.1f} s"
+                except ReportError as e:
+                    reports[f.name] = f"FAILED: {e}"
+                print(f"report {f.name}: {reports[f.name]}")
     services = {}
     for e in events:
         data = e.get("data") or {}
@@ -57,6 +74,7 @@ def main() -> int:
                 "args": vars(args) | {"out": None},
                 "services": services,
                 "log_files_bytes": sizes,
+                "reports": reports,
                 "launch_rc": rc,
             },
             indent=1,

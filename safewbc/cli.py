@@ -2,10 +2,11 @@
 
 safewbc run <scenario> [--duration S] [--out DIR] [--set key=value ...]     one process
 safewbc launch <scenario> [--mode lockstep|realtime] [--duration S] [--out DIR] [--set ...]
-                                   the four services over Zenoh, logged to DIR/run.mcap
-safewbc report <file.mcap> [--out DIR]   summary.json and plots from a log alone
+               [--secure]          the four services over Zenoh, logged to DIR/run.mcap
+safewbc report <file.mcap|DIR> [--out DIR]   summary.json and plots from a log (or a rotated set)
 safewbc recover <in.mcap> <out.mcap>     rebuild a valid MCAP from a log cut by a crash
-safewbc router [--listen ENDPOINT]       a Zenoh router (multi-machine deployments)
+safewbc router [--listen EP | --config F] a Zenoh router (multi-machine deployments)
+safewbc pki DIR --host HOST              certificates and mTLS/ACL configs for several machines
 safewbc suite [--out DIR] [--local]      the main job: every experiment, with its acceptance checks
 safewbc scenarios                        list scenarios and their parameters
 """
@@ -120,6 +121,16 @@ def cmd_recover(args) -> int:
         print(f"safewbc: error: {e}", file=sys.stderr)
         return 2
     print(f"recovered {stats['messages']} messages on {stats['channels']} channels -> {args.dst}")
+    return 0
+
+
+def cmd_pki(args) -> int:
+    from .runtime.security import write_deployment
+
+    paths = write_deployment(Path(args.out), args.robot, args.host, args.port, args.days)
+    print(f"wrote {len(paths)} Zenoh configs and their certificates in {args.out}/ (pki/ keys are 0600):")
+    for p in paths:
+        print(f"  {p}")
     return 0
 
 
@@ -265,6 +276,13 @@ def main(argv: list[str] | None = None) -> int:
         "--fifo", type=int, default=None, metavar="PRIORITY", help="SCHED_FIFO priority (1-99) for the router"
     )
     ro.set_defaults(func=cmd_router)
+    pk = sub.add_parser("pki", help="certificates and mTLS/access-control configs for several machines")
+    pk.add_argument("out", help="directory to write (ca.pem, certificates, router.json5, <identity>.json5)")
+    pk.add_argument("--host", required=True, help="the router machine's name or IP, as the others dial it")
+    pk.add_argument("--port", type=int, default=7447)
+    pk.add_argument("--robot", default="g1")
+    pk.add_argument("--days", type=int, default=365, help="certificate validity")
+    pk.set_defaults(func=cmd_pki)
     args = p.parse_args(argv)
     try:
         return args.func(args)

@@ -99,3 +99,37 @@ def test_secure_and_an_external_router_do_not_mix(tmp_path, bad):
     cfg = make_config("squat", duration=1.0)
     with pytest.raises(ValueError, match="own router"):
         Launch(StackConfig.for_run(cfg, "lockstep"), tmp_path, router="tcp/127.0.0.1:7447", secure=True)
+
+
+def test_the_deployment_files_enforce_the_same_rules(tmp_path):
+    """`safewbc pki`'s router and client configs (a router layout for several machines): the wbc's
+    command reaches the sim, the operator's does not; no certificate, no session."""
+    from safewbc.runtime.launch import free_ports
+
+    port = free_ports(1)[0]
+    security.write_deployment(tmp_path, "g1", "127.0.0.1", port)
+    router_cfg = json.loads((tmp_path / "router.json5").read_text())
+    router_cfg["listen"]["endpoints"] = [f"tls/127.0.0.1:{port}"]  # loopback only in tests
+    security.write_config(tmp_path / "router.json5", router_cfg)
+    router = zenoh.open(zenoh_config(config_file=tmp_path / "router.json5"))
+    sessions = {
+        n: zenoh.open(zenoh_config(config_file=tmp_path / f"{n}.json5")) for n in ("sim", "wbc", "operator")
+    }
+    try:
+        got = []
+        sessions["sim"].declare_subscriber("safewbc/g1/command", lambda s: got.append(s.payload.to_bytes()))
+        time.sleep(0.5)
+        sessions["wbc"].put("safewbc/g1/command", b"wbc")
+        sessions["operator"].put("safewbc/g1/command", b"operator")
+        deadline = time.monotonic() + 5.0
+        while not got and time.monotonic() < deadline:
+            time.sleep(0.05)
+        time.sleep(0.3)
+        assert got == [b"wbc"]
+        anon = {"mode": "client", "connect": {"endpoints": [f"tcp/127.0.0.1:{port}"]}}
+        with pytest.raises(zenoh.ZError):
+            zenoh.open(zenoh_config(config_file=security.write_config(tmp_path / "anon.json5", anon)))
+    finally:
+        for s in sessions.values():
+            s.close()
+        router.close()

@@ -64,9 +64,22 @@ def _private(path: Path, data: bytes) -> None:
         f.write(data)
 
 
-def make_pki(directory: Path, names, days: int = 2) -> Pki:
-    """A CA and one certificate per identity (EC P-256; CN = name; SAN localhost and 127.0.0.1;
-    server and client use), valid for `days`; PEM files in `directory` (created 0700)."""
+def _san(hosts) -> list:
+    from cryptography import x509
+
+    out = []
+    for h in hosts:
+        try:
+            out.append(x509.IPAddress(ipaddress.ip_address(h)))
+        except ValueError:
+            out.append(x509.DNSName(h))
+    return out
+
+
+def make_pki(directory: Path, names, days: int = 2, hosts=("localhost", "127.0.0.1")) -> Pki:
+    """A CA and one certificate per identity (EC P-256; CN = name; SAN `hosts`, the names the
+    listeners are dialled by; server and client use), valid for `days`; PEM files in `directory`
+    (created 0700)."""
     from cryptography import x509
     from cryptography.hazmat.primitives import hashes, serialization
     from cryptography.hazmat.primitives.asymmetric import ec
@@ -114,12 +127,7 @@ def make_pki(directory: Path, names, days: int = 2) -> Pki:
             .not_valid_before(start)
             .not_valid_after(end)
             .add_extension(x509.BasicConstraints(ca=False, path_length=None), critical=True)
-            .add_extension(
-                x509.SubjectAlternativeName(
-                    [x509.DNSName("localhost"), x509.IPAddress(ipaddress.ip_address("127.0.0.1"))]
-                ),
-                critical=False,
-            )
+            .add_extension(x509.SubjectAlternativeName(_san(hosts)), critical=False)
             .add_extension(
                 x509.ExtendedKeyUsage([ExtendedKeyUsageOID.SERVER_AUTH, ExtendedKeyUsageOID.CLIENT_AUTH]),
                 critical=False,
@@ -268,6 +276,20 @@ def peer_config(pki: Pki, name: str, robot: str, ports: dict[str, int], host: st
         "access_control": access_control(robot, names),
         "low_pass_filter": _size_filter(robot),
     }
+
+
+def write_deployment(out: Path, robot: str, host: str, port: int = 7447, days: int = 365) -> list[Path]:
+    """A router layout for several machines (`safewbc pki`): the CA, one certificate per identity
+    (SAN: `host`, localhost, 127.0.0.1), `router.json5` (listening on every interface, TLS only,
+    the access control) and one client config per identity dialling `tls/<host>:<port>`. Copy
+    each identity's files to the machine that runs it; the CA key is not kept."""
+    out = Path(out)
+    pki = make_pki(out / "pki", ("router", *SERVICE_KEYS), days=days, hosts=(host, "localhost", "127.0.0.1"))
+    router = router_config(pki, robot, port, host="0.0.0.0")
+    paths = [write_config(out / "router.json5", router)]
+    for name in SERVICE_KEYS:
+        paths.append(write_config(out / f"{name}.json5", client_config(pki, name, robot, port, host=host)))
+    return paths
 
 
 def write_config(path: Path, cfg: dict) -> Path:
