@@ -79,7 +79,11 @@ def wbc_side_us(rows, stack: StackConfig, late_ticks: list[int]) -> dict:
 
 
 def run(
-    control_hz: float, duration: float, priorities: dict | None = None, secure: bool = False, **stack_fields
+    control_hz: float,
+    duration: float,
+    priorities: dict | None = None,
+    secure: bool = False,
+    **stack_fields,
 ) -> dict:
     cfg = make_config("squat", duration=duration, control_hz=control_hz)
     extra = dict(stack_fields) if priorities is None else {"realtime_priority": priorities, **stack_fields}
@@ -143,8 +147,8 @@ def main() -> None:
     p.add_argument(
         "--tls-ab",
         action="store_true",
-        help="500 Hz SCHED_FIFO, wbc_wait=block: the plain stack and `--secure` (mTLS + access "
-        "control through a router) interleaved; saved as loop_benchmark_tls.json",
+        help="500 Hz SCHED_FIFO, wbc_wait=block: the plain wire and --secure "
+        "(an mTLS mesh with access control) interleaved; saved as loop_benchmark_tls.json",
     )
     args = p.parse_args()
     out = {

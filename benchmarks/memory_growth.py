@@ -71,7 +71,8 @@ def main() -> int:
         json.dumps(
             {
                 "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
-                "args": vars(args) | {"out": None},
+                "args": vars(args)
+                | {"out": None, "log_dir": None if args.log_dir is None else str(args.log_dir)},
                 "services": services,
                 "log_files_bytes": sizes,
                 "reports": reports,

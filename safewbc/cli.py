@@ -43,7 +43,9 @@ def cmd_suite(args) -> int:
     """Every experiment through the distributed stack (or in one process with --local)."""
     from .evaluation.suite import Suite
 
-    suite = Suite(Path(args.out), local=args.local, only=args.only, realtime=args.realtime)
+    suite = Suite(
+        Path(args.out), local=args.local, only=args.only, realtime=args.realtime, secure=args.secure
+    )
     try:
         return 0 if suite.run_all() else 1
     except KeyboardInterrupt:
@@ -56,9 +58,9 @@ def cmd_launch(args) -> int:
 
     stack = _stack_from_args(args)
     out = Path(args.out or f"out/launch-{args.scenario}")
-    if args.secure and args.router:
+    if args.router and args.secure:
         print(
-            "safewbc: error: --secure starts its own router; it cannot be combined with --router",
+            "safewbc: error: --secure makes its own mesh; for an authenticated router see `safewbc pki`",
             file=sys.stderr,
         )
         return 2
@@ -205,6 +207,7 @@ def main(argv: list[str] | None = None) -> int:
     s.add_argument(
         "--realtime", action="store_true", help="also run the 20 s realtime squat through the stack"
     )
+    s.add_argument("--secure", action="store_true", help="every run on the authenticated wire (mTLS, ACL)")
     s.set_defaults(func=cmd_suite)
     sub.add_parser("scenarios", help="list scenarios and parameters").set_defaults(func=cmd_scenarios)
     la = sub.add_parser("launch", help="run a scenario through the four Zenoh services")
@@ -226,7 +229,7 @@ def main(argv: list[str] | None = None) -> int:
     la.add_argument(
         "--secure",
         action="store_true",
-        help="a run's own CA and certificates, a router with mTLS and per-key access control",
+        help="the run's own CA and certificates: mTLS between the services, per-key access control",
     )
     la.add_argument(
         "--wbc-disable-barrier",
@@ -270,7 +273,7 @@ def main(argv: list[str] | None = None) -> int:
     ro.add_argument(
         "--config",
         default=None,
-        help="a Zenoh json5 config (mTLS, access control; `launch --secure` writes one)",
+        help="a Zenoh json5 config (mTLS, access control: `safewbc pki` writes one)",
     )
     ro.add_argument(
         "--fifo", type=int, default=None, metavar="PRIORITY", help="SCHED_FIFO priority (1-99) for the router"

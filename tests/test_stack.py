@@ -204,7 +204,8 @@ def test_garbage_on_every_topic_is_counted_and_survived(tmp_path):
         finally:
             node.close()
 
-    rc, launch = _launch(_stack("squat", 2.0), tmp_path, hooks=[(0.6, inject)])
+    # the plain wire: this is about each service's own validation, with no access control in front
+    rc, launch = _launch(_stack("squat", 2.0), tmp_path, hooks=[(0.6, inject)], secure=False)
     assert rc == 0, "a service died on bad input"
     s = build_report(tmp_path / "run.mcap", tmp_path)
     assert not s.fell and s.qp_failures == 0
@@ -240,7 +241,7 @@ def test_states_that_do_not_fit_the_robot_are_refused_by_every_consumer(tmp_path
     ]
 
     def inject(launch):
-        node = launch.join("impostor")
+        node = launch.join("impostor", identity="sim")  # authenticated, yet its content is wrong
         try:
             node.publisher("state").wait_matched(10.0)
             for source, t in (("impostor", 1.0), ("sim", launch.sim_t - 1.0)):
@@ -268,8 +269,9 @@ def test_an_estop_stays_latched_until_the_operator_clears_it(tmp_path):
     seen = {}
 
     def estop(launch):
-        seen["node"] = node = launch.join("operator")
-        rearm, pub = node.publisher("gateway/rearm"), node.publisher("safety/estop")
+        seen["node"] = node = launch.join("operator", identity="operator")
+        seen["forger"] = monitor = launch.join("monitor", identity="safety_monitor")
+        rearm, pub = node.publisher("gateway/rearm"), monitor.publisher("safety/estop")
         assert pub.wait_matched(10.0) and rearm.wait_matched(10.0)  # routes known first
         pub.put(launch.sim_t, reason="test e-stop")
         time.sleep(0.3)
@@ -280,8 +282,9 @@ def test_an_estop_stays_latched_until_the_operator_clears_it(tmp_path):
     try:
         rc, _ = _launch(_stack("squat", 8.0), tmp_path, hooks=[(1.0, estop)])
     finally:
-        if "node" in seen:
-            seen["node"].close()
+        for k in ("node", "forger"):
+            if k in seen:
+                seen[k].close()
     assert rc == 0
     status = [m for _, m in _parse(tmp_path, "gateway/status")]
     modes = [(round(m.header.t, 2), m.mode, m.reason) for m in status if m.reason != "start"]
@@ -356,7 +359,7 @@ def test_hung_wbc_trips_the_realtime_watchdog(tmp_path):
 
     def fault_sequence(launch):
         """hang the wbc, resume it, wait until it answers again, re-arm (wall-clock timing)"""
-        operator = launch.join("operator")
+        operator = launch.join("operator", identity="operator")
         try:
             time.sleep(0.2)
             at["hung"] = time.time_ns()

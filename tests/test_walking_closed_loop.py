@@ -89,7 +89,7 @@ def test_velocity_commands_over_zenoh_are_validated_and_the_last_valid_one_kept(
     commands are dropped with a reason, and the valid command stays in force."""
 
     def joystick(launch):
-        node = launch.join("joystick")
+        node = launch.join("joystick", identity="operator")
         try:
             pub = node.publisher("cmd_vel")
             assert pub.wait_matched(10.0), "the planner's cmd_vel subscription never matched"

@@ -26,9 +26,15 @@ PARTS = {"push_envelope": push_envelope.run_suite_part}
 
 class Suite:
     def __init__(
-        self, root: Path, local: bool = False, only: list[str] | None = None, realtime: bool = False
+        self,
+        root: Path,
+        local: bool = False,
+        only: list[str] | None = None,
+        realtime: bool = False,
+        secure: bool = False,
     ):
         self.root, self.local, self.only, self.realtime = Path(root), local, list(only or []), realtime
+        self.secure = secure
         if unknown := sorted(set(self.only) - set(self.names())):
             raise ConfigError(f"--only names unknown suite parts {unknown}; known: {self.names()}")
         self.results: dict[str, dict] = {}
@@ -60,7 +66,7 @@ class Suite:
             from ..runtime.stack import StackConfig
             from .report import build_report
 
-            launch = Launch(StackConfig.for_run(cfg, mode), out, progress=True)
+            launch = Launch(StackConfig.for_run(cfg, mode), out, progress=True, secure=self.secure)
             rc = launch.run()
             if launch.interrupted:  # Ctrl-C / SIGTERM: the services are stopped; so is the suite
                 raise KeyboardInterrupt

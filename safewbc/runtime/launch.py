@@ -2,9 +2,10 @@
 
 Embedded default (no broker): every service is a Zenoh peer listening on its own free loopback
 port and connecting to the others' explicit endpoints, multicast scouting off. With
-`--router ENDPOINT` the services are Zenoh clients of that router instead. With `secure` (`--secure`)
-the launcher makes the run's own CA and certificates and the peers speak mTLS only, each one
-enforcing the per-key access control on what it receives (`runtime/security.py`).
+`--router ENDPOINT` the services are Zenoh clients of that router instead (the plain wire). With
+`secure` (`--secure`) the launcher makes the run's own CA and certificates and the peers speak
+mTLS only, each one enforcing the per-key access control on what it receives
+(`runtime/security.py`).
 
 Sequence: write run.json and per-service Zenoh configs -> start the safety monitor (the logger)
 (which logs the run configuration) -> start sim, planner, wbc -> wait for all liveliness tokens ->
@@ -117,7 +118,7 @@ class Launch:
         self.stop_on_failure = stop_on_failure
         self.failed: list[str] = []
         if secure and router:
-            raise ValueError("secure starts its own router: do not pass router as well")
+            raise ValueError("secure starts its own mesh: it cannot use an external router")
         self.secure = secure
         self.pki: security.Pki | None = None
         self.ports: dict[str, int] = {}  # secure: each service's TLS port
@@ -127,7 +128,7 @@ class Launch:
         the caller closes it. A secure run connects it with `identity`'s certificate (`operator`
         may re-arm and command velocities, `launcher` only watches; any service name too)."""
         if self.secure:
-            cfg = security.peer_config(self.pki, identity, self.stack.robot, self.ports)
+            cfg = security.peer_config(self.pki, identity, self.stack.robot, self.ports, listen=False)
             path = security.write_config(self.out / "zenoh" / f"join-{name}.json5", cfg)
             return Node(name, self.stack.robot, zenoh_config(config_file=path))
         endpoints = json.loads((self.out / "zenoh" / "launcher.json5").read_text())["connect"]["endpoints"]

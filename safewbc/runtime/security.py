@@ -1,5 +1,5 @@
 """An authenticated wire: a throwaway PKI, a Zenoh router with mTLS and per-key access control,
-and client configurations for each identity (`safewbc launch --secure`).
+and client configurations for each identity (`safewbc launch --secure`; `safewbc pki`).
 
 Layout (Zenoh's own mechanisms, `../shared`-verified behaviour in the docs): one router, the
 single enforcement point; every service is a Zenoh *client* of it over `tls/` with its own
@@ -252,8 +252,11 @@ def client_config(pki: Pki, name: str, robot: str, port: int, host: str = "127.0
     }
 
 
-def peer_config(pki: Pki, name: str, robot: str, ports: dict[str, int], host: str = "127.0.0.1") -> dict:
-    """A peer of a secure local mesh: it listens on its own TLS port (if it has one in `ports`),
+def peer_config(
+    pki: Pki, name: str, robot: str, ports: dict[str, int], host: str = "127.0.0.1", listen: bool = True
+) -> dict:
+    """A peer of a secure local mesh: it listens on its own TLS port (if it has one in `ports` and
+    `listen`; a session that joins later under a service's identity only connects),
     connects to every other one, and carries the access control itself (in a mesh every receiver
     must: there is no router to enforce it); gossip is off, so no peer learns routes around it."""
     ident = pki.identities[name]
@@ -269,7 +272,7 @@ def peer_config(pki: Pki, name: str, robot: str, ports: dict[str, int], host: st
     }
     return {
         "mode": "peer",
-        "listen": {"endpoints": [f"tls/{host}:{ports[name]}"] if name in ports else []},
+        "listen": {"endpoints": [f"tls/{host}:{ports[name]}"] if listen and name in ports else []},
         "connect": {"endpoints": [f"tls/{host}:{p}" for n, p in ports.items() if n != name]},
         "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
         "transport": {"link": {"protocols": ["tls"], "tls": tls}, "shared_memory": {"enabled": False}},

@@ -94,8 +94,8 @@ class StackConfig(BaseModel):
     realtime_priority: dict[str, int] = Field(
         default_factory=lambda: {"sim": 80, "wbc": 70},
         description=(
-            "realtime: SCHED_FIFO priority (1-99) per service (and the router of a --secure run: it carries "
-            "every state and command); services not listed keep the default scheduler"
+            "realtime: SCHED_FIFO priority (1-99) per service (and a router the launcher starts: it "
+            "carries every state and command); services not listed keep the default scheduler"
         ),
     )
     wbc_wait: WbcWait = Field(
