@@ -94,8 +94,7 @@ def test_only_authenticated_owners_reach_the_robot(tmp_path, secure):
         assert s.fell or s.safety.gateway_modes != ["torque"], "the attack did nothing even unprotected"
 
 
-@pytest.mark.parametrize("bad", ["secure with a router"])
-def test_secure_and_an_external_router_do_not_mix(tmp_path, bad):
+def test_secure_and_an_external_router_do_not_mix(tmp_path):
     cfg = make_config("squat", duration=1.0)
     with pytest.raises(ValueError, match="external router"):
         Launch(StackConfig.for_run(cfg, "lockstep"), tmp_path, router="tcp/127.0.0.1:7447", secure=True)

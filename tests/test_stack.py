@@ -440,6 +440,25 @@ def test_spinning_wbc_answers_every_warm_up_state_and_says_how_it_waited(tmp_pat
     assert sum(stops["wbc"].rejected.values()) == 0
 
 
+def _freeze_monitor_hook(seconds: float, frozen: dict, threads: list):
+    """A launch hook that SIGSTOPs the monitor for `seconds` of wall time in a thread of its own
+    (the launcher's loop goes on); `frozen` gets the launcher's sim time at "from_t" and "to_t"."""
+
+    def hook(launch):
+        def run():
+            pid = launch.procs["safety_monitor"].pid
+            os.kill(pid, signal.SIGSTOP)
+            frozen["from_t"] = launch.sim_t
+            time.sleep(seconds)
+            frozen["to_t"] = launch.sim_t
+            os.kill(pid, signal.SIGCONT)
+
+        threads.append(threading.Thread(target=run))
+        threads[-1].start()
+
+    return hook
+
+
 def test_a_hung_monitor_stops_the_robot_safely(tmp_path):
     """Alive is not enough: a monitor frozen by SIGSTOP keeps its liveliness token, but its status
     stops advancing; the realtime gateway (which never blocks on it: congestion DROP) enters the
@@ -447,26 +466,16 @@ def test_a_hung_monitor_stops_the_robot_safely(tmp_path):
     and G1 stays up. Seen by an observer on the wire (the frozen monitor logs nothing meanwhile).
     In lockstep a hung receiver pauses the simulation instead (every sample is delivered)."""
     seen = {"status": [], "states": []}
-    threads = []
+    frozen, threads = {}, []
 
     def observe(launch):
         seen["node"] = node = launch.join("observer")
         node.subscribe("gateway/status", lambda msg, _raw: seen["status"].append(msg))
         node.subscribe("state", lambda msg, _raw: seen["states"].append(msg))
 
-    def freeze(launch):
-        def run():
-            pid = launch.procs["safety_monitor"].pid
-            os.kill(pid, signal.SIGSTOP)
-            seen["frozen_t"] = launch.sim_t
-            time.sleep(3.0)
-            os.kill(pid, signal.SIGCONT)
-
-        threads.append(threading.Thread(target=run))
-        threads[-1].start()
-
     try:
         stack = _stack("squat", 4.0, mode="realtime")
+        freeze = _freeze_monitor_hook(3.0, frozen, threads)
         _launch(stack, tmp_path, hooks=[(0.2, observe), (1.0, freeze)], stop_on_failure=False)
     finally:
         for t in threads:
@@ -477,8 +486,8 @@ def test_a_hung_monitor_stops_the_robot_safely(tmp_path):
     assert stops, "the gateway never stopped"
     first = stops[0]
     assert "monitor not keeping up" in first.reason, first.reason
-    # robot time; the launcher's clock (frozen_t) trails the gateway's by up to 0.1 s
-    assert 0.3 <= first.header.t - seen["frozen_t"] <= 0.75, (seen["frozen_t"], first.header.t)
+    # robot time; the launcher's clock (from_t) trails the gateway's by up to 0.1 s
+    assert 0.3 <= first.header.t - frozen["from_t"] <= 0.75, (frozen, first.header.t)
     base0 = RobotModel(load_description("g1")).standing_configuration()[2]
     assert all(m.q[2] > 0.8 * base0 and m.other_contacts == 0 for m in seen["states"])
 
@@ -487,21 +496,8 @@ def test_hung_monitor_neither_stalls_the_loop_nor_loses_the_log(tmp_path):
     """The monitor is not in the control loop: frozen for 1 s (SIGSTOP), its samples wait in the
     transport and its ring buffer, the loop runs on at full speed, and after it resumes every
     state is checked and logged (none missing)."""
-    frozen = {}
-    threads = []
-
-    def freeze(launch):
-        def run():
-            pid = launch.procs["safety_monitor"].pid
-            os.kill(pid, signal.SIGSTOP)
-            frozen["from_t"] = launch.sim_t
-            time.sleep(1.0)
-            frozen["to_t"] = launch.sim_t
-            os.kill(pid, signal.SIGCONT)
-
-        t = threading.Thread(target=run)
-        t.start()
-        threads.append(t)
+    frozen, threads = {}, []
+    freeze = _freeze_monitor_hook(1.0, frozen, threads)
 
     # the gateway's watch on the monitor (next test) is relaxed here: this is about the log
     stack = _stack("squat", 3.0, monitor_max_lag_s=30.0)

@@ -40,6 +40,7 @@ from mcap.writer import CompressionType, Writer
 from schemas import TOPICS, key
 
 log = logging.getLogger("safewbc.runtime.mcap_log")
+STICKY_TOPICS = ("config",)  # repeated at the start of every rotated file, read back once
 
 REJECTED_SCHEMA = {
     "title": "RejectedSample",
@@ -62,7 +63,7 @@ class McapLogger:
         chunk_bytes: int = 64 * 1024,
         flush_s: float = 0.2,
         rotate_bytes: int | None = None,
-        sticky_topics: tuple[str, ...] = ("config",),
+        sticky_topics: tuple[str, ...] = STICKY_TOPICS,
     ):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -259,7 +260,7 @@ def messages_by_topic(path: str | Path) -> dict[str, list[tuple[int, bytes]]]:
             ch = channels.get(m.channel_id)
             if ch is None:
                 continue
-            if ch.topic.endswith("/config"):
+            if ch.topic.rsplit("/", 1)[-1] in STICKY_TOPICS:
                 if (ch.topic, m.data) in seen_sticky:
                     continue
                 seen_sticky.add((ch.topic, m.data))

@@ -34,6 +34,8 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
+from .transport import MAX_SAMPLE_BYTES
+
 SERVICE_KEYS = {
     "sim": ("state", "gateway/status", "events"),
     "planner": ("references", "events"),
@@ -42,7 +44,7 @@ SERVICE_KEYS = {
     "operator": ("gateway/rearm", "cmd_vel"),
     "launcher": (),  # watches the run: subscribe only
 }
-MAX_MESSAGE_BYTES = 256 * 1024  # a state is ~3 kB, the run configuration ~20 kB (= MAX_SAMPLE_BYTES)
+MAX_MESSAGE_BYTES = MAX_SAMPLE_BYTES  # the same cap as every receiver's (transport.py)
 
 
 @dataclass(frozen=True)

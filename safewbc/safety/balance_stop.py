@@ -51,7 +51,6 @@ class BalanceStop:
         self.planner: WalkPlanner | None = None
         self.rest_since: float | None = None
         self.failed: str | None = None  # why it handed over early (a QP that did not solve)
-        self.ticks = 0
 
     def warm_up(self, q: np.ndarray) -> None:
         """One solve on the standing robot at start-up, so the first real one is not the slowest."""
@@ -63,7 +62,7 @@ class BalanceStop:
         """Take over at time t; returns what it does (for the gateway's status reason)."""
         self.planner = WalkPlanner(self.cfg, self.robot)
         self.planner.take_over(t, q, v, wrenches, gait)
-        self.rest_since, self.failed, self.ticks = None, None, 0
+        self.rest_since, self.failed = None, None
         p = self.planner
         if p.phase == Phase.SINGLE:
             return f"finishing the step on {p.stance} ({'planned' if gait is not None else 'from contacts'})"
@@ -73,7 +72,6 @@ class BalanceStop:
         """This control period's torque, or None when the QP failed (hand over to the hold)."""
         refs = self.planner.references(t, q, v, wrenches)
         out = self.ctrl.compute(q, v, refs)
-        self.ticks += 1
         if not out.ok:
             self.failed = f"balance QP failed at t={t:.3f} s ({out.status})"
             return None

@@ -74,7 +74,7 @@ class Gateway:
             self.balance = BalanceStop(self.cfg, self.desc, RunSetup.of(self.cfg).specs)
             self.balance.warm_up(self.q0)
         self.balancing = False
-        self.gait = None  # the planner's latest step in progress (TaskReferences.gait)
+        self.gait_msg = None  # the planner's latest step in progress (TaskReferences.gait), decoded at a stop
         self.loaded_force = self.cfg.touchdown_force_ratio * weight(self.robot.mass) if self.balance else 0.0
         self.joint_q = self.robot.joint_q_indices(self.desc.actuated_joints)
         self.torque = np.zeros(self.robot.nu)
@@ -132,13 +132,17 @@ class Gateway:
             self.cond.notify_all()
 
     def _on_references(self, msg, _raw) -> None:
+        with self.cond:  # kept as received: only a stop needs it decoded (`_gait`)
+            self.gait_msg = msg.gait
+
+    def _gait(self):
+        """Under the lock: the planner's last gait, checked against the robot; None without one
+        (or when it does not fit: dropped and counted, and the stop starts from the contacts)."""
         try:
-            gait = decode_gait(msg.gait, self.desc)
+            return decode_gait(self.gait_msg, self.desc)
         except WireError as e:
             self.node.drop("references", e.reason, e.detail)
-            return
-        with self.cond:
-            self.gait = gait
+            return None
 
     def _on_estop(self, msg, _raw) -> None:
         with self.cond:
@@ -205,30 +209,31 @@ class Gateway:
         self.mode, self.reason = self.stop_mode, reason
         q, v = self.sim.state()
         wrenches, _ = self.sim.foot_contacts()
-        if self._stepping(wrenches):
-            what = self.balance.begin(self.sim.time, q, v, wrenches, self.gait)
+        gait = self._gait() if self.balance is not None else None
+        if self._stepping(wrenches, gait):
+            what = self.balance.begin(self.sim.time, q, v, wrenches, gait)
             self.balancing, self.reason = True, f"{reason}; balance stop: {what}"
         else:
             self.safe_stop.begin(self.sim.time, self.torque, q[self.joint_q])
         log.warning("SAFE STOP (%s) at t=%.3f s: %s", self.stop_mode, self.sim.time, self.reason)
         self._publish_status()
 
-    def _stepping(self, wrenches: dict) -> bool:
+    def _stepping(self, wrenches: dict, gait) -> bool:
         """Whether the hold stop must begin with the balance stop: the planner's step is in single
         or double support, or (no gait known) fewer than two feet carry load."""
         if self.balance is None:
             return False
-        if self.gait is not None:
-            return self.gait.phase in ("ss", "ds")
+        if gait is not None:
+            return gait.phase in ("ss", "ds")
         return sum(float(w[2]) > self.loaded_force for w in wrenches.values()) < 2
 
     def _stop_torque(self, sub: int) -> np.ndarray:
         """The safe stop's torque for this physics step: the balance stop's (once per control
         period, held between) until it is done or fails, then the hold's."""
+        if self.balancing and sub != 0:
+            return self.torque  # one balance solve per control period, held between
         q, v = self.sim.state()
         if self.balancing:
-            if sub != 0:
-                return self.torque
             t = self.sim.time
             wrenches, _ = self.sim.foot_contacts()
             tau = self.balance.torque(t, q, v, wrenches)
