@@ -16,10 +16,13 @@ The allowed region (`lateral_bounds`): the lateral distance w between the feet i
     w ∈ [w_lo, w_max],   w_lo = max(min_step_width, d + 0.01)  with the clearance barrier enforced
 (d its clearance), so the planner never asks for a step the barrier forbids. When the deadbeat
 w(r) needed at the end of this single support (remaining time r = (1 − x) T_ss + T_ds / 2, x the
-phase) is outside it, the single support is shortened (`_adapt_step_time`):
-    T_ss ← max{T ∈ [min_step_period, T_ss] : w((1 − x) T + T_ds / 2) ∈ [w_lo, w_max]}
-(or the T with the smallest excess): the CoM travels less before the new foot takes over, which
-is the recovery the allowed region leaves after a push toward the stance leg.
+phase) is outside it or out of the swing's reach, the single support is retimed
+(`_adapt_step_time`):
+    T_ss ← argmin_{T ∈ [min_step_period, max_step_period]} |w(r(T)) − w̄(T)|,
+    w̄(T) = w(r(T)) clamped to [w_lo, w_max] ∩ [w_foot − v_s (1 − x) T, w_foot + v_s (1 − x) T]
+(ties to the T closest to the current one): shorter, the CoM travels less before the new foot
+takes over (the recovery the allowed region leaves after a push toward the stance leg); longer,
+the swing has the time to reach where a late push sends it.
 
 Phases: `start` (double support, CoM shifts toward the first stance foot) -> alternating single
 support (`ss`) separated by short double-support `ds` windows in which the contact forces are
@@ -354,28 +357,45 @@ class WalkPlanner(ScenarioPlanner):
         return rel
 
     def _adapt_step_time(self) -> None:
-        """Quicker step when the placement the ALIP needs is out of the allowed region (after a
-        push, or because the clearance barrier takes away the crossing step): the CoM travels
-        less before the new foot takes over, so the demanded lateral placement shrinks toward the
-        reachable range. The largest single-support time in [min_step_period, step_T] whose
-        demand is reachable is chosen (or the one with the smallest excess); it only shortens,
-        and only in the first 60 % of the step, so the swing never has to be undone."""
+        """Step timing when the placement the ALIP needs cannot be had (after a push, or because
+        the clearance barrier takes away the crossing step). A single support of time T ends in
+        r(T) = (1 − x) T + T_ds / 2; the deadbeat demand is w(T) (`_placement`), the achievable
+        placement w̄(T) the demand clamped to the allowed region [w_lo, w_max] and to the swing's
+        reach from where the swing foot is, |w̄ − w_foot| ≤ v_s (1 − x) T (v_s =
+        `max_swing_speed`). The chosen T minimises the shortfall |w(T) − w̄(T)| (the error the
+        next step starts with) over [min_step_period, max_step_period], ties to the T closest to
+        the current one. Shorter: the CoM travels less before the new foot takes over (the
+        recovery after a push toward the stance leg); longer: the foot has the time to get where
+        a late push sends it. Shortening only in the first 60 % of the step, lengthening until 90 %,
+        so the swing never has to be undone."""
         cfg = self.cfg
-        if cfg.min_step_period >= self.step_T or self.x > 0.6 or self.stopping:
+        if self.x > 0.9 or self.stopping:
             return
         lo, hi = self.lateral_bounds()
+        foot = self._rel_of(self.robot.placement(self.fid[self.swing()]).translation)
 
-        def excess(T: float) -> float:
+        def shortfall(T: float) -> float:
             rel, sign = self._placement(self.remaining(T))
-            lateral = sign * rel[1]
-            return max(lo - lateral, lateral - hi, 0.0)
+            lateral, at = sign * rel[1], sign * foot[1]
+            reach = cfg.max_swing_speed * max(0.0, 1.0 - self.x) * T
+            ok_lo, ok_hi = max(lo, at - reach), min(hi, at + reach)
+            if ok_lo > ok_hi:  # out of the region and out of reach of it: the nearest bound
+                ok_lo = ok_hi = lo if at < lo else hi
+            return max(ok_lo - lateral, lateral - ok_hi, 0.0)
 
-        if excess(self.step_T) == 0.0:
+        now = shortfall(self.step_T)
+        if now == 0.0:
             return
-        candidates = np.arange(self.step_T, cfg.min_step_period - 1e-9, -0.02)
-        costs = [excess(float(T)) for T in candidates]
-        ok = [T for T, c in zip(candidates, costs) if c == 0.0]
-        self.step_T = float(ok[0] if ok else candidates[int(np.argmin(costs))])
+        shortest = cfg.min_step_period if self.x <= 0.6 else self.step_T
+        candidates = np.arange(shortest, cfg.max_step_period + 1e-9, 0.02)
+        if len(candidates) == 0:
+            return
+        costs = np.array([shortfall(float(T)) for T in candidates])
+        best = costs.min()
+        if best >= now - 1e-4:
+            return
+        near = candidates[costs <= best + 1e-4]
+        self.step_T = float(near[np.argmin(np.abs(near - self.step_T))])
         self._x_anchor = (self.x, self.last_t)
 
     def _placement(self, remaining: float) -> tuple[np.ndarray, float]:

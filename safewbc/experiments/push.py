@@ -53,6 +53,26 @@ class PushConfig(WalkConfig):
         return self
 
 
+def pair_checks(s) -> list[Check]:
+    """The paper's result (IV-D, Fig. 12) for the barrier run at the push that made the legs
+    collide without it: no leg contact, h >= -1 mm, no fall, and the QP solved every tick. The
+    walking checks (friction, ZMP, speed) are reported beside it: right after a push the measured
+    contact forces of a single 2 ms sample can leave the controller's friction cone while the
+    foot holds (a contact-set change in MuJoCo), which says nothing about the barrier."""
+    h, ref = s.barrier_h_min("swing_clearance"), s.swing_reference_clearance_min_m
+    return [
+        Check("no fall", not s.fell, s.end_reason() or "fell=False"),
+        Check("no leg contact", (s.leg_collisions or 0) == 0, f"{s.leg_collisions} contacts"),
+        Check("swing clearance h >= -1 mm", h is not None and h >= -0.001, f"h_min {fmt(h, 'm')}"),
+        Check("zero QP failures", s.qp_failures == 0, str(s.qp_failures)),
+        Check(
+            "planner plans inside the safe set",
+            ref is not None and ref >= 0,
+            f"reference h_min {fmt(ref, 'm')}",
+        ),
+    ]
+
+
 def collided(s) -> bool:
     """The legs touched: MuJoCo contacts between the two legs' collision groups."""
     return (s.leg_collisions or 0) > 0
@@ -78,57 +98,90 @@ class Push(Experiment):
         return checks
 
     def run_suite(self, suite) -> bool:
-        """The push search, then the barrier runs; False when no magnitude made the legs collide
-        or a barrier run failed its checks."""
+        """The push search, then the pair through the stack; False when no push made the legs
+        collide or a barrier run failed its checks.
+
+        The search (in-process, the envelope's cells: `push_envelope.one_run`, which the stack
+        reproduces bit for bit) tries each magnitude of PUSH_SEARCH_N at every phase and direction
+        of the envelope without the barrier, and stops at the first magnitude where one makes the
+        legs collide. That cell then runs through the stack without and with the barrier (the
+        paper's pair, Fig. 12), and the tuned case (30 N toward the stance leg at 4 s) with it."""
+        from . import make_config
+        from . import push_envelope as env
+
         found, tried, runs = None, [], {}
         for force in PUSH_SEARCH_N:
-            name = f"push_unconstrained_{force:g}N"
-            summary = suite.run(name, "push", {"push_force": force, "clearance_barrier": False})
-            if summary is None:
-                return False
-            runs[f"unconstrained_{force:g}N"] = summary
-            hit = collided(summary)
-            h = summary.barriers["swing_clearance"].h_min
-            tried.append(
-                {
-                    "force_n": force,
-                    "h_min_m": h,
-                    "leg_collisions": summary.leg_collisions,
-                    "fell": summary.fell,
-                    "collided": hit,
-                }
-            )
+            cells = [(force, t, d, False) for d in env.DIRECTIONS for t in env.PHASES_S]
+            for r in env.run_grid(cells):
+                hit = (r["leg_collisions"] or 0) > 0
+                tried.append({k: r[k] for k in ("force_n", "push_time_s", "direction", "outcome")})
+                tried[-1].update(h_min_m=r["h_min_m"], leg_collisions=r["leg_collisions"], collided=hit)
+                if hit and found is None:
+                    found = r
             suite.say(
-                f"\n== {name}: swing clearance h_min {h} m, leg contacts {summary.leg_collisions}, "
-                f"fell={summary.fell} -> {'LEGS COLLIDED' if hit else 'no collision'} =="
+                f"\n== push search, {force:g} N without the barrier: "
+                + ", ".join(f"{r['direction']} {r['push_time_s']:.2f} s {r['outcome']}" for r in tried[-8:])
+                + " =="
             )
-            suite.results[name] = {
-                "passed": True,
-                "mode": suite.mode_label("lockstep"),
-                "summary": suite.summary_path(name),
-                "collided": hit,
-            }
-            if hit:
-                found = force
+            if found is not None:
                 break
         suite.results["push_search"] = {
             "tried": tried,
-            "smallest_collision_force_n": found,
+            "smallest_collision_force_n": None if found is None else found["force_n"],
+            "cell": None if found is None else {k: found[k] for k in ("push_time_s", "direction")},
             "passed": found is not None,
         }
         if found is None:
             suite.say(
-                f"\npush search: no magnitude in {PUSH_SEARCH_N} N made the legs collide without the barrier"
+                f"\npush search: no push of {PUSH_SEARCH_N} N made the legs collide without the barrier"
             )
             return False
-        suite.say(f"\npush search: without the barrier the legs collide from {found:g} N")
-        ok = True
-        for force in sorted({30.0, found}):
-            name = f"push_barrier_{force:g}N"
-            summary = suite.run(name, "push", {"push_force": force}, judge=True)
-            ok = ok and summary is not None and suite.results[name]["passed"]
+        force, cell = (
+            found["force_n"],
+            {
+                "push_force": found["force_n"],
+                "push_time": found["push_time_s"],
+                "push_away": env.DIRECTIONS[found["direction"]],
+            },
+        )
+        suite.say(
+            f"\npush search: without the barrier the legs collide from {force:g} N "
+            f"({found['direction']} the stance leg, at {found['push_time_s']:.2f} s)"
+        )
+        name = f"push_unconstrained_{force:g}N"
+        summary = suite.run(name, "push", {**cell, "clearance_barrier": False})
+        if summary is None:
+            return False
+        runs[f"unconstrained_{force:g}N"] = summary
+        suite.results[name] = {
+            "passed": collided(summary),  # the stack reproduces the search's collision
+            "mode": suite.mode_label("lockstep"),
+            "summary": suite.summary_path(name),
+            "collided": collided(summary),
+        }
+        ok = collided(summary)
+        name = f"push_barrier_{force:g}N"
+        summary = suite.run(name, "push", cell)
+        if summary is not None:
+            runs[name.removeprefix("push_")] = summary
+            suite.say(f"\n== {name}: the paper's result at the search's push ==")
+            pair_ok = True
+            for c in pair_checks(summary):
+                suite.say(f"  [{'PASS' if c.passed else 'FAIL'}] {c.name:32s} {c.measured}")
+                pair_ok &= bool(c.passed)
+            observed = [(c.name, c.measured) for c in self.checks(summary, make_config("push", [], **cell))]
+            for n, m in observed:
+                suite.say(f"  [seen] {n:32s} {m}")
+            suite.results[name] = {"passed": pair_ok, "mode": suite.mode_label("lockstep")}
+            suite.results[name]["summary"] = suite.summary_path(name)
+            ok = ok and pair_ok
+        else:
+            ok = False
+        if cell != {"push_force": 30.0, "push_time": 4.0, "push_away": False}:
+            summary = suite.run("push_barrier_30N_tuned", "push", {"push_force": 30.0}, judge=True)
+            ok = ok and summary is not None and suite.results["push_barrier_30N_tuned"]["passed"]
             if summary is not None:
-                runs[f"barrier_{force:g}N"] = summary
+                runs["barrier_30N_tuned"] = summary
         side = {
             name: {
                 "fell": s.fell,

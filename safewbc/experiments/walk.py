@@ -103,6 +103,16 @@ class WalkConfig(RunConfig):
         description="shortest single support the planner may switch to when the placement it needs is out "
         "of reach (= step_period: fixed step timing)",
     )
+    max_step_period: float = Field(
+        0.4,
+        ge=0.2,
+        le=1.0,
+        description="longest single support the planner may switch to when the swing cannot reach the "
+        "placement it needs in time (= step_period: never longer)",
+    )
+    max_swing_speed: float = Field(
+        1.0, gt=0, le=5, description="mean horizontal speed of the swing foot the step timing counts on, m/s"
+    )
     clearance_barrier: bool = Field(
         True,
         description="False: the swing-clearance barrier is only observed (the unconstrained run of IV-D)",
