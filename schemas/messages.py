@@ -212,6 +212,11 @@ class SafetyStatus(_Msg):
     last_state_age_ms: float | None
     rejected: dict[Name, int] = Field(default_factory=dict)
     log_error: str | None = Field(None, max_length=1000, description="why the MCAP logging stopped")
+    peers_alive: list[Name] = Field(
+        default_factory=list,
+        max_length=64,
+        description="services whose liveliness tokens the monitor sees (the gateway starts when all are)",
+    )
 
 
 class EStop(_Msg):

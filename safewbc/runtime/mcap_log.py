@@ -35,7 +35,7 @@ from pathlib import Path
 from mcap.exceptions import McapError
 from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import StreamReader
-from mcap.writer import CompressionType, Writer
+from mcap.writer import CompressionType, IndexType, Writer
 
 from schemas import TOPICS, key
 
@@ -86,7 +86,15 @@ class McapLogger:
         """Start a file: schemas, channels, then what every file repeats (metadata, sticky messages)."""
         self._file = open(path, "wb")  # buffered: the mcap Writer breaks on a raw (unbuffered) file
         self.files.append(path)
-        self._w = Writer(self._file, chunk_size=self.chunk_bytes, compression=CompressionType.ZSTD)
+        # no per-message index records: readers find messages through the chunk index and read
+        # whole chunks anyway, and the writer keeps every chunk's message offsets in memory until
+        # the file is finished (half of its memory per chunk)
+        self._w = Writer(
+            self._file,
+            chunk_size=self.chunk_bytes,
+            compression=CompressionType.ZSTD,
+            index_types=IndexType.CHUNK | IndexType.ATTACHMENT | IndexType.METADATA,
+        )
         self._w.start(profile="", library="safewbc")
         self.channels: dict[str, int] = {}
         for name, topic in TOPICS.items():

@@ -7,6 +7,7 @@ by hand on another machine gets the same file and its own Zenoh config.
 from __future__ import annotations
 
 import json
+import math
 from enum import StrEnum
 from pathlib import Path
 
@@ -37,12 +38,13 @@ class MonitorConfig(BaseModel):
         le=5000,
         description="how often the monitor checks and logs what arrived (bounds its e-stop latency)",
     )
-    inbox_capacity: int = Field(
-        16384,
+    inbox_capacity: int | None = Field(
+        None,
         ge=256,
         description=(
             "samples buffered between two drains; when full the oldest are dropped "
-            "(counted as missing_from_log), publishers never block"
+            "(counted as missing_from_log), publishers never block. None: what the stack sends "
+            "in the longest lag the gateway lets the monitor have (`StackConfig.monitor_inbox`)"
         ),
     )
     barrier_tolerance: float = Field(0.002, ge=0, description="h below -tolerance is a violation")
@@ -52,7 +54,10 @@ class MonitorConfig(BaseModel):
         40.0, ge=0, description="a violation persisting this long (robot time) triggers the e-stop"
     )
     mcap_chunk_bytes: int = Field(
-        64 * 1024, ge=1024, description="small chunks bound what a killed logger can lose"
+        64 * 1024,
+        ge=1024,
+        description="chunk size before compression: small chunks bound what a killed logger can lose; each "
+        "keeps an index entry in memory until its file is finished (larger ones stalled a realtime monitor)",
     )
     mcap_rotate_bytes: int | None = Field(
         128 * 1024 * 1024,
@@ -112,6 +117,17 @@ class StackConfig(BaseModel):
     wbc_disabled_barriers: list[str] = Field(
         default_factory=list, description="fault injection: barriers the wbc leaves out"
     )
+
+    def monitor_inbox(self) -> int:
+        """The monitor's ring buffer, in samples: `monitor.inbox_capacity`, or what arrives in
+        `monitor_max_lag_s` of robot time (four messages per control tick: state, references,
+        command, diagnostics; the status; 100/s for the rest), at least 1024. A monitor further
+        behind is stopped for (realtime; lockstep waits for it at half that lag), so a larger ring
+        only costs memory: Zenoh touches every slot as the ring wraps (16384 slots held 5 MB)."""
+        if self.monitor.inbox_capacity is not None:
+            return self.monitor.inbox_capacity
+        per_s = 4 * float(self.run.get("control_hz", 500.0)) + self.monitor.status_hz + 100.0
+        return max(1024, int(math.ceil(per_s * self.monitor_max_lag_s)))
 
     @field_validator("realtime_priority")
     @classmethod

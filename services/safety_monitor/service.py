@@ -158,6 +158,9 @@ def _finite_or_none(x):
     return None if x is None or not math.isfinite(x) else float(x)
 
 
+PER_TICK = {"state", "command", "references", "diagnostics"}  # their first sample is seq 0
+
+
 class MonitorService:
     CONSUMED = {"state", "command", "events"}  # validated in full here; the rest is logged
 
@@ -180,7 +183,8 @@ class MonitorService:
         self.missing = 0
         # every sample waits in Zenoh's ring until the loop drains it: no thread wakes per sample
         # (at 500 Hz four messages arrive per tick), and the loop below processes them in batches
-        self.inbox = node.inbox(key(stack.robot, "**"), stack.monitor.inbox_capacity)
+        self.peers: set[str] = set()  # liveliness tokens seen (Zenoh's thread adds, the loop reads)
+        self.inbox = node.inbox(key(stack.robot, "**"), stack.monitor_inbox())
         node.watch_liveliness(self._on_liveliness)
         # the run configuration goes into the log first, so `safewbc report` needs nothing else
         node.publisher("config").put(
@@ -193,6 +197,7 @@ class MonitorService:
 
     def _on_liveliness(self, service: str, alive: bool) -> None:
         log.info("liveliness: %s %s", service, "alive" if alive else "GONE")
+        (self.peers.add if alive else self.peers.discard)(service)
         if not alive:
             self.p_events.put(self.t, service=service, event="stop", detail="liveliness token disappeared")
 
@@ -243,6 +248,8 @@ class MonitorService:
         that never reached the log (the inbox overflowed): counted, never hidden."""
         k = (key_expr, h.source)
         last = self.last_logged_seq.get(k)
+        if last is None and topic_of_key(self.stack.robot, key_expr).name in PER_TICK:
+            last = -1  # per-tick streams start at seq 0 after the gateway saw the monitor see everyone
         if last is not None and h.seq > last + 1:
             if self.missing == 0:
                 log.warning(
@@ -276,6 +283,7 @@ class MonitorService:
             last_state_age_ms=age,
             rejected=dict(self.node.rejected),
             log_error=None if self.logger.error is None else self.logger.error[:1000],
+            peers_alive=sorted(self.peers),
         )
 
     def _drain(self) -> None:

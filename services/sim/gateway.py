@@ -82,6 +82,7 @@ class Gateway:
         self.commands: dict[int, tuple[np.ndarray, float]] = {}
         self.latest_cmd: tuple[int, np.ndarray, float] | None = None
         self.alive: dict[str, bool] = {}
+        self.monitor_sees: set[str] = set()  # services the monitor's newest status says it sees
         self.estop_reason: str | None = None
         self.rearm_requested = False
         self.clear_estop_requested = False
@@ -152,6 +153,7 @@ class Gateway:
     def _on_safety_status(self, msg, _raw) -> None:
         with self.cond:
             self.monitor_t = max(self.monitor_t, msg.header.t)
+            self.monitor_sees = set(msg.peers_alive)
             self.cond.notify_all()
 
     def _watch_monitor(self) -> None:
@@ -291,14 +293,24 @@ class Gateway:
 
     # --- loop ------------------------------------------------------------------------------
     def wait_for_peers(self) -> bool:
+        """Before the first tick: every peer alive here, and the monitor's status says it sees
+        every service too (a peer reaches it over its own link, which may come up later than
+        ours: the log must hold every tick from the first)."""
         deadline = time.monotonic() + self.stack.start_timeout_s
+        everyone = {"sim", "wbc", "planner"}
         with self.cond:
-            while not all(self.alive.get(p) for p in PEERS):
+            while not (all(self.alive.get(p) for p in PEERS) and everyone <= self.monitor_sees):
                 if self.stop.is_set() or time.monotonic() > deadline:
                     missing = [p for p in PEERS if not self.alive.get(p)]
-                    log.error("peers not alive after %.0f s: %s", self.stack.start_timeout_s, missing)
+                    unseen = sorted(everyone - self.monitor_sees)
+                    log.error(
+                        "after %.0f s: peers not alive %s; not seen by the monitor %s",
+                        self.stack.start_timeout_s,
+                        missing,
+                        unseen,
+                    )
                     return False
-                self.cond.wait(0.1)
+                self.cond.wait(0.05)
         return True
 
     def _publish_state(self, tick: int) -> tuple[int, np.ndarray]:
