@@ -22,16 +22,19 @@ from pathlib import Path
 
 from safewbc.evaluation.runner import run_scenario
 from safewbc.experiments import acceptance, make_config
+from safewbc.experiments.push import pair_checks
 from safewbc.sim.perturbation import SimPerturbation
 
-RUNS = {  # experiment -> overrides, as in the main job (push: the collision magnitude, barrier on)
+RUNS = {  # run -> overrides, as in the main job (push: the search's pair, barrier on)
     "squat": {"duration": 20.0},
     "bow": {"duration": 8.0},
     "arms": {"duration": 30.0},
     "squat_com_floor": {"duration": 20.0},
     "walk": {"duration": 20.0},
-    "push": {"push_force": 50.0},
+    "push": {"push_force": 30.0, "push_time": 4.2, "push_away": True},  # the suite's pair (search)
+    "push_tuned": {"push_force": 30.0},
 }
+SCENARIO = {"push_tuned": "push"}  # run name -> scenario, where they differ
 
 
 def main() -> int:
@@ -52,10 +55,11 @@ def main() -> int:
             joint_friction_nm=args.friction,
         )
         for name in args.experiments:
-            cfg = make_config(name, [], **RUNS[name], sim_perturbation=pert)
+            cfg = make_config(SCENARIO.get(name, name), [], **RUNS[name], sim_perturbation=pert)
             with tempfile.TemporaryDirectory() as d:
                 s = run_scenario(cfg, Path(d), plots=False).summary
-            failed = [f"{c.name}: {c.measured}" for c in acceptance(s) if c.passed is False]
+            checks = pair_checks(s) if name == "push" else acceptance(s)  # push: as the suite judges it
+            failed = [f"{c.name}: {c.measured}" for c in checks if c.passed is False]
             r = {
                 "seed": seed,
                 "experiment": name,

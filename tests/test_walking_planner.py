@@ -47,3 +47,21 @@ def test_alip_prediction_is_the_closed_form(planner):
     for _ in range(int(T / dt)):
         xs, Ls = xs + dt * Ls / (m * H), Ls + dt * m * 9.81 * xs
     assert xs == pytest.approx(x, rel=1e-3) and Ls == pytest.approx(L, rel=1e-3)
+
+
+def test_ankle_assist_puts_the_cop_at_the_outer_edge_of_the_sole(g1_desc):
+    """The ankle strategy's CoM reference: c̈_y = ℓ² (c_y − p_y) with p_y on the stance sole's
+    edge away from the swing side (90 % of its half-width), c̈_x = ℓ² x_c (CoP at the pivot)."""
+    robot = RobotModel(g1_desc)
+    p = WalkPlanner(make_config("walk"), robot)
+    robot.update(p.q0, np.zeros(robot.model.nv))
+    for stance, outer in ((p.right, -1.0), (p.left, +1.0)):  # swing left: outer edge is -y
+        p.stance = stance
+        p.stance_pos = p.pivot(stance)
+        sole = g1_desc.contact(stance).sole
+        half = 0.9 * min(-sole.y_min, sole.y_max)
+        ref = p._ankle_assist_com(0.7)
+        rel = robot.com() - p.stance_pos
+        assert ref.acc[1] == pytest.approx(p.ell**2 * (rel[1] - outer * half), abs=1e-9)
+        assert ref.acc[0] == pytest.approx(p.ell**2 * rel[0], abs=1e-9)
+        assert ref.pos[2] == 0.7 and ref.vel[2] == 0.0

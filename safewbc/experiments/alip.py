@@ -22,7 +22,11 @@ phase) is outside it or out of the swing's reach, the single support is retimed
     w̄(T) = w(r(T)) clamped to [w_lo, w_max] ∩ [w_foot − v_s (1 − x) T, w_foot + v_s (1 − x) T]
 (ties to the T closest to the current one): shorter, the CoM travels less before the new foot
 takes over (the recovery the allowed region leaves after a push toward the stance leg); longer,
-the swing has the time to reach where a late push sends it.
+the swing has the time to reach where a late push sends it. A single support whose placement
+falls inside the inner bound also gets the ankle strategy (`ankle_assist`, `_ankle_assist_com`)
+while it does: the passive stance ankle may use `ankle_assist_fraction` of its limits to put the
+centre of pressure at the sole's outer edge, which carries the capture point toward the swing
+side (ξ̇_y = ℓ (ξ_y − p_y)) and the demanded placement back into the allowed region.
 
 Phases: `start` (double support, CoM shifts toward the first stance foot) -> alternating single
 support (`ss`) separated by short double-support `ds` windows in which the contact forces are
@@ -120,6 +124,7 @@ class WalkPlanner(ScenarioPlanner):
         self.previous_stance = self.swing()
         self.swing_z0 = 0.0  # height of the swing foot above the ground when its swing began
         self._stand_from = (np.zeros(3), np.zeros(3))  # CoM position, velocity when STAND began
+        self.crossing_demand = False  # this single support's placement was asked inside the bound
 
     # --- commands --------------------------------------------------------------------------
     def set_velocity(self, vx: float, vy: float, yaw_rate: float) -> str | None:
@@ -374,6 +379,10 @@ class WalkPlanner(ScenarioPlanner):
         lo, hi = self.lateral_bounds()
         foot = self._rel_of(self.robot.placement(self.fid[self.swing()]).translation)
 
+        rel_now, sign_now = self._placement(self.remaining())
+        # a step the allowed region forbids, by more than the margin
+        self.crossing_demand = bool(sign_now * rel_now[1] < lo - cfg.ankle_assist_margin)
+
         def shortfall(T: float) -> float:
             rel, sign = self._placement(self.remaining(T))
             lateral, at = sign * rel[1], sign * foot[1]
@@ -482,7 +491,11 @@ class WalkPlanner(ScenarioPlanner):
             # passive stance ankle (zero torque, the paper's ALIP), or active: the CoP rows of the
             # stance sole plus a bounded share of the ankle's motor limits
             side = "left" if self.stance == self.left else "right"
+            assist = cfg.ankle_assist and self.crossing_demand and cfg.passive_ankle
             share = 0.0 if cfg.passive_ankle else cfg.active_ankle_torque_fraction
+            if assist:
+                share = cfg.ankle_assist_fraction
+                com, com_axes = self._ankle_assist_com(com_z), (True, True, True)
             fraction = {
                 j: share for j in self.robot.desc.actuated_joints if j.startswith(side) and "ankle" in j
             }
@@ -508,6 +521,24 @@ class WalkPlanner(ScenarioPlanner):
         p = (1 - a) * self.stance_pos + a * self.pivot(self.stance)
         acc = np.zeros(3)
         acc[:2] = self.ell**2 * (c[:2] - p[:2])
+        return TaskReference(np.array([c[0], c[1], com_z]), np.array([cd[0], cd[1], 0.0]), acc)
+
+    def _ankle_assist_com(self, com_z: float) -> TaskReference:
+        """Ankle strategy while the placement the ALIP asks for lies inside the inner bound (the
+        capture point ξ = c + ċ/ℓ too far toward the stance side for a step the barrier allows):
+        the centre of pressure goes to the stance sole's outer edge (away from the swing side s),
+        p_y = −s h (h: 90 % of the sole's half-width), so that ξ̇_y = ℓ (ξ_y − p_y) carries ξ
+        toward the swing side as fast as the sole allows, and the CoM follows the pendulum about
+        it, c̈ = ℓ² (c − p) (feed-forward only, as in double support); forward, p_x stays at the
+        pivot (the passive ALIP)."""
+        r = self.robot
+        R = _rz(self.yaw)
+        c, cd = r.com(), r.com_velocity()
+        rel = R.T @ (c - self.stance_pos)
+        sole = self.robot.desc.contact(self.stance).sole
+        half = 0.9 * min(-sole.y_min, sole.y_max)
+        p_y = -self.side(self.swing()) * half
+        acc = R @ np.array([self.ell**2 * rel[0], self.ell**2 * (rel[1] - p_y), 0.0])
         return TaskReference(np.array([c[0], c[1], com_z]), np.array([cd[0], cd[1], 0.0]), acc)
 
     def _start_refs(self, t: float, torso: TaskReference, com_z: float) -> References:
@@ -637,6 +668,7 @@ class WalkPlanner(ScenarioPlanner):
         self.swing_start = r.placement(self.fid[self.swing()]).translation.copy()
         self.swing_z0 = 0.0
         self.target = self.swing_start.copy()
+        self.crossing_demand = False
 
     def arms_reference(self, t: float) -> TaskReference:
         return TaskReference(self.arms0, np.zeros_like(self.arms0), np.zeros_like(self.arms0))

@@ -124,6 +124,20 @@ class WalkConfig(RunConfig):
         description="passive_ankle=false: share of the stance ankle's motor "
         "limits available in single support (more lets the QP saturate the CoP to absorb the swing leg)",
     )
+    ankle_assist: bool = Field(
+        True,
+        description="passive ankle: once a single support's placement would cross into the forbidden "
+        "region, the ankle strategy for the rest of it (the CoP toward the capture point)",
+    )
+    ankle_assist_margin: float = Field(
+        0.05,
+        ge=0,
+        le=0.3,
+        description="ankle_assist: engaged when the placement asked for is this far inside, m",
+    )
+    ankle_assist_fraction: float = Field(
+        0.2, gt=0, le=1, description="ankle_assist: share of the stance ankle's motor limits it may use"
+    )
     passive_ankle: bool = Field(
         True,
         description=(
