@@ -2,6 +2,8 @@
 the README's suite (which walks 20 s and runs the push search), same checks.
 """
 
+import time
+
 import numpy as np
 import pytest
 
@@ -110,6 +112,7 @@ def test_velocity_commands_over_zenoh_are_validated_and_the_last_valid_one_kept(
             node.session.put(
                 "safewbc/g1/cmd_vel", head.replace("99", "100") + ', "speed": 1}'
             )  # wrong schema
+            time.sleep(0.3)  # closing right after a put could drop it in transit (seen once in CI)
         finally:
             node.close()
 
