@@ -22,11 +22,12 @@ phase) is outside it or out of the swing's reach, the single support is retimed
     w̄(T) = w(r(T)) clamped to [w_lo, w_max] ∩ [w_foot − v_s (1 − x) T, w_foot + v_s (1 − x) T]
 (ties to the T closest to the current one): shorter, the CoM travels less before the new foot
 takes over (the recovery the allowed region leaves after a push toward the stance leg); longer,
-the swing has the time to reach where a late push sends it. A single support whose placement
-falls inside the inner bound also gets the ankle strategy (`ankle_assist`, `_ankle_assist_com`)
-while it does: the passive stance ankle may use `ankle_assist_fraction` of its limits to put the
-centre of pressure at the sole's outer edge, which carries the capture point toward the swing
-side (ξ̇_y = ℓ (ξ_y − p_y)) and the demanded placement back into the allowed region.
+the swing has the time to reach where a late push sends it. While the placement asked for lies
+more than `ankle_assist_margin` inside the inner bound, the single support also gets the ankle
+strategy (`ankle_assist`, `_ankle_assist_com`): the passive stance ankle may use
+`ankle_assist_fraction` of its limits to put the centre of pressure at the sole's outer edge,
+which carries the capture point toward the swing side (ξ̇_y = ℓ (ξ_y − p_y)) and the demanded
+placement back into the allowed region.
 
 Phases: `start` (double support, CoM shifts toward the first stance foot) -> alternating single
 support (`ss`) separated by short double-support `ds` windows in which the contact forces are
@@ -124,7 +125,7 @@ class WalkPlanner(ScenarioPlanner):
         self.previous_stance = self.swing()
         self.swing_z0 = 0.0  # height of the swing foot above the ground when its swing began
         self._stand_from = (np.zeros(3), np.zeros(3))  # CoM position, velocity when STAND began
-        self.crossing_demand = False  # this single support's placement was asked inside the bound
+        self.crossing_demand = False  # the placement asked for now lies inside the bound (+ margin)
 
     # --- commands --------------------------------------------------------------------------
     def set_velocity(self, vx: float, vy: float, yaw_rate: float) -> str | None:
@@ -379,12 +380,8 @@ class WalkPlanner(ScenarioPlanner):
         lo, hi = self.lateral_bounds()
         foot = self._rel_of(self.robot.placement(self.fid[self.swing()]).translation)
 
-        rel_now, sign_now = self._placement(self.remaining())
-        # a step the allowed region forbids, by more than the margin
-        self.crossing_demand = bool(sign_now * rel_now[1] < lo - cfg.ankle_assist_margin)
-
-        def shortfall(T: float) -> float:
-            rel, sign = self._placement(self.remaining(T))
+        def shortfall(T: float, placement=None) -> float:
+            rel, sign = placement or self._placement(self.remaining(T))
             lateral, at = sign * rel[1], sign * foot[1]
             reach = cfg.max_swing_speed * max(0.0, 1.0 - self.x) * T
             ok_lo, ok_hi = max(lo, at - reach), min(hi, at + reach)
@@ -392,11 +389,14 @@ class WalkPlanner(ScenarioPlanner):
                 ok_lo = ok_hi = lo if at < lo else hi
             return max(ok_lo - lateral, lateral - ok_hi, 0.0)
 
-        now = shortfall(self.step_T)
+        current = self._placement(self.remaining())
+        # a step the allowed region forbids, by more than the margin: the ankle strategy's cue
+        self.crossing_demand = bool(current[1] * current[0][1] < lo - cfg.ankle_assist_margin)
+        now = shortfall(self.step_T, current)
         if now == 0.0:
             return
         shortest = cfg.min_step_period if self.x <= 0.6 else self.step_T
-        candidates = np.arange(shortest, cfg.max_step_period + 1e-9, 0.02)
+        candidates = np.arange(shortest, cfg.longest_step_period + 1e-9, 0.02)
         if len(candidates) == 0:
             return
         costs = np.array([shortfall(float(T)) for T in candidates])
@@ -491,9 +491,8 @@ class WalkPlanner(ScenarioPlanner):
             # passive stance ankle (zero torque, the paper's ALIP), or active: the CoP rows of the
             # stance sole plus a bounded share of the ankle's motor limits
             side = "left" if self.stance == self.left else "right"
-            assist = cfg.ankle_assist and self.crossing_demand and cfg.passive_ankle
             share = 0.0 if cfg.passive_ankle else cfg.active_ankle_torque_fraction
-            if assist:
+            if cfg.passive_ankle and cfg.ankle_assist and self.crossing_demand:
                 share = cfg.ankle_assist_fraction
                 com, com_axes = self._ankle_assist_com(com_z), (True, True, True)
             fraction = {
@@ -535,9 +534,8 @@ class WalkPlanner(ScenarioPlanner):
         R = _rz(self.yaw)
         c, cd = r.com(), r.com_velocity()
         rel = R.T @ (c - self.stance_pos)
-        sole = self.robot.desc.contact(self.stance).sole
-        half = 0.9 * min(-sole.y_min, sole.y_max)
-        p_y = -self.side(self.swing()) * half
+        sole = r.desc.contact(self.stance).sole
+        p_y = -self.side(self.swing()) * 0.9 * min(-sole.y_min, sole.y_max)
         acc = R @ np.array([self.ell**2 * rel[0], self.ell**2 * (rel[1] - p_y), 0.0])
         return TaskReference(np.array([c[0], c[1], com_z]), np.array([cd[0], cd[1], 0.0]), acc)
 

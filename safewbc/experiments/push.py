@@ -120,7 +120,9 @@ class Push(Experiment):
                     found = r
             suite.say(
                 f"\n== push search, {force:g} N without the barrier: "
-                + ", ".join(f"{r['direction']} {r['push_time_s']:.2f} s {r['outcome']}" for r in tried[-8:])
+                + ", ".join(
+                    f"{r['direction']} {r['push_time_s']:.2f} s {r['outcome']}" for r in tried[-len(cells) :]
+                )
                 + " =="
             )
             if found is not None:
@@ -136,14 +138,12 @@ class Push(Experiment):
                 f"\npush search: no push of {PUSH_SEARCH_N} N made the legs collide without the barrier"
             )
             return False
-        force, cell = (
-            found["force_n"],
-            {
-                "push_force": found["force_n"],
-                "push_time": found["push_time_s"],
-                "push_away": env.DIRECTIONS[found["direction"]],
-            },
-        )
+        force = found["force_n"]
+        cell = {
+            "push_force": force,
+            "push_time": found["push_time_s"],
+            "push_away": env.DIRECTIONS[found["direction"]],
+        }
         suite.say(
             f"\npush search: without the barrier the legs collide from {force:g} N "
             f"({found['direction']} the stance leg, at {found['push_time_s']:.2f} s)"
@@ -169,15 +169,18 @@ class Push(Experiment):
             for c in pair_checks(summary):
                 suite.say(f"  [{'PASS' if c.passed else 'FAIL'}] {c.name:32s} {c.measured}")
                 pair_ok &= bool(c.passed)
-            observed = [(c.name, c.measured) for c in self.checks(summary, make_config("push", [], **cell))]
-            for n, m in observed:
-                suite.say(f"  [seen] {n:32s} {m}")
-            suite.results[name] = {"passed": pair_ok, "mode": suite.mode_label("lockstep")}
-            suite.results[name]["summary"] = suite.summary_path(name)
+            for c in self.checks(summary, make_config("push", [], **cell)):
+                suite.say(f"  [seen] {c.name:32s} {c.measured}")
+            suite.results[name] = {
+                "passed": pair_ok,
+                "mode": suite.mode_label("lockstep"),
+                "summary": suite.summary_path(name),
+            }
             ok = ok and pair_ok
         else:
             ok = False
-        if cell != {"push_force": 30.0, "push_time": 4.0, "push_away": False}:
+        tuned = PushConfig.model_fields
+        if cell != {k: tuned[k].default for k in cell}:  # the search found another cell than the tuned one
             summary = suite.run("push_barrier_30N_tuned", "push", {"push_force": 30.0}, judge=True)
             ok = ok and summary is not None and suite.results["push_barrier_30N_tuned"]["passed"]
             if summary is not None:

@@ -103,12 +103,12 @@ class WalkConfig(RunConfig):
         description="shortest single support the planner may switch to when the placement it needs is out "
         "of reach (= step_period: fixed step timing)",
     )
-    max_step_period: float = Field(
-        0.4,
+    max_step_period: float | None = Field(
+        None,
         ge=0.2,
         le=1.0,
         description="longest single support the planner may switch to when the swing cannot reach the "
-        "placement it needs in time (= step_period: never longer)",
+        "placement it needs in time (None: step_period, never longer)",
     )
     max_swing_speed: float = Field(
         1.0, gt=0, le=5, description="mean horizontal speed of the swing foot the step timing counts on, m/s"
@@ -126,8 +126,8 @@ class WalkConfig(RunConfig):
     )
     ankle_assist: bool = Field(
         True,
-        description="passive ankle: once a single support's placement would cross into the forbidden "
-        "region, the ankle strategy for the rest of it (the CoP toward the capture point)",
+        description="passive ankle: while the placement asked for lies ankle_assist_margin inside the "
+        "forbidden region, the ankle strategy (the CoP at the stance sole's outer edge)",
     )
     ankle_assist_margin: float = Field(
         0.05,
@@ -148,6 +148,10 @@ class WalkConfig(RunConfig):
     @property
     def zmp_enforced(self) -> bool:
         return not self.passive_ankle
+
+    @property
+    def longest_step_period(self) -> float:
+        return self.step_period if self.max_step_period is None else self.max_step_period
 
     def default_barriers(self, standing_com_z: float) -> list:
         return [

@@ -88,7 +88,7 @@ class McapLogger:
         self.files.append(path)
         # no per-message index records: readers find messages through the chunk index and read
         # whole chunks anyway, and the writer keeps every chunk's message offsets in memory until
-        # the file is finished (half of its memory per chunk)
+        # the file is finished
         self._w = Writer(
             self._file,
             chunk_size=self.chunk_bytes,

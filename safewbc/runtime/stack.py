@@ -123,7 +123,7 @@ class StackConfig(BaseModel):
         `monitor_max_lag_s` of robot time (four messages per control tick: state, references,
         command, diagnostics; the status; 100/s for the rest), at least 1024. A monitor further
         behind is stopped for (realtime; lockstep waits for it at half that lag), so a larger ring
-        only costs memory: Zenoh touches every slot as the ring wraps (16384 slots held 5 MB)."""
+        only costs memory: Zenoh touches every slot as the ring wraps, whatever its occupancy."""
         if self.monitor.inbox_capacity is not None:
             return self.monitor.inbox_capacity
         per_s = 4 * float(self.run.get("control_hz", 500.0)) + self.monitor.status_hz + 100.0

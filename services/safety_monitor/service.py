@@ -215,7 +215,7 @@ class MonitorService:
                 self.logger.write_rejected(key_expr, raw, why)
                 self.node.drop(topic.name, *why.split(": ", 1))
                 return
-            self._log(key_expr, raw, h)
+            self._log(key_expr, topic.name, raw, h)
             return
         msg, reason, detail = self.node.check(topic.name, topic.model, raw, check_order=True)
         if msg is None:
@@ -229,7 +229,7 @@ class MonitorService:
                 self.logger.write_rejected(key_expr, raw, f"{e.reason}: {e.detail}")
                 self.node.drop(topic.name, e.reason, e.detail)
                 return
-        self._log(key_expr, raw, msg.header)
+        self._log(key_expr, topic.name, raw, msg.header)
         if topic.name == "state":
             self.t = msg.header.t
             if self.checker.on_state(msg) and not self.estopped:
@@ -243,12 +243,12 @@ class MonitorService:
             # the run is over: keep logging the others' stop events for a moment, then close
             threading.Timer(1.0, self.stop.set).start()
 
-    def _log(self, key_expr: str, raw: bytes, h) -> None:
+    def _log(self, key_expr: str, topic: str, raw: bytes, h) -> None:
         """Write a sample to the MCAP log; a gap in a sender's sequence numbers means samples
         that never reached the log (the inbox overflowed): counted, never hidden."""
         k = (key_expr, h.source)
         last = self.last_logged_seq.get(k)
-        if last is None and topic_of_key(self.stack.robot, key_expr).name in PER_TICK:
+        if last is None and topic in PER_TICK:
             last = -1  # per-tick streams start at seq 0 after the gateway saw the monitor see everyone
         if last is not None and h.seq > last + 1:
             if self.missing == 0:
