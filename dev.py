@@ -1,14 +1,20 @@
 #!/usr/bin/env python3
 """Bootstrap and entry point: `python3 dev.py run` (main job) and `python3 dev.py test` (lint, tests).
 
-Creates `.venv` at the repository root and installs the project from pyproject.toml when the
-environment is missing or pyproject.toml changed since the last install. Needs only Python 3.11+.
+Creates `.venv` at the repository root and installs the project from pyproject.toml, every
+dependency at the version `constraints.txt` locks, when the environment is missing or either file
+changed since the last install. Needs only Python 3.11+.
+
+`python3 dev.py lock [SPEC ...]` re-resolves the dependencies from scratch in a throwaway
+environment (the newest versions pyproject.toml allows, or those SPECs hold back, e.g.
+`mujoco==4.0.1`) and rewrites constraints.txt; run `python3 dev.py test` before committing it.
 """
 
 import hashlib
 import os
 import subprocess
 import sys
+import tempfile
 import venv
 from pathlib import Path
 
@@ -16,27 +22,54 @@ ROOT = Path(__file__).resolve().parent
 VENV = ROOT / ".venv"
 BIN = VENV / ("Scripts" if os.name == "nt" else "bin")
 STAMP = VENV / ".safewbc-installed"
+CONSTRAINTS = ROOT / "constraints.txt"
+PIP_QUIET = ["-m", "pip", "install", "--disable-pip-version-check", "-q"]
 
 
 def ensure_env() -> None:
     if sys.version_info < (3, 11):
         sys.exit(f"safewbc needs Python 3.11+, this is {sys.version.split()[0]}")
-    digest = hashlib.sha256((ROOT / "pyproject.toml").read_bytes()).hexdigest()
+    digest = hashlib.sha256((ROOT / "pyproject.toml").read_bytes() + CONSTRAINTS.read_bytes()).hexdigest()
     if STAMP.exists() and STAMP.read_text() == digest and (BIN / "python").exists():
         return
     if not (BIN / "python").exists():
         print(f"creating {VENV} ...", flush=True)
         venv.EnvBuilder(with_pip=True).create(VENV)
-    pip = [str(BIN / "python"), "-m", "pip", "install", "--disable-pip-version-check", "-q"]
+    pip = [str(BIN / "python"), *PIP_QUIET]
     print("installing safewbc and its dependencies (first time: about a minute) ...", flush=True)
     subprocess.check_call(pip + ["--upgrade", "pip"])
-    subprocess.check_call(pip + ["-e", f"{ROOT}[test]"])
+    subprocess.check_call(pip + ["-c", str(CONSTRAINTS), "-e", f"{ROOT}[test]"])
     STAMP.write_text(digest)
+
+
+def lock(specs: list[str]) -> int:
+    """Resolve the dependencies in a fresh environment and write them to constraints.txt."""
+    with tempfile.TemporaryDirectory() as tmp:
+        venv.EnvBuilder(with_pip=True).create(tmp)
+        py = str(Path(tmp) / ("Scripts" if os.name == "nt" else "bin") / "python")
+        print(f"resolving {ROOT / 'pyproject.toml'} {' '.join(specs)} ...", flush=True)
+        subprocess.check_call([py, *PIP_QUIET, f"{ROOT}[test]", *specs])
+        frozen = subprocess.check_output([py, "-m", "pip", "freeze", "--exclude-editable"], text=True)
+    pins = sorted(
+        (line for line in frozen.splitlines() if "==" in line and not line.startswith("safewbc==")),
+        key=str.lower,
+    )
+    header = [
+        "# Every dependency of safewbc (and its test tools) at one version: dev.py and deploy/Dockerfile",
+        "# install with `-c constraints.txt`. Regenerate with `python3 dev.py lock [SPEC ...]` (SPEC holds",
+        "# a package back, e.g. mujoco==4.0.1), then run `python3 dev.py test` before committing.",
+        f"# Resolved with Python {sys.version.split()[0]}" + (f", held: {' '.join(specs)}" if specs else ""),
+    ]
+    CONSTRAINTS.write_text("\n".join(header + pins) + "\n")
+    print(f"wrote {CONSTRAINTS} ({len(pins)} pins)")
+    return 0
 
 
 def main() -> int:
     cmd = sys.argv[1] if len(sys.argv) > 1 else "run"
     rest = sys.argv[2:]
+    if cmd == "lock":
+        return lock(rest)
     ensure_env()
     env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1")
     if cmd == "run":
@@ -50,7 +83,7 @@ def main() -> int:
         return subprocess.call([str(BIN / "python"), "-m", "pytest", *rest], cwd=ROOT, env=env)
     if cmd == "safewbc":
         return subprocess.call([str(BIN / "safewbc"), *rest], cwd=ROOT, env=env)
-    sys.exit(f"usage: python3 dev.py [run|test|safewbc ARGS...] (got {cmd!r})")
+    sys.exit(f"usage: python3 dev.py [run|test|lock [SPEC...]|safewbc ARGS...] (got {cmd!r})")
 
 
 if __name__ == "__main__":

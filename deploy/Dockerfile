@@ -14,14 +14,15 @@ ENV PYTHONUNBUFFERED=1 \
 
 # Only what the package needs (pyproject.toml packages: safewbc, services, schemas). Copying these
 # paths rather than `.` keeps a local .venv, out/ and benchmark results out of the build.
-COPY pyproject.toml /tmp/src/
+COPY pyproject.toml constraints.txt /tmp/src/
 COPY safewbc /tmp/src/safewbc
 COPY services /tmp/src/services
 COPY schemas /tmp/src/schemas
 
-# Non-editable install into the image's site-packages, then drop the sources: the services run
-# from the installed packages (`python -m services.<name>`, console script `safewbc`).
-RUN pip install /tmp/src \
+# Non-editable install into the image's site-packages, every dependency at the version
+# constraints.txt locks (the same set as the README's install), then drop the sources: the
+# services run from the installed packages (`python -m services.<name>`, console script `safewbc`).
+RUN pip install -c /tmp/src/constraints.txt /tmp/src \
     && rm -rf /tmp/src \
     && useradd --create-home --uid 1000 --shell /usr/sbin/nologin safewbc \
     && mkdir -p /config /logs /deploy/zenoh \

@@ -313,11 +313,31 @@ def test_dockerfile_installs_the_project_and_all_its_packages():
                 f"package {pkg} not copied next to pyproject.toml"
             )
     runs = " && ".join(rest for op, rest in ins if op == "RUN")
-    m = re.search(r"pip install\s+(?:-\S+\s+)*(\S+)", runs)
+    m = re.search(r"pip install\s+(?:(?:-c|--constraint)\s+\S+\s+|-\S+\s+)*(\S+)", runs)
     assert m and m.group(1).rstrip("/") in (project_dir, "."), (
         f"pip install does not install {project_dir}: {runs}"
     )
     assert "-e " not in runs and "--editable" not in runs
+    # the same locked dependency set as the README's install (dev.py)
+    assert copies.get("constraints.txt", "").rstrip("/") == project_dir, "constraints.txt is not copied"
+    assert re.search(
+        rf"pip install\s+(?:-c|--constraint)\s+{re.escape(project_dir)}/constraints\.txt", runs
+    ), runs
+
+
+def test_the_lock_pins_every_dependency_of_the_project():
+    """constraints.txt (dev.py lock) pins each direct dependency of pyproject.toml to one version."""
+    pins = {}
+    for line in (ROOT / "constraints.txt").read_text().splitlines():
+        if line and not line.startswith("#"):
+            name, sep, version = line.partition("==")
+            assert sep and version, f"not an exact pin: {line!r}"
+            pins[re.sub(r"[-_.]+", "-", name).lower()] = version
+    pyproject = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    deps = pyproject["project"]["dependencies"] + pyproject["project"]["optional-dependencies"]["test"]
+    for dep in deps:
+        name = re.sub(r"[-_.]+", "-", re.match(r"[A-Za-z0-9_.-]+", dep).group(0)).lower()
+        assert name in pins, f"{dep} is not locked in constraints.txt"
 
 
 def test_dockerfile_runs_as_non_root_with_a_default_command():
