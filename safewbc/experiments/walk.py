@@ -1,6 +1,14 @@
 """ALIP walking (paper IV-C): configuration, acceptance checks and the walking metrics.
 
 The planner is `alip.WalkPlanner` (shared with the push experiment).
+
+The swing-clearance barrier h = y_sw − d (paper IV-D) is a relative-degree-2 A-ECBF,
+ḧ + (p_1 + p_2) ḣ + p_1 p_2 h ≥ 0 (eqs. 21, 30; Theorem 1 checked at activation). With a double
+pole p, the fastest approach it allows from rest is h(t) = h_0 (1 + p t) e^{−p t}: after a 0.2 s step (the
+shortest the planner retimes to) p = 10 leaves 41 % of the initial margin, p = 30 leaves 1.7 %.
+After a push the recovery step lands at the band's edge (the allowed region's inner bound), so the
+poles default to 30: with 10 the barrier itself kept the foot ~5 cm short of where the planner
+placed it, and the next step started with that error.
 """
 
 from __future__ import annotations
@@ -93,6 +101,13 @@ class WalkConfig(RunConfig):
     clearance: float = Field(
         0.10, ge=0.0, le=0.3, description="swing-clearance barrier d, m (paper 0.07 on Digit)"
     )
+    clearance_poles: list[float] = Field(
+        [30.0, 30.0],
+        min_length=2,
+        max_length=2,
+        description="the swing-clearance barrier's A-ECBF poles p_1, p_2 (> 0): fast enough for the "
+        "swing foot to reach the band within one short step (module docstring)",
+    )
     plan_in_safe_set: bool = Field(
         True, description="with the clearance barrier enforced, never plan a step inside it (d + 1 cm)"
     )
@@ -156,7 +171,11 @@ class WalkConfig(RunConfig):
     def default_barriers(self, standing_com_z: float) -> list:
         return [
             SwingClearanceSpec(
-                name="swing_clearance", min=self.clearance, domains=["single"], enforce=self.clearance_barrier
+                name="swing_clearance",
+                min=self.clearance,
+                domains=["single"],
+                enforce=self.clearance_barrier,
+                poles=self.clearance_poles,
             )
         ]
 
