@@ -55,6 +55,30 @@ def settle_heap() -> None:
     """Collect once and move every object that exists now (models, robot data, modules) to the
     permanent generation, so that the collections the loop triggers scan only young objects
     (a full collection right after building the wbc's controller took 11-17 ms,
-    benchmarks/loop_probes.py)."""
+    benchmarks/loop_probes.py); then hand the pages start-up freed back to the OS
+    (`release_free_heap`), so resident memory, and its growth measured from here, is the loop's."""
     gc.collect()
     gc.freeze()
+    release_free_heap()
+
+
+_libc_trim = None
+
+
+def release_free_heap() -> bool:
+    """Return the C heap's free pages to the OS (glibc `malloc_trim(0)`, every arena); False
+    where there is no glibc. The allocator keeps what a burst freed (Zenoh's receive buffers,
+    parsed samples) as resident memory: the monitor's RSS rose ~20 MB over 5-10 min of lockstep
+    that a trim gives back (benchmarks/memory_growth.py)."""
+    global _libc_trim
+    if _libc_trim is None:
+        try:
+            import ctypes
+
+            _libc_trim = ctypes.CDLL("libc.so.6").malloc_trim
+        except (OSError, AttributeError):
+            _libc_trim = False
+    if _libc_trim is False:
+        return False
+    _libc_trim(0)
+    return True

@@ -254,6 +254,9 @@ def client_config(pki: Pki, name: str, robot: str, port: int, host: str = "127.0
     }
 
 
+MESH_RETRY = {"period_init_ms": 100, "period_max_ms": 500, "period_increase_factor": 1.5}
+
+
 def peer_config(
     pki: Pki, name: str, robot: str, ports: dict[str, int], host: str = "127.0.0.1", listen: bool = True
 ) -> dict:
@@ -275,7 +278,13 @@ def peer_config(
     return {
         "mode": "peer",
         "listen": {"endpoints": [f"tls/{host}:{ports[name]}"] if listen and name in ports else []},
-        "connect": {"endpoints": [f"tls/{host}:{p}" for n, p in ports.items() if n != name]},
+        "connect": {
+            "endpoints": [f"tls/{host}:{p}" for n, p in ports.items() if n != name],
+            # peers start one after the other: redial a peer that is not up yet every 0.1-0.5 s
+            # (Zenoh's default backs off to 4 s, and the launcher, up first, then missed a short
+            # run's services altogether)
+            "retry": MESH_RETRY,
+        },
         "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
         "transport": {"link": {"protocols": ["tls"], "tls": tls}, "shared_memory": {"enabled": False}},
         "access_control": access_control(robot, names),

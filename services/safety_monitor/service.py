@@ -32,6 +32,7 @@ from safewbc.physics import domain_of, loaded_feet, weight
 from safewbc.robot.conventions import StateMap
 from safewbc.robot.loader import build_mujoco
 from safewbc.runtime.mcap_log import McapLogger
+from safewbc.runtime.realtime import release_free_heap
 from safewbc.runtime.service import memory_account
 from safewbc.runtime.stack import StackConfig
 from safewbc.runtime.transport import Node
@@ -159,6 +160,7 @@ def _finite_or_none(x):
 
 
 PER_TICK = {"state", "command", "references", "diagnostics"}  # their first sample is seq 0
+HEAP_TRIM_PERIOD_S = 5.0  # how often the monitor returns the heap's free pages to the OS
 
 
 class MonitorService:
@@ -181,6 +183,7 @@ class MonitorService:
         self.t = 0.0
         self.last_logged_seq: dict[tuple[str, str], int] = {}
         self.missing = 0
+        self.trim_max_ms = 0.0  # the longest release_free_heap() call, reported at the stop
         # every sample waits in Zenoh's ring until the loop drains it: no thread wakes per sample
         # (at 500 Hz four messages arrive per tick), and the loop below processes them in batches
         self.peers: set[str] = set()  # liveliness tokens seen (Zenoh's thread adds, the loop reads)
@@ -295,6 +298,7 @@ class MonitorService:
         mon = self.stack.monitor
         drain_period, status_period = 1.0 / mon.drain_hz, 1.0 / mon.status_hz
         next_status = time.monotonic()
+        next_trim = next_status + HEAP_TRIM_PERIOD_S
         try:
             while not self.stop.is_set():
                 t0 = time.monotonic()
@@ -302,6 +306,11 @@ class MonitorService:
                 if t0 >= next_status:
                     self._publish_status()
                     next_status = max(next_status + status_period, t0)
+                if t0 >= next_trim:  # bounded resident memory over long runs (not in the drain)
+                    t_trim = time.monotonic()
+                    release_free_heap()
+                    self.trim_max_ms = max(self.trim_max_ms, (time.monotonic() - t_trim) * 1e3)
+                    next_trim = t0 + HEAP_TRIM_PERIOD_S
                 self.stop.wait(max(0.0, drain_period - (time.monotonic() - t0)))
             self._drain()  # what arrived before the stop
             # the monitor's own account, into the log it is about to close (the stop event that
@@ -323,6 +332,7 @@ class MonitorService:
         finally:
             self.logger.close()
         log.info("log closed: %s (%d channels written)", self.stack.mcap_path, len(self.logger.counts))
+        log.info("heap trims: longest %.2f ms", self.trim_max_ms)
         return 0
 
 
