@@ -20,7 +20,13 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent
 VENV = ROOT / ".venv"
-BIN = VENV / ("Scripts" if os.name == "nt" else "bin")
+
+
+def bin_dir(env: Path) -> Path:
+    return env / ("Scripts" if os.name == "nt" else "bin")
+
+
+BIN = bin_dir(VENV)
 STAMP = VENV / ".safewbc-installed"
 CONSTRAINTS = ROOT / "constraints.txt"
 PIP_QUIET = ["-m", "pip", "install", "--disable-pip-version-check", "-q"]
@@ -46,7 +52,7 @@ def lock(specs: list[str]) -> int:
     """Resolve the dependencies in a fresh environment and write them to constraints.txt."""
     with tempfile.TemporaryDirectory() as tmp:
         venv.EnvBuilder(with_pip=True).create(tmp)
-        py = str(Path(tmp) / ("Scripts" if os.name == "nt" else "bin") / "python")
+        py = str(bin_dir(Path(tmp)) / "python")
         print(f"resolving {ROOT / 'pyproject.toml'} {' '.join(specs)} ...", flush=True)
         subprocess.check_call([py, *PIP_QUIET, f"{ROOT}[test]", *specs])
         frozen = subprocess.check_output([py, "-m", "pip", "freeze", "--exclude-editable"], text=True)

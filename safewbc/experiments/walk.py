@@ -7,8 +7,8 @@ The swing-clearance barrier h = y_sw − d (paper IV-D) is a relative-degree-2 A
 pole p, the fastest approach it allows from rest is h(t) = h_0 (1 + p t) e^{−p t}: after a 0.2 s step (the
 shortest the planner retimes to) p = 10 leaves 41 % of the initial margin, p = 30 leaves 1.7 %.
 After a push the recovery step lands at the band's edge (the allowed region's inner bound), so the
-poles default to 30: with 10 the barrier itself kept the foot ~5 cm short of where the planner
-placed it, and the next step started with that error.
+poles default to 30: with 10 the barrier itself held the foot short of where the planner placed
+it, and the next step started with that error (benchmarks/results/robustness-history.md).
 """
 
 from __future__ import annotations

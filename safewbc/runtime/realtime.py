@@ -13,6 +13,8 @@ report shows it next to the loop timing.
 
 from __future__ import annotations
 
+import ctypes
+import functools
 import gc
 import os
 
@@ -62,23 +64,21 @@ def settle_heap() -> None:
     release_free_heap()
 
 
-_libc_trim = None
+@functools.cache
+def _malloc_trim():
+    """glibc's `malloc_trim`, or None where there is no glibc."""
+    try:
+        return ctypes.CDLL("libc.so.6").malloc_trim
+    except (OSError, AttributeError):
+        return None
 
 
 def release_free_heap() -> bool:
     """Return the C heap's free pages to the OS (glibc `malloc_trim(0)`, every arena); False
-    where there is no glibc. The allocator keeps what a burst freed (Zenoh's receive buffers,
-    parsed samples) as resident memory: the monitor's RSS rose ~20 MB over 5-10 min of lockstep
-    that a trim gives back (benchmarks/memory_growth.py)."""
-    global _libc_trim
-    if _libc_trim is None:
-        try:
-            import ctypes
-
-            _libc_trim = ctypes.CDLL("libc.so.6").malloc_trim
-        except (OSError, AttributeError):
-            _libc_trim = False
-    if _libc_trim is False:
+    where there is no glibc. The allocator otherwise keeps what a burst freed (Zenoh's receive
+    buffers, parsed samples) resident, which reads as growth (benchmarks/memory_growth.py)."""
+    trim = _malloc_trim()
+    if trim is None:
         return False
-    _libc_trim(0)
+    trim(0)
     return True
