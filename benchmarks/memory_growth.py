@@ -1,5 +1,7 @@
 """Memory of each service over a long lockstep run: resident memory after start-up and at the
-stop, from the services' own stop accounts in the log (`rss_kb`, `rss_growth_kb`).
+stop, from the services' own stop accounts in the log (`rss_kb`, `rss_growth_kb`; both ends are
+measured right after the service returned its free heap pages to the OS, and `rss_cached_kb` is the
+stop's reading before that).
 
     .venv/bin/python benchmarks/memory_growth.py [--duration 60] [--scenario squat]
         [--rotate-mib 64]
@@ -62,9 +64,13 @@ def main() -> int:
     for e in events:
         data = e.get("data") or {}
         if e["event"] == "stop" and data.get("rss_kb") is not None:
-            services[e["service"]] = {"rss_kb": data["rss_kb"], "rss_growth_kb": data["rss_growth_kb"]}
+            services[e["service"]] = {k: data.get(k) for k in ("rss_kb", "rss_growth_kb", "rss_cached_kb")}
     for name, m in sorted(services.items()):
-        print(f"{name:15s} resident {m['rss_kb'] / 1024:7.1f} MB, grew {m['rss_growth_kb'] / 1024:6.2f} MB")
+        mb = {k: None if v is None else v / 1024 for k, v in m.items()}
+        print(
+            f"{name:15s} resident {mb['rss_kb']:7.1f} MB (before returning free heap "
+            f"{mb['rss_cached_kb']:.1f}), grew {mb['rss_growth_kb']:6.2f} MB"
+        )
     print(f"log: {len(files)} file(s), {sum(sizes) / 2**20:.1f} MiB; launch rc {rc}; {wall:.0f} s wall")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(

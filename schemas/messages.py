@@ -281,7 +281,12 @@ class ServiceStop(_Msg):
     cpu_s: float
     stats: dict[Name, int | float | str | list[float]] = Field(default_factory=dict)
     rss_kb: int | None = Field(None, description="resident memory at the stop (None: not on this OS)")
-    rss_growth_kb: int | None = Field(None, description="resident memory at the stop minus after start-up")
+    rss_growth_kb: int | None = Field(
+        None, description="resident memory at the stop minus after start-up, both with the free heap returned"
+    )
+    rss_cached_kb: int | None = Field(
+        None, description="resident memory at the stop before the free heap is returned"
+    )
 
 
 class MonitorAccount(_Msg):
@@ -294,6 +299,7 @@ class MonitorAccount(_Msg):
     cpu_s: float
     rss_kb: int | None = None
     rss_growth_kb: int | None = None
+    rss_cached_kb: int | None = None
 
 
 class LoopReport(_Msg):

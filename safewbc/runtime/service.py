@@ -21,7 +21,7 @@ from typing import Callable, Protocol
 
 from schemas import RunMode, ServiceStart, ServiceStop
 
-from .realtime import request_fifo, settle_heap, thread_policies
+from .realtime import limit_heap_arenas, release_free_heap, request_fifo, settle_heap, thread_policies
 from .stack import StackConfig, load_stack
 from .transport import Node, zenoh_config
 
@@ -40,9 +40,19 @@ def resident_kb() -> int | None:
 
 
 def memory_account(rss0: int | None) -> dict:
-    """`rss_kb` now and `rss_growth_kb` since `rss0` (the stop events' memory fields)."""
+    """The stop events' memory fields: `rss_cached_kb`, resident memory as the loop left it (with the
+    free pages the allocator kept); then, like the baseline `rss0` (`settle_heap`), right after
+    they are returned to the OS (`release_free_heap`), `rss_kb` and `rss_growth_kb` = rss_kb − rss0:
+    the growth counts memory in use, not where the allocator's cache happened to be at the stop
+    (the monitor's swings by ~3 MB between its periodic trims)."""
+    cached = resident_kb()
+    release_free_heap()
     now = resident_kb()
-    return {"rss_kb": now, "rss_growth_kb": None if now is None or rss0 is None else now - rss0}
+    return {
+        "rss_kb": now,
+        "rss_growth_kb": None if now is None or rss0 is None else now - rss0,
+        "rss_cached_kb": cached,
+    }
 
 
 def service_main(
@@ -50,7 +60,11 @@ def service_main(
     build: Callable[[Node, StackConfig, threading.Event, argparse.Namespace], "Service"],
     extra_args: Callable[[argparse.ArgumentParser], None] | None = None,
     argv=None,
+    heap_arenas: int | None = None,
 ) -> int:
+    """Parse the service's arguments, open its Zenoh session, build it and run its loop.
+    `heap_arenas`: share at most this many malloc arenas between the threads
+    (`realtime.limit_heap_arenas`; None: glibc's default, one per thread up to 8 per core)."""
     p = argparse.ArgumentParser(prog=f"services.{name}", description=f"safewbc {name} service")
     p.add_argument(
         "--stack", required=True, help="run configuration JSON written by `safewbc launch` (run.json)"
@@ -74,6 +88,8 @@ def service_main(
     # them run within a fraction of a control period while the main thread computes
     sys.setswitchinterval(2e-4)
     log = logging.getLogger(f"safewbc.{name}")
+    if heap_arenas is not None and not limit_heap_arenas(heap_arenas):
+        log.warning("cannot limit the malloc arenas to %d (no glibc)", heap_arenas)
     stop = threading.Event()
 
     def on_signal(signum, _frame):
@@ -141,5 +157,5 @@ def service_main(
     return rc
 
 
-def run_as_main(name: str, build, extra_args=None) -> None:
-    sys.exit(service_main(name, build, extra_args))
+def run_as_main(name: str, build, extra_args=None, heap_arenas: int | None = None) -> None:
+    sys.exit(service_main(name, build, extra_args, heap_arenas=heap_arenas))
