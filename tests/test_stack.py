@@ -72,6 +72,21 @@ def test_lockstep_reproduces_the_single_process_run(lockstep_squat, tmp_path):
     assert dist.fell is False and dist.qp_failures == 0
 
 
+def test_a_late_applying_gateway_in_lockstep_matches_the_single_process_run(tmp_path):
+    """The gateway applies each command 3 physics steps late and the wbc compensates (predicts):
+    the stack's trajectory is the single-process one, bit for bit."""
+    cfg = make_config("squat", duration=1.0, command_delay_steps=3)
+    rc, _ = _launch(StackConfig.for_run(cfg, "lockstep"), tmp_path / "stack")
+    assert rc == 0
+    _, rec = build_report(tmp_path / "stack" / "run.mcap", tmp_path / "stack", with_recorder=True)
+    local = run_scenario(cfg, tmp_path / "local", plots=False)
+    a, b = local.recorder.samples, rec.samples
+    assert len(a) == len(b) == 500
+    assert all(np.array_equal(sa.com, sb.com) and np.array_equal(sa.torso, sb.torso) for sa, sb in zip(a, b))
+    undelayed = run_scenario(make_config("squat", duration=1.0), None, plots=False).recorder.samples
+    assert not np.array_equal(a[-1].com, undelayed[-1].com)  # the delay is really there
+
+
 def test_log_has_every_topic_with_schemas_foxglove_reads(lockstep_squat):
     rc, out = lockstep_squat
     with open(out / "run.mcap", "rb") as f:

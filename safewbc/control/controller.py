@@ -35,6 +35,7 @@ from .barriers import (
     ecbf_gains,
 )
 from .contacts import contact_wrench_rows, support_polygon, world_wrench_map, zmp_from_wrench, zmp_rows
+from .prediction import CommandDelayPredictor
 from .qp import INF, QPSolution, make_qp
 from .references import References
 from .tasks import ComTask, EulerZYXTask, FramePoseTask, IntegralAction, JointTask, Task
@@ -220,7 +221,10 @@ class WholeBodyController:
         formulation: str = "reduced",
         barriers=(),
         control_dt: float | None = None,
+        command_delay_s: float = 0.0,
     ):
+        """`command_delay_s`: the time from the measured state to the command taking effect, which
+        `compute` compensates by solving at the predicted state (`CommandDelayPredictor`)."""
         self.desc = desc
         self.formulation = formulation
         self.robot = robot or RobotModel(desc)
@@ -270,6 +274,7 @@ class WholeBodyController:
         self.degraded_ticks = 0  # ticks solved only with the hard barriers relaxed
         self._neg_torque_limit = -r.torque_limit
         self._torque_tolerance = r.torque_limit * (1 + 1e-6) + 1e-6  # accepted |u| of a solution
+        self.predictor = CommandDelayPredictor(r.model, command_delay_s) if command_delay_s > 0 else None
 
     def domain(self, contacts: tuple[str, ...]) -> _Domain:
         d = self._domains.get(contacts)
@@ -319,6 +324,15 @@ class WholeBodyController:
         )
 
     def compute(self, q: np.ndarray, v: np.ndarray, refs: References) -> ControlOutput:
+        """The command for the measured state (q, v): solved at the state it will take effect at
+        when a command delay is configured (`prediction.py`), else at (q, v) itself."""
+        if self.predictor is None:
+            return self._compute(q, v, refs)
+        out = self._compute(*self.predictor.predict(q, v), refs)
+        self.predictor.executed(None if out.fallback else out.qdd)
+        return out
+
+    def _compute(self, q: np.ndarray, v: np.ndarray, refs: References) -> ControlOutput:
         t0 = time.perf_counter()
         r = self.robot
         if q.shape != (r.nq,) or v.shape != (r.nv,) or not (np.isfinite(q).all() and np.isfinite(v).all()):

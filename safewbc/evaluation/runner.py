@@ -38,9 +38,16 @@ def run_scenario(
     exp = experiment(cfg.scenario)
     planner = exp.planner(cfg, robot)
     ctrl = WholeBodyController(
-        desc, robot=robot, formulation=cfg.formulation, barriers=specs, control_dt=1.0 / cfg.control_hz
+        desc,
+        robot=robot,
+        formulation=cfg.formulation,
+        barriers=specs,
+        control_dt=1.0 / cfg.control_hz,
+        command_delay_s=cfg.compensated_delay_s,
     )
-    sim = MujocoSimulator(desc, robot.model, cfg.sim_dt, cfg.floor_friction, cfg.sim_perturbation)
+    sim = MujocoSimulator(
+        desc, robot.model, cfg.sim_dt, cfg.floor_friction, cfg.sim_perturbation, cfg.command_delay_steps
+    )
     sim.reset(planner.q0)
     measured = MeasuredBarriers.for_description(sim.model, specs, desc)
     rec = Recorder(desc, cfg.settle_s, specs=specs, measured=measured)

@@ -72,6 +72,23 @@ class RunConfig(BaseModel):
     sim_perturbation: SimPerturbation | None = Field(
         None, description="a simulated robot that is not its model (seeded; the controller stays nominal)"
     )
+    command_delay_steps: int = Field(
+        0,
+        ge=0,
+        le=50,
+        description="the simulator applies each torque command this many physics steps after it "
+        "arrives (a gateway's measure-to-apply latency, deterministic)",
+    )
+    delay_compensation: bool = Field(
+        True,
+        description="the controllers solve at the state their command will meet, command_delay_steps "
+        "physics steps after the measurement (safewbc/control/prediction.py)",
+    )
+
+    @property
+    def compensated_delay_s(self) -> float:
+        """The measure-to-apply delay the controllers compensate (0 without compensation)."""
+        return self.command_delay_steps * self.sim_dt if self.delay_compensation else 0.0
 
     def default_barriers(self, standing_com_z: float) -> list:
         """The scenario's safe sets; `standing_com_z` is the robot's standing CoM height (m)."""

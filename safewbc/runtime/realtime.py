@@ -73,23 +73,6 @@ def _malloc_trim():
         return None
 
 
-M_ARENA_MAX = -8  # glibc mallopt parameter: the most malloc arenas the threads may spread over
-
-
-def limit_heap_arenas(n: int) -> bool:
-    """Let this process's threads share at most `n` glibc malloc arenas (mallopt M_ARENA_MAX);
-    False where there is no glibc. Call before any thread starts (before the Zenoh session):
-    every thread that allocates otherwise gets an arena of its own, each keeping its own free
-    pages and fragments, so the monitor's Zenoh receive threads left a few MB more resident from
-    run to run (benchmarks/results/robustness-history.md). The cost is contention on the arenas'
-    locks, which a service off the control loop can afford."""
-    try:
-        mallopt = ctypes.CDLL("libc.so.6").mallopt
-    except (OSError, AttributeError):
-        return False
-    return bool(mallopt(M_ARENA_MAX, int(n)))
-
-
 def release_free_heap() -> bool:
     """Return the C heap's free pages to the OS (glibc `malloc_trim(0)`, every arena); False
     where there is no glibc. The allocator otherwise keeps what a burst freed (Zenoh's receive

@@ -21,7 +21,7 @@ from typing import Callable, Protocol
 
 from schemas import RunMode, ServiceStart, ServiceStop
 
-from .realtime import limit_heap_arenas, release_free_heap, request_fifo, settle_heap, thread_policies
+from .realtime import release_free_heap, request_fifo, settle_heap, thread_policies
 from .stack import StackConfig, load_stack
 from .transport import Node, zenoh_config
 
@@ -60,11 +60,8 @@ def service_main(
     build: Callable[[Node, StackConfig, threading.Event, argparse.Namespace], "Service"],
     extra_args: Callable[[argparse.ArgumentParser], None] | None = None,
     argv=None,
-    heap_arenas: int | None = None,
 ) -> int:
-    """Parse the service's arguments, open its Zenoh session, build it and run its loop.
-    `heap_arenas`: share at most this many malloc arenas between the threads
-    (`realtime.limit_heap_arenas`; None: glibc's default, one per thread up to 8 per core)."""
+    """Parse the service's arguments, open its Zenoh session, build it and run its loop."""
     p = argparse.ArgumentParser(prog=f"services.{name}", description=f"safewbc {name} service")
     p.add_argument(
         "--stack", required=True, help="run configuration JSON written by `safewbc launch` (run.json)"
@@ -88,8 +85,6 @@ def service_main(
     # them run within a fraction of a control period while the main thread computes
     sys.setswitchinterval(2e-4)
     log = logging.getLogger(f"safewbc.{name}")
-    if heap_arenas is not None and not limit_heap_arenas(heap_arenas):
-        log.warning("cannot limit the malloc arenas to %d (no glibc)", heap_arenas)
     stop = threading.Event()
 
     def on_signal(signum, _frame):
@@ -157,5 +152,5 @@ def service_main(
     return rc
 
 
-def run_as_main(name: str, build, extra_args=None, heap_arenas: int | None = None) -> None:
-    sys.exit(service_main(name, build, extra_args, heap_arenas=heap_arenas))
+def run_as_main(name: str, build, extra_args=None) -> None:
+    sys.exit(service_main(name, build, extra_args))

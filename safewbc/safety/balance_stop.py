@@ -47,6 +47,7 @@ class BalanceStop:
             formulation=cfg.formulation,
             barriers=specs,
             control_dt=1.0 / cfg.control_hz,
+            command_delay_s=cfg.compensated_delay_s,
         )
         self.planner: WalkPlanner | None = None
         self.rest_since: float | None = None

@@ -8,6 +8,8 @@ controller.
 
 from __future__ import annotations
 
+import collections
+
 import mujoco
 import numpy as np
 import pinocchio as pin
@@ -40,8 +42,16 @@ class MujocoSimulator:
         timestep: float = 1e-3,
         floor_friction: float = 1.0,
         perturbation=None,
+        command_delay_steps: int = 0,
     ):
-        """`perturbation` (a `SimPerturbation`): the simulated robot differs from the description."""
+        """`perturbation` (a `SimPerturbation`): the simulated robot differs from the description.
+        `command_delay_steps`: each torque command takes effect this many physics steps after
+        `set_torque` (a real gateway's measure-to-apply latency, here deterministic)."""
+        if int(command_delay_steps) != command_delay_steps or command_delay_steps < 0:
+            raise ValueError(f"command_delay_steps must be a whole number >= 0, got {command_delay_steps!r}")
+        self.command_delay_steps = int(command_delay_steps)
+        self._pending: collections.deque = collections.deque()  # (physics step due, torque)
+        self._steps = 0  # physics steps taken since reset
         self.desc = desc
         self.model = build_mujoco(desc, timestep, floor_friction)
         self.perturbation = perturb(self.model, desc.actuated_joints, perturbation) if perturbation else None
@@ -67,6 +77,8 @@ class MujocoSimulator:
     # --- state -------------------------------------------------------------------------
     def reset(self, q: np.ndarray, v: np.ndarray | None = None) -> None:
         mujoco.mj_resetData(self.model, self.data)
+        self._pending.clear()
+        self._steps = 0
         self.data.qpos[:] = self.map.qpos_from_q(q)
         self.data.qvel[:] = self.map.qvel_from_v(q, np.zeros(self.model.nv) if v is None else v)
         mujoco.mj_forward(self.model, self.data)
@@ -83,7 +95,10 @@ class MujocoSimulator:
     def set_torque(self, torque: np.ndarray) -> None:
         if torque.shape != (self.model.nu,) or not np.all(np.isfinite(torque)):
             raise ValueError(f"torque command must be {self.model.nu} finite numbers")
-        self.data.ctrl[self.map.ctrl_index_of_actuator] = torque
+        if self.command_delay_steps == 0:
+            self.data.ctrl[self.map.ctrl_index_of_actuator] = torque
+        else:  # applied by `step` when it is due; until then the previous command acts
+            self._pending.append((self._steps + self.command_delay_steps, np.array(torque, float)))
 
     def set_external_force(self, body: str, force_world: np.ndarray) -> None:
         bid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, body)
@@ -94,8 +109,17 @@ class MujocoSimulator:
     def step(self, n: int = 1) -> None:
         """Advance n physics steps, then bring positions, CoM and velocities in `data` up to the new
         state (mj_step leaves them at the state before integration), so every measurement read
-        afterwards refers to the state the controller will see."""
-        mujoco.mj_step(self.model, self.data, nstep=n)
+        afterwards refers to the state the controller will see. With a command delay, each step
+        first applies the commands that have become due."""
+        if self.command_delay_steps == 0:
+            mujoco.mj_step(self.model, self.data, nstep=n)
+            self._steps += n
+        else:
+            for _ in range(n):
+                while self._pending and self._pending[0][0] <= self._steps:
+                    self.data.ctrl[self.map.ctrl_index_of_actuator] = self._pending.popleft()[1]
+                mujoco.mj_step(self.model, self.data)
+                self._steps += 1
         self.sync_kinematics()
 
     def sync_kinematics(self) -> None:

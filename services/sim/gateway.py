@@ -56,7 +56,12 @@ class Gateway:
         self.desc = load_description(self.cfg.robot)
         self.robot = RobotModel(self.desc)
         self.sim = MujocoSimulator(
-            self.desc, self.robot.model, self.cfg.sim_dt, self.cfg.floor_friction, self.cfg.sim_perturbation
+            self.desc,
+            self.robot.model,
+            self.cfg.sim_dt,
+            self.cfg.floor_friction,
+            self.cfg.sim_perturbation,
+            self.cfg.command_delay_steps,
         )
         self.q0 = self.robot.standing_configuration()
         self.sim.reset(self.q0)

@@ -40,7 +40,12 @@ class WbcService:
         if stack.wbc_disabled_barriers:
             log.warning("fault injection: barriers left out of the QP: %s", stack.wbc_disabled_barriers)
         self.ctrl = WholeBodyController(
-            desc, robot=robot, formulation=cfg.formulation, barriers=specs, control_dt=1.0 / cfg.control_hz
+            desc,
+            robot=robot,
+            formulation=cfg.formulation,
+            barriers=specs,
+            control_dt=1.0 / cfg.control_hz,
+            command_delay_s=cfg.compensated_delay_s,
         )
         self.robot = robot
         self.decode = ReferencesDecoder(desc)

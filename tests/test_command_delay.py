@@ -1,0 +1,59 @@
+"""A gateway that applies commands late: the simulator's deterministic delay, the controller's
+prediction of the state its command meets, and what both do to G1 in MuJoCo."""
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from safewbc.control.prediction import CommandDelayPredictor
+from safewbc.evaluation.runner import run_scenario
+from safewbc.experiments import ConfigError, make_config
+from safewbc.robot.model import RobotModel
+from safewbc.sim.mujoco_sim import MujocoSimulator
+
+
+def test_a_command_takes_effect_the_configured_number_of_physics_steps_later(g1_desc):
+    robot = RobotModel(g1_desc)
+    sim = MujocoSimulator(g1_desc, robot.model, 1e-3, command_delay_steps=3)
+    sim.reset(robot.standing_configuration())
+    tau = np.linspace(-1.0, 1.0, robot.nu)
+    sim.set_torque(tau)
+    applied = []
+    for _ in range(5):
+        sim.step(1)
+        applied.append(bool(np.any(sim.data.ctrl != 0.0)))
+    assert applied == [False, False, False, True, True]  # steps 0-2 still ran the previous command
+    assert np.allclose(sorted(sim.data.ctrl), sorted(tau))
+    with pytest.raises(ValueError, match="whole number"):
+        MujocoSimulator(g1_desc, robot.model, 1e-3, command_delay_steps=-1)
+
+
+def test_the_predictor_integrates_the_last_commanded_acceleration(g1_desc):
+    model = RobotModel(g1_desc).model
+    q = pin.neutral(model)
+    v = np.linspace(-0.5, 0.5, model.nv)
+    a = np.linspace(1.0, -1.0, model.nv)
+    p = CommandDelayPredictor(model, 0.004)
+    assert p.predict(q, v) == (q, v)  # nothing executed yet: the measured state
+    p.executed(a)
+    qh, vh = p.predict(q, v)
+    assert np.allclose(vh, v + 0.004 * a)
+    assert np.allclose(pin.difference(model, q, qh), 0.004 * v + 0.5 * 0.004**2 * a)
+    p.executed(None)  # a fallback: its acceleration is unknown
+    assert p.predict(q, v) == (q, v)
+    with pytest.raises(ValueError, match="seconds"):
+        CommandDelayPredictor(model, float("nan"))
+    with pytest.raises(ConfigError):
+        make_config("squat", [], command_delay_steps=-2)
+
+
+def test_two_control_periods_of_delay_are_survived_only_with_the_prediction():
+    """The tuned 30 N push, commands 4 physics steps (2 control periods) late: solving at the
+    predicted state keeps G1 up with no QP failure; solving at the measured one, it falls."""
+    out = {}
+    for compensate in (True, False):
+        cfg = make_config("push", [], push_force=30.0, command_delay_steps=4, delay_compensation=compensate)
+        out[compensate] = run_scenario(cfg, None, plots=False).summary
+    assert not out[True].fell and out[True].qp_failures == 0
+    assert out[True].leg_collisions == 0
+    assert out[False].fell
