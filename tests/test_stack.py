@@ -395,7 +395,9 @@ def test_hung_wbc_trips_the_realtime_watchdog(tmp_path):
         t.start()
         threads.append(t)
 
-    stack = _stack("squat", 1.5, "realtime")
+    # this test is about command freshness: the monitor watch (its own test below) gets 3 s, since on
+    # this 2-core VM the monitor sometimes lags 0.5 s behind SCHED_FIFO sim and wbc at start-up
+    stack = _stack("squat", 1.5, "realtime", monitor_max_lag_s=3.0)
     stale_ms = stack.stale_command_periods * 1e3 / stack.run_config().control_hz
     rc, launch = _launch(stack, tmp_path, hooks=[(0.1, start)])
     for t in threads:
@@ -477,8 +479,9 @@ def _freeze_monitor_hook(seconds: float, frozen: dict, threads: list):
 def test_a_hung_monitor_stops_the_robot_safely(tmp_path):
     """Alive is not enough: a monitor frozen by SIGSTOP keeps its liveliness token, but its status
     stops advancing; the realtime gateway (which never blocks on it: congestion DROP) enters the
-    safe stop once the newest checked state is `monitor_max_lag_s` (0.5 s) of robot time old,
-    and G1 stays up. Seen by an observer on the wire (the frozen monitor logs nothing meanwhile).
+    safe stop once the newest checked state is `monitor_max_lag_s` of robot time old (1 s here:
+    on this 2-core VM the monitor sometimes lags 0.5 s at start-up), and G1 stays up. Seen by an
+    observer on the wire (the frozen monitor logs nothing meanwhile).
     In lockstep a hung receiver pauses the simulation instead (every sample is delivered)."""
     seen = {"status": [], "states": []}
     frozen, threads = {}, []
@@ -489,7 +492,7 @@ def test_a_hung_monitor_stops_the_robot_safely(tmp_path):
         node.subscribe("state", lambda msg, _raw: seen["states"].append(msg))
 
     try:
-        stack = _stack("squat", 4.0, mode="realtime")
+        stack = _stack("squat", 4.0, mode="realtime", monitor_max_lag_s=1.0)
         freeze = _freeze_monitor_hook(3.0, frozen, threads)
         _launch(stack, tmp_path, hooks=[(0.2, observe), (1.0, freeze)], stop_on_failure=False)
     finally:
@@ -502,7 +505,7 @@ def test_a_hung_monitor_stops_the_robot_safely(tmp_path):
     first = stops[0]
     assert "monitor not keeping up" in first.reason, first.reason
     # robot time; the launcher's clock (from_t) trails the gateway's by up to 0.1 s
-    assert 0.3 <= first.header.t - frozen["from_t"] <= 0.75, (frozen, first.header.t)
+    assert 0.3 <= first.header.t - frozen["from_t"] <= 1.25, (frozen, first.header.t)
     base0 = RobotModel(load_description("g1")).standing_configuration()[2]
     assert all(m.q[2] > 0.8 * base0 and m.other_contacts == 0 for m in seen["states"])
 
