@@ -37,14 +37,7 @@ def run_scenario(
     desc, robot, specs = setup.desc, setup.robot, setup.specs
     exp = experiment(cfg.scenario)
     planner = exp.planner(cfg, robot)
-    ctrl = WholeBodyController(
-        desc,
-        robot=robot,
-        formulation=cfg.formulation,
-        barriers=specs,
-        control_dt=1.0 / cfg.control_hz,
-        command_delay_s=cfg.compensated_delay_s,
-    )
+    ctrl = WholeBodyController(desc, robot=robot, barriers=specs, **cfg.controller_options())
     sim = MujocoSimulator(
         desc, robot.model, cfg.sim_dt, cfg.floor_friction, cfg.sim_perturbation, cfg.command_delay_steps
     )

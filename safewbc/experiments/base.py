@@ -90,6 +90,15 @@ class RunConfig(BaseModel):
         """The measure-to-apply delay the controllers compensate (0 without compensation)."""
         return self.command_delay_steps * self.sim_dt if self.delay_compensation else 0.0
 
+    def controller_options(self) -> dict:
+        """The run's `WholeBodyController` keyword arguments beside the description, model and
+        barriers, so the wbc, the gateway's balance stop and the in-process runner agree."""
+        return {
+            "formulation": self.formulation,
+            "control_dt": 1.0 / self.control_hz,
+            "command_delay_s": self.compensated_delay_s,
+        }
+
     def default_barriers(self, standing_com_z: float) -> list:
         """The scenario's safe sets; `standing_com_z` is the robot's standing CoM height (m)."""
         return []

@@ -41,14 +41,7 @@ class BalanceStop:
         """`cfg`: the run's walking configuration (`WalkConfig`); `specs`: the run's barriers."""
         self.robot = RobotModel(desc)
         self.cfg, self.desc, self.specs = cfg, desc, specs
-        self.ctrl = WholeBodyController(
-            desc,
-            robot=self.robot,
-            formulation=cfg.formulation,
-            barriers=specs,
-            control_dt=1.0 / cfg.control_hz,
-            command_delay_s=cfg.compensated_delay_s,
-        )
+        self.ctrl = WholeBodyController(desc, robot=self.robot, barriers=specs, **cfg.controller_options())
         self.planner: WalkPlanner | None = None
         self.rest_since: float | None = None
         self.failed: str | None = None  # why it handed over early (a QP that did not solve)

@@ -39,14 +39,7 @@ class WbcService:
         specs = [b for b in setup.specs if b.name not in stack.wbc_disabled_barriers]
         if stack.wbc_disabled_barriers:
             log.warning("fault injection: barriers left out of the QP: %s", stack.wbc_disabled_barriers)
-        self.ctrl = WholeBodyController(
-            desc,
-            robot=robot,
-            formulation=cfg.formulation,
-            barriers=specs,
-            control_dt=1.0 / cfg.control_hz,
-            command_delay_s=cfg.compensated_delay_s,
-        )
+        self.ctrl = WholeBodyController(desc, robot=robot, barriers=specs, **cfg.controller_options())
         self.robot = robot
         self.decode = ReferencesDecoder(desc)
         self.check_state = StateChecker(desc, robot.nq, robot.nv)
