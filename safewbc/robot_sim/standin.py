@@ -8,6 +8,7 @@ ground truth for judging estimates (`ground_truth`): nothing of the latter reach
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 
 from ..control.rotations import euler_zyx
@@ -51,6 +52,9 @@ class StandIn:
 
     def lowstate(self) -> np.ndarray:
         """The `LOW_STATE` record a G1 would send now (tick: milliseconds of robot time)."""
+        # after mj_step, MuJoCo's derived quantities (xquat, xmat, cvel) are those of the step's
+        # start, one physics step behind qpos/qvel: the sensors read the state as it is now
+        mujoco.mj_forward(self.sim.model, self.sim.data)
         q, v = self.sim.state()
         st = np.zeros((), LOW_STATE)
         st["tick"] = int(round(self.sim.time * 1e3)) & 0xFFFFFFFF
@@ -78,3 +82,29 @@ def hold_command(standin: StandIn, desc: RobotDescription, robot: RobotModel) ->
     mc["mode"][slots], mc["kp"][slots], mc["kd"][slots] = 1, kp, kd
     mc["q"][slots] = robot.standing_configuration()[standin.joint_q]
     return seal(cmd)
+
+
+class StandInLink:
+    """The stand-in behind the gateway's `RobotLink` in this process, in lockstep: each command the
+    drives take steps the stand-in by one state period and yields its next `lowstate`; a command
+    they refuse steps nothing (so the next `receive` finds no state, as from a robot that went
+    silent). For tests and offline runs; `safewbc robot-sim` is the same over DDS."""
+
+    def __init__(self, standin: StandIn, state_period_s: float):
+        self.standin = standin
+        self.every = int(round(state_period_s / standin.sim.timestep))
+        if self.every < 1 or abs(self.every * standin.sim.timestep - state_period_s) > 1e-9:
+            raise ValueError(
+                f"state period {state_period_s} s is not a whole number of {standin.sim.timestep} s steps"
+            )
+        self.pending: np.ndarray | None = standin.lowstate()
+
+    def send(self, cmd: np.ndarray) -> None:
+        if self.standin.bus.take(cmd):
+            for _ in range(self.every):
+                self.standin.step()
+            self.pending = self.standin.lowstate()
+
+    def receive(self, timeout_s: float) -> np.ndarray | None:
+        st, self.pending = self.pending, None
+        return st

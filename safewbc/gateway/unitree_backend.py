@@ -1,0 +1,153 @@
+"""A Unitree G1 as the gateway's robot: `rt/lowcmd` out, `rt/lowstate` in, the base estimated.
+
+Each `step` sends one sealed `LowCmd_` (every used motor in mode 1 with τ_ff = the core's torque,
+k_p = k_d = 0: the drives apply the torque as is) and waits for the robot's next `LowState_`
+(a newer `tick`). That state is checked (CRC, `mode_machine`, finite values; a bad one is
+dropped, counted, and the next awaited) and turned into what the `state` message carries:
+joints as measured; base orientation, angular and linear velocity and position estimated from
+the IMU and the legs (`estimation.BaseStateEstimator`); contact wrenches estimated from the
+motors' `tau_est` (`estimation.ContactWrenchObserver`) and contact states from those
+(`ContactDetector`, the estimator's input at the next state). Floor contacts of other bodies and leg–leg contacts
+cannot be sensed: reported as 0.
+
+Robot time is the robot's `tick` (ms) since the first state. The robot paces the loop: a step
+lasts until the robot's next state, whose period is `step_s` (one state per control tick). A robot
+that sends no genuine state within `state_timeout_s` is lost: `step` raises `RobotSilent`
+(the gateway ends the run; the drives keep their last command, as Unitree's do).
+
+The link to the robot is anything with `send(LOW_CMD record)` and `receive(timeout_s)` (a
+`LOW_STATE` record or None): DDS (`unitree_link.DdsLink`) or an in-process stand-in for tests.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from typing import Protocol
+
+import numpy as np
+
+from ..estimation.base_state import BaseStateEstimator, EstimatorConfig, ImuSample
+from ..estimation.contact_wrench import ContactDetector, ContactWrenchObserver
+from ..robot.description import RobotDescription
+from ..robot.model import RobotModel
+from .backend import GatewayBackend
+from .unitree_hg import LOW_CMD, LOW_STATE, crc_ok, seal
+
+TICK_S = 1e-3  # LowState_.tick counts milliseconds
+
+
+class RobotSilent(RuntimeError):
+    """No genuine state from the robot within the timeout."""
+
+
+class RobotLink(Protocol):
+    def send(self, cmd: np.ndarray) -> None: ...
+
+    def receive(self, timeout_s: float) -> np.ndarray | None: ...
+
+
+class UnitreeG1Backend(GatewayBackend):
+    """The robot behind a `RobotLink`, with the base state estimated (module doc)."""
+
+    paced_by_robot = True
+
+    def __init__(
+        self,
+        desc: RobotDescription,
+        link: RobotLink,
+        control_hz: float,
+        estimator: EstimatorConfig | None = None,
+        observer_bandwidth: float = 200.0,
+        state_timeout_s: float = 5.0,
+    ):
+        if desc.motors is None or desc.imu_link is None:
+            raise ValueError(f"robot {desc.name!r} describes no motors or no IMU for a Unitree link")
+        self.desc, self.link = desc, link
+        self.step_s = 1.0 / control_hz
+        self.state_timeout_s = state_timeout_s
+        self.slots = np.asarray(desc.motor_slots(), int)
+        est_model = RobotModel(desc)
+        self.estimator = BaseStateEstimator(est_model, desc.imu_link, estimator)
+        self.observer = ContactWrenchObserver(RobotModel(desc), observer_bandwidth)
+        self.detector = ContactDetector(est_model.mass, list(est_model.contact_frame_ids))
+        self.rejected: Counter = Counter()
+        self.states = 0
+        self.mode_machine: int | None = None  # the robot's, from its first genuine state
+        self.contacts = dict(self.detector.state)  # a robot starts standing
+        first = self._receive()
+        self.mode_machine = int(first["mode_machine"])
+        self.tick0 = self.last_tick = int(first["tick"])
+        self._absorb(first, dt=self.step_s)
+
+    # --- the robot's side --------------------------------------------------------------------
+    def _receive(self) -> np.ndarray:
+        """The robot's next genuine state, newer than the last; bad ones dropped and counted."""
+        while True:
+            st = self.link.receive(self.state_timeout_s)
+            if st is None:
+                raise RobotSilent(f"no genuine rt/lowstate from the robot within {self.state_timeout_s} s")
+            why = self._reject_reason(st)
+            if why is None:
+                return st
+            self.rejected[why] += 1
+
+    def _reject_reason(self, st: np.ndarray) -> str | None:
+        if st.dtype != LOW_STATE or st.shape != ():
+            return "wrong_type"
+        if not crc_ok(st):
+            return "bad_crc"
+        if self.mode_machine is not None and int(st["mode_machine"]) != self.mode_machine:
+            return "wrong_mode_machine"
+        if self.mode_machine is not None and not 0 < (int(st["tick"]) - self.last_tick) % 2**32 < 2**31:
+            return "not_newer"  # a repeat or a replay of an older state
+        imu, m = st["imu_state"], st["motor_state"][self.slots]
+        values = (imu["quaternion"], imu["gyroscope"], imu["accelerometer"], m["q"], m["dq"], m["tau_est"])
+        if not all(np.all(np.isfinite(x)) for x in values) or not np.linalg.norm(imu["quaternion"]) > 0.5:
+            return "non_finite"
+        return None
+
+    def _absorb(self, st: np.ndarray, dt: float) -> None:
+        imu, m = st["imu_state"], st["motor_state"][self.slots]
+        sample = ImuSample(
+            imu["quaternion"].astype(float),
+            imu["gyroscope"].astype(float),
+            imu["accelerometer"].astype(float),
+        )
+        q_j, dq_j, tau = m["q"].astype(float), m["dq"].astype(float), m["tau_est"].astype(float)
+        # the estimate with the contacts of the last state (one state behind), then this state's
+        # wrenches and contacts from the new estimate (the observer starts at rest: see its doc)
+        self.q, self.v = (x.copy() for x in self.estimator.update(dt, sample, q_j, dq_j, self.contacts))
+        self.wrenches = self.observer.update(dt, self.q, self.v, tau)
+        self.contacts = self.detector.update(self.wrenches)
+        self.states += 1
+
+    # --- GatewayBackend -------------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        return ((self.last_tick - self.tick0) % 2**32) * TICK_S
+
+    def state(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.q, self.v
+
+    def foot_contacts(self) -> tuple[dict[str, np.ndarray], int]:
+        return self.wrenches, 0
+
+    def command(self, torque: np.ndarray) -> np.ndarray:
+        """The sealed `LowCmd_` that makes the drives apply `torque` (description order)."""
+        cmd = np.zeros((), LOW_CMD)
+        cmd["mode_machine"] = self.mode_machine
+        mc = cmd["motor_cmd"]
+        mc["mode"][self.slots] = 1
+        mc["tau"][self.slots] = torque
+        return seal(cmd)
+
+    def step(self, torque: np.ndarray) -> None:
+        self.link.send(self.command(torque))
+        st = self._receive()
+        tick = int(st["tick"])
+        dt = ((tick - self.last_tick) % 2**32) * TICK_S
+        self.last_tick = tick
+        self._absorb(st, dt)
+
+    def report(self) -> dict:
+        return {"robot_states": self.states, "robot_states_rejected": dict(self.rejected)}
