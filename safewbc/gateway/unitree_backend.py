@@ -7,8 +7,8 @@ dropped, counted, and the next awaited) and turned into what the `state` message
 joints as measured; base orientation, angular and linear velocity and position estimated from
 the IMU and the legs (`estimation.BaseStateEstimator`); contact wrenches estimated from the
 motors' `tau_est` (`estimation.ContactWrenchObserver`) and contact states from those
-(`ContactDetector`, the estimator's input at the next state). Floor contacts of other bodies and leg–leg contacts
-cannot be sensed: reported as 0.
+(`ContactDetector`, the estimator's input at the next state). Floor contacts of other bodies
+and leg–leg contacts cannot be sensed: reported as 0.
 
 Robot time is the robot's `tick` (ms) since the first state. The robot paces the loop: a step
 lasts until the robot's next state, whose period is `step_s` (one state per control tick). A robot
