@@ -15,6 +15,7 @@ safewbc scenarios                        list scenarios and their parameters
 from __future__ import annotations
 
 import argparse
+import random
 import signal
 import sys
 from pathlib import Path
@@ -83,14 +84,26 @@ def cmd_launch(args) -> int:
 
 
 def _stack_from_args(args):
-    from .runtime.stack import StackConfig, apply_overrides
+    from .runtime.stack import GatewayKind, StackConfig, apply_overrides
 
     fields = {} if args.duration is None else {"duration": args.duration}
     cfg = make_config(args.scenario, args.set, **fields)
     stack = StackConfig.for_run(
         cfg, args.mode, wbc_disabled_barriers=getattr(args, "wbc_disable_barrier", [])
     )
-    return apply_overrides(stack, args.stack_set)
+    stack = apply_overrides(stack, args.stack_set)
+    gateway = getattr(args, "gateway", None)
+    if gateway is not None:
+        stack.gateway = GatewayKind(gateway)
+    if getattr(args, "robot_sim", False):
+        if stack.gateway != "unitree-g1":
+            raise ConfigError("--robot-sim starts a stand-in for --gateway unitree-g1")
+        # the stand-in on loopback DDS, in a domain of its own unless one was given
+        domain = stack.unitree.domain or random.randint(1, 232)
+        stack.unitree = stack.unitree.model_copy(
+            update={"robot_sim": True, "loopback": True, "domain": domain}
+        )
+    return stack
 
 
 def cmd_stack(args) -> int:
@@ -236,6 +249,9 @@ def main(argv: list[str] | None = None) -> int:
     rs.add_argument(
         "--start-held", action="store_true", help="drives hold the standing posture until the first command"
     )
+    rs.add_argument(
+        "--lockstep", action="store_true", help="step one state period per command taken (no wall clock)"
+    )
     rs.set_defaults(func=cmd_robot_sim)
     la = sub.add_parser("launch", help="run a scenario through the four Zenoh services")
     la.add_argument("scenario")
@@ -269,6 +285,18 @@ def main(argv: list[str] | None = None) -> int:
         help="fault injection: the wbc leaves this barrier out (the monitor still checks it)",
     )
     la.add_argument("--quiet", action="store_true", help="no progress bar")
+    la.add_argument(
+        "--gateway",
+        choices=["mujoco", "unitree-g1"],
+        default=None,
+        help="the robot behind the gateway: MuJoCo in process (default) or a G1 over DDS "
+        "(rt/lowstate, rt/lowcmd; --stack-set unitree.domain=N)",
+    )
+    la.add_argument(
+        "--robot-sim",
+        action="store_true",
+        help="with --gateway unitree-g1: also start the stand-in G1 (`safewbc robot-sim`) on loopback DDS",
+    )
     la.set_defaults(func=cmd_launch)
     st = sub.add_parser("stack", help="write the run configuration (run.json) for services started by hand")
     st.add_argument("scenario")

@@ -62,6 +62,9 @@ class Header(_Msg):
     source: str = Field(min_length=1, max_length=64)
 
 
+EstimatedField = Literal["base_pose", "base_velocity", "wrenches"]
+
+
 class RobotState(_Msg):
     """sim/gateway -> all, every control period."""
 
@@ -78,6 +81,11 @@ class RobotState(_Msg):
         0, ge=0, description="cumulative count of contacts between the legs (collision groups) so far"
     )
     mode: ActuationMode = ActuationMode.TORQUE
+    estimated: list[EstimatedField] = Field(
+        default_factory=list,
+        max_length=3,
+        description="field groups that are estimates (a hardware gateway) rather than measurements",
+    )
 
     @field_validator("wrenches")
     @classmethod
@@ -323,10 +331,17 @@ class LoopReport(_Msg):
     late_ticks: list[int] = Field(
         default_factory=list, max_length=2000, description="late ticks, the first 2000"
     )
-    end: Literal["duration reached", "fell", "stopped"]
+    end: Literal["duration reached", "fell", "stopped", "robot lost"]
     fall_reason: Text | None = None
     pushes: list[PushRecord] = Field(default_factory=list, max_length=MAX_ITEMS)
     leg_collisions: int = 0
+    robot_states: int | None = Field(None, description="hardware gateway: genuine states taken from the robot")
+    robot_states_skipped: int | None = Field(
+        None, description="genuine states passed over for a newer one (the robot ran ahead)"
+    )
+    robot_states_rejected: dict[Name, int] = Field(
+        default_factory=dict, description="states from the robot dropped, by reason (CRC, machine, ...)"
+    )
 
 
 EventData = Annotated[ServiceStart | ServiceStop | MonitorAccount | LoopReport, Field(discriminator="kind")]

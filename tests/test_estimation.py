@@ -89,7 +89,7 @@ class QueueLink:
         self.sent.append(cmd)
 
     def receive(self, timeout_s):
-        return self.states.pop(0) if self.states else None
+        return [self.states.pop(0)] if self.states else []
 
 
 @pytest.fixture(scope="module")

@@ -24,7 +24,7 @@ def test_every_configured_gateway_has_a_backend():
 def test_the_mujoco_backend_starts_standing_and_steps_the_held_torque(g1):
     desc, robot = g1
     cfg = make_config("squat")
-    b = BACKENDS["mujoco"](cfg, desc, robot)
+    b = BACKENDS["mujoco"](None, cfg, desc, robot)
     assert isinstance(b, GatewayBackend) and b.step_s == cfg.sim_dt
     q, v = b.state()
     assert np.allclose(q, robot.standing_configuration()) and np.allclose(v, 0.0) and b.time == 0.0

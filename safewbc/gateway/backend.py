@@ -18,10 +18,16 @@ from abc import ABC, abstractmethod
 import numpy as np
 
 
+class RobotSilent(RuntimeError):
+    """A hardware robot sent no genuine state within its timeout: the gateway cannot act on it."""
+
+
 class GatewayBackend(ABC):
     """A robot the gateway core drives, one physics step (`step_s`) at a time."""
 
     step_s: float  # the period of one `step` (s); the control period is a whole number of them
+    paced_by_robot = False  # True: `step` lasts until the robot's next state (the gateway never sleeps)
+    estimated: tuple[str, ...] = ()  # `RobotState.estimated`: the field groups that are estimates
 
     @property
     @abstractmethod

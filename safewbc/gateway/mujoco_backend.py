@@ -19,7 +19,7 @@ class MujocoBackend(GatewayBackend):
         self._leg_contacts = 0
 
     @classmethod
-    def for_run(cls, cfg, desc, robot) -> "MujocoBackend":
+    def for_run(cls, stack, cfg, desc, robot) -> "MujocoBackend":
         """The simulator of a run configuration (`RunConfig`), reset to the standing pose."""
         sim = MujocoSimulator(
             desc,

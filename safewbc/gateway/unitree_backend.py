@@ -15,12 +15,14 @@ lasts until the robot's next state, whose period is `step_s` (one state per cont
 that sends no genuine state within `state_timeout_s` is lost: `step` raises `RobotSilent`
 (the gateway ends the run; the drives keep their last command, as Unitree's do).
 
-The link to the robot is anything with `send(LOW_CMD record)` and `receive(timeout_s)` (a
-`LOW_STATE` record or None): DDS (`unitree_link.DdsLink`) or an in-process stand-in for tests.
+The link to the robot is anything with `send(LOW_CMD record)` and `receive(timeout_s)` (the
+`LOW_STATE` records waiting, oldest first; empty after the timeout): DDS (`unitree_link.DdsLink`)
+or the stand-in in this process (`robot_sim.standin.StandInLink`).
 """
 
 from __future__ import annotations
 
+import time
 from collections import Counter
 from typing import Protocol
 
@@ -30,26 +32,23 @@ from ..estimation.base_state import BaseStateEstimator, EstimatorConfig, ImuSamp
 from ..estimation.contact_wrench import ContactDetector, ContactWrenchObserver
 from ..robot.description import RobotDescription
 from ..robot.model import RobotModel
-from .backend import GatewayBackend
+from .backend import GatewayBackend, RobotSilent
 from .unitree_hg import LOW_CMD, LOW_STATE, crc_ok, seal
 
 TICK_S = 1e-3  # LowState_.tick counts milliseconds
 
 
-class RobotSilent(RuntimeError):
-    """No genuine state from the robot within the timeout."""
-
-
 class RobotLink(Protocol):
     def send(self, cmd: np.ndarray) -> None: ...
 
-    def receive(self, timeout_s: float) -> np.ndarray | None: ...
+    def receive(self, timeout_s: float) -> list[np.ndarray]: ...
 
 
 class UnitreeG1Backend(GatewayBackend):
     """The robot behind a `RobotLink`, with the base state estimated (module doc)."""
 
     paced_by_robot = True
+    estimated = ("base_pose", "base_velocity", "wrenches")
 
     def __init__(
         self,
@@ -73,6 +72,8 @@ class UnitreeG1Backend(GatewayBackend):
         self.rejected: Counter = Counter()
         self.states = 0
         self.mode_machine: int | None = None  # the robot's, from its first genuine state
+        self.last_tick: int | None = None
+        self.skipped = 0
         self.contacts = dict(self.detector.state)  # a robot starts standing
         first = self._receive()
         self.mode_machine = int(first["mode_machine"])
@@ -81,24 +82,33 @@ class UnitreeG1Backend(GatewayBackend):
 
     # --- the robot's side --------------------------------------------------------------------
     def _receive(self) -> np.ndarray:
-        """The robot's next genuine state, newer than the last; bad ones dropped and counted."""
+        """The robot's newest genuine state, newer than the last; bad ones dropped and counted, older
+        genuine ones skipped (counted: the robot ran ahead of the gateway)."""
+        deadline = time.monotonic() + self.state_timeout_s
         while True:
-            st = self.link.receive(self.state_timeout_s)
-            if st is None:
+            newest = None
+            for st in self.link.receive(max(0.0, deadline - time.monotonic())):
+                why = self._reject_reason(st, newest)
+                if why is not None:
+                    self.rejected[why] += 1
+                    continue
+                if newest is not None:
+                    self.skipped += 1
+                newest = st
+            if newest is not None:
+                return newest
+            if time.monotonic() >= deadline:
                 raise RobotSilent(f"no genuine rt/lowstate from the robot within {self.state_timeout_s} s")
-            why = self._reject_reason(st)
-            if why is None:
-                return st
-            self.rejected[why] += 1
 
-    def _reject_reason(self, st: np.ndarray) -> str | None:
+    def _reject_reason(self, st: np.ndarray, newer_than: np.ndarray | None) -> str | None:
         if st.dtype != LOW_STATE or st.shape != ():
             return "wrong_type"
         if not crc_ok(st):
             return "bad_crc"
         if self.mode_machine is not None and int(st["mode_machine"]) != self.mode_machine:
             return "wrong_mode_machine"
-        if self.mode_machine is not None and not 0 < (int(st["tick"]) - self.last_tick) % 2**32 < 2**31:
+        last = self.last_tick if newer_than is None else int(newer_than["tick"])
+        if last is not None and not 0 < (int(st["tick"]) - last) % 2**32 < 2**31:
             return "not_newer"  # a repeat or a replay of an older state
         imu, m = st["imu_state"], st["motor_state"][self.slots]
         values = (imu["quaternion"], imu["gyroscope"], imu["accelerometer"], m["q"], m["dq"], m["tau_est"])
@@ -150,4 +160,26 @@ class UnitreeG1Backend(GatewayBackend):
         self._absorb(st, dt)
 
     def report(self) -> dict:
-        return {"robot_states": self.states, "robot_states_rejected": dict(self.rejected)}
+        return {
+            "robot_states": self.states,
+            "robot_states_skipped": self.skipped,
+            "robot_states_rejected": dict(self.rejected),
+        }
+
+
+def for_run(stack, cfg, desc, robot) -> UnitreeG1Backend:
+    """The backend of a distributed run (`StackConfig.unitree`) over DDS. Lockstep (only with the
+    stand-in, which steps on each command): a reliable state reader and the lockstep command
+    timeout as the wait for a state; realtime: `state_timeout_s`."""
+    from .unitree_link import DdsLink  # the `unitree` extra
+
+    link_cfg = stack.unitree
+    lockstep = str(stack.mode) == "lockstep"
+    link = DdsLink(link_cfg.domain, link_cfg.loopback, reliable_state=lockstep)
+    timeout = stack.start_timeout_s if lockstep else link_cfg.state_timeout_s
+    backend = UnitreeG1Backend(
+        desc, link, cfg.control_hz, observer_bandwidth=link_cfg.observer_bandwidth, state_timeout_s=timeout
+    )
+    if lockstep:
+        backend.state_timeout_s = stack.command_timeout_s
+    return backend

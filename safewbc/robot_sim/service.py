@@ -7,21 +7,27 @@ reads), the truth for judging estimates. A real G1 in low-level mode is limp unt
 `start_held` makes the drives hold the standing posture (the description's stop gains) until the
 first command is taken, as a robot hanging in its gantry or handed over from its own controller.
 At the end one JSON line reports the steps, states written and commands taken and rejected.
+With `lockstep` the stand-in steps only when a command is taken: one state period per command,
+then the state (deterministic runs through the stack, as fast as the controller goes).
 """
 
 # no `from __future__ import annotations`: Cyclone DDS reads the field types at run time
 import json
+import signal
 import sys
 import threading
 import time
 from dataclasses import dataclass
 
+from cyclonedds.core import ReadCondition, SampleState, WaitSet
 from cyclonedds.domain import Domain, DomainParticipant
 from cyclonedds.idl import IdlStruct
 from cyclonedds.idl.types import float64, sequence
 from cyclonedds.pub import DataWriter
+from cyclonedds.qos import Policy, Qos
 from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
+from cyclonedds.util import duration
 
 from ..gateway import unitree_dds as dds
 from ..robot.description import load_description
@@ -29,6 +35,7 @@ from ..robot.model import RobotModel
 from .standin import StandIn, hold_command
 
 GROUND_TRUTH_TOPIC = "safewbc/ground_truth"
+REPEAT_S = 0.1
 
 
 @dataclass
@@ -46,35 +53,46 @@ def run(
     loopback: bool = False,
     start_held: bool = False,
     stop: threading.Event | None = None,
+    lockstep: bool = False,
 ) -> dict:
     desc = load_description(robot_name)
     robot = RobotModel(desc)
     standin = StandIn(desc, robot)
     keep = Domain(domain, config=dds.loopback_config(domain)) if loopback else None
     p = DomainParticipant(domain)
-    w_state = DataWriter(p, Topic(p, dds.LOWSTATE_TOPIC, dds.LowState_))
-    w_truth = DataWriter(p, Topic(p, GROUND_TRUTH_TOPIC, GroundTruth_))
-    r_cmd = DataReader(p, Topic(p, dds.LOWCMD_TOPIC, dds.LowCmd_))
+    reliable = Qos(Policy.Reliability.Reliable(duration(seconds=1)), Policy.History.KeepLast(16))
+    w_state = DataWriter(p, Topic(p, dds.LOWSTATE_TOPIC, dds.LowState_), qos=reliable)
+    w_truth = DataWriter(p, Topic(p, GROUND_TRUTH_TOPIC, GroundTruth_), qos=reliable)
+    r_cmd = DataReader(p, Topic(p, dds.LOWCMD_TOPIC, dds.LowCmd_), qos=reliable)
     if start_held:
         standin.bus.take(hold_command(standin, desc, robot))
         standin.bus.taken = 0  # the stand-in's own, not a received command
     dt = standin.sim.timestep
     every = max(1, int(round(1.0 / (rate_hz * dt))))
-    n_steps, states = int(round(duration_s / dt)), 0
-    wall0 = time.perf_counter()
-    for k in range(n_steps):
-        if stop is not None and stop.is_set():
-            break
-        for m in dds.take_valid(r_cmd):
-            standin.bus.take(dds.lowcmd_from_dds(m))
-        standin.step()
-        if (k + 1) % every == 0:
-            w_state.write(dds.lowstate_to_dds(standin.lowstate()))
-            truth = standin.ground_truth()
-            w_truth.write(GroundTruth_(truth["t"], truth["q"].tolist(), truth["v"].tolist()))
-            states += 1
-        if (d := wall0 + (k + 1) * dt - time.perf_counter()) > 0:
-            time.sleep(d)
+    n_steps = int(round(duration_s / dt))
+    states = 0
+
+    def publish() -> None:
+        nonlocal states
+        w_state.write(dds.lowstate_to_dds(standin.lowstate()))
+        truth = standin.ground_truth()
+        w_truth.write(GroundTruth_(truth["t"], truth["q"].tolist(), truth["v"].tolist()))
+        states += 1
+
+    if lockstep:
+        _lockstep(standin, r_cmd, publish, every, n_steps, stop)
+    else:
+        wall0 = time.perf_counter()
+        for k in range(n_steps):
+            if stop is not None and stop.is_set():
+                break
+            for m in dds.take_valid(r_cmd):
+                standin.bus.take(dds.lowcmd_from_dds(m))
+            standin.step()
+            if (k + 1) % every == 0:
+                publish()
+            if (d := wall0 + (k + 1) * dt - time.perf_counter()) > 0:
+                time.sleep(d)
     del keep
     return {
         "steps": standin.steps,
@@ -83,6 +101,26 @@ def run(
         "commands_rejected": dict(standin.bus.rejected),
         "base_height_m": round(float(standin.ground_truth()["q"][2]), 4),
     }
+
+
+def _lockstep(standin: StandIn, r_cmd, publish, every: int, n_steps: int, stop) -> None:
+    """Step one state period per command taken, then publish; until the first command the first
+    state is repeated every `REPEAT_S` (a gateway that joins later still gets it)."""
+    waitset = WaitSet(r_cmd.participant)
+    waitset.attach(ReadCondition(r_cmd, SampleState.NotRead))
+    publish()
+    last_publish = time.monotonic()
+    while standin.steps < n_steps and not (stop is not None and stop.is_set()):
+        waitset.wait(duration(seconds=REPEAT_S))
+        for m in dds.take_valid(r_cmd):
+            if standin.bus.take(dds.lowcmd_from_dds(m)):
+                for _ in range(every):
+                    standin.step()
+                publish()
+                last_publish = time.monotonic()
+        if standin.bus.taken == 0 and time.monotonic() - last_publish > REPEAT_S:
+            publish()
+            last_publish = time.monotonic()
 
 
 def main(args) -> int:
@@ -95,6 +133,11 @@ def main(args) -> int:
     if not 0 <= args.domain <= 232:
         print(f"safewbc robot-sim: error: --domain {args.domain} outside 0..232 (DDS)", file=sys.stderr)
         return 2
-    report = run(args.robot, args.domain, args.duration, args.rate, args.loopback, args.start_held)
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    report = run(
+        args.robot, args.domain, args.duration, args.rate, args.loopback, args.start_held, stop, args.lockstep
+    )
     print(json.dumps(report), flush=True)
     return 0

@@ -105,6 +105,6 @@ class StandInLink:
                 self.standin.step()
             self.pending = self.standin.lowstate()
 
-    def receive(self, timeout_s: float) -> np.ndarray | None:
+    def receive(self, timeout_s: float) -> list[np.ndarray]:
         st, self.pending = self.pending, None
-        return st
+        return [] if st is None else [st]

@@ -26,6 +26,8 @@ import threading
 import time
 from pathlib import Path
 
+from schemas import RunMode
+
 from . import security
 from .progress import progress
 from .stack import SERVICES, StackConfig, write_stack
@@ -170,6 +172,32 @@ class Launch:
         if cpus:
             os.sched_setaffinity(self.procs[name].pid, cpus)
 
+    def start_robot_sim(self) -> None:
+        """The stand-in robot (`safewbc robot-sim`) on the run's DDS domain: lockstep with a lockstep
+        run (it steps on each command), on the wall clock and held until the first command in
+        realtime. Its log and its end-of-run report line go to `logs/robot_sim.log`."""
+        link = self.stack.unitree
+        run = self.stack.run_config()
+        cmd = [
+            sys.executable,
+            "-m",
+            "safewbc.cli",
+            "robot-sim",
+            self.stack.robot,
+            "--domain",
+            str(link.domain),
+            "--duration",
+            str(run.duration + 2.0),
+            "--rate",
+            str(run.control_hz),
+        ]
+        cmd += ["--loopback"] if link.loopback else []
+        cmd += ["--lockstep"] if self.stack.mode == RunMode.LOCKSTEP else ["--start-held"]
+        log = open(self.out / "logs" / "robot_sim.log", "wb")
+        self.procs["robot_sim"] = subprocess.Popen(
+            cmd, stdout=log, stderr=subprocess.STDOUT, env=self.env, start_new_session=True
+        )
+
     def _on_event(self, msg, _raw) -> None:
         if msg.service == "sim" and msg.event == "done":
             self.done_report = msg.data  # LoopReport
@@ -213,6 +241,8 @@ class Launch:
             self.start("safety_monitor", cfgs["safety_monitor"])
             if not self._wait_alive(["safety_monitor"], self.stack.start_timeout_s):
                 raise RuntimeError("the safety monitor did not come up (see logs/safety_monitor.log)")
+            if self.stack.unitree.robot_sim:
+                self.start_robot_sim()
             for n in ("sim", "planner", "wbc"):
                 self.start(n, cfgs[n])
             if not self._wait_alive(list(SERVICES), self.stack.start_timeout_s):
@@ -253,7 +283,7 @@ class Launch:
 
     def shutdown(self, timeout: float = 15.0) -> int:
         """SIGTERM every service (the monitor last, so it logs the others' stop events), then wait."""
-        order = [n for n in ("wbc", "planner", "sim") if n in self.procs] + (
+        order = [n for n in ("wbc", "planner", "sim", "robot_sim") if n in self.procs] + (
             ["safety_monitor"] if "safety_monitor" in self.procs else []
         )
         rc = 0

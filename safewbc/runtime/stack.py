@@ -23,6 +23,20 @@ class GatewayKind(StrEnum):
     """Which robot the gateway drives (`safewbc.gateway.BACKENDS`)."""
 
     MUJOCO = "mujoco"
+    UNITREE_G1 = "unitree-g1"
+
+
+class UnitreeLinkConfig(BaseModel):
+    """The `unitree-g1` gateway's link to the robot (`safewbc.gateway.unitree_backend`)."""
+
+    model_config = ConfigDict(extra="forbid")
+    domain: int = Field(0, ge=0, le=232, description="DDS domain of rt/lowstate and rt/lowcmd (G1: 0)")
+    loopback: bool = Field(False, description="DDS on the loopback interface only (the stand-in)")
+    state_timeout_s: float = Field(
+        0.5, gt=0, description="the robot is lost when no genuine state comes within this time (realtime)"
+    )
+    observer_bandwidth: float = Field(200.0, gt=0, description="contact-wrench observer, 1/s")
+    robot_sim: bool = Field(False, description="the launcher also starts the stand-in (`safewbc robot-sim`)")
 
 
 class WbcWait(StrEnum):
@@ -92,6 +106,7 @@ class StackConfig(BaseModel):
     gateway: GatewayKind = Field(
         GatewayKind.MUJOCO, description="the robot behind the gateway (`safewbc.gateway` backends)"
     )
+    unitree: UnitreeLinkConfig = Field(default_factory=UnitreeLinkConfig)
     start_timeout_s: float = Field(60.0, gt=0)
     command_timeout_s: float = Field(
         5.0, gt=0, description="lockstep: longest wait for the command of a tick"
@@ -186,8 +201,9 @@ def apply_overrides(stack: StackConfig, overrides: list[str]) -> StackConfig:
     invalid values raise ConfigError naming the known keys."""
     data = stack.model_dump(mode="json")
     settable = sorted(
-        [k for k in StackConfig.model_fields if k not in _NOT_SETTABLE and k != "monitor"]
+        [k for k in StackConfig.model_fields if k not in _NOT_SETTABLE and k not in ("monitor", "unitree")]
         + [f"monitor.{k}" for k in MonitorConfig.model_fields]
+        + [f"unitree.{k}" for k in UnitreeLinkConfig.model_fields]
     )
     for item in overrides:
         if "=" not in item:
@@ -196,8 +212,9 @@ def apply_overrides(stack: StackConfig, overrides: list[str]) -> StackConfig:
         if key not in settable:
             raise ConfigError(f"unknown stack key {key!r}; known: {settable}")
         value = parse_value(text)
-        if key.startswith("monitor."):
-            data["monitor"][key.split(".", 1)[1]] = value
+        if key.startswith(("monitor.", "unitree.")):
+            group, field = key.split(".", 1)
+            data[group][field] = value
         else:
             data[key] = value
     try:

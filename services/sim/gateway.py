@@ -31,7 +31,7 @@ import numpy as np
 
 from safewbc.experiments import RunSetup
 from safewbc.experiments.walk import WalkConfig
-from safewbc.gateway import BACKENDS, GatewayBackend
+from safewbc.gateway import BACKENDS, GatewayBackend, RobotSilent
 from safewbc.physics import fall_reason, weight
 from safewbc.robot.description import load_description
 from safewbc.robot.model import RobotModel
@@ -59,13 +59,17 @@ class Gateway:
         self.desc = load_description(self.cfg.robot)
         self.robot = RobotModel(self.desc)
         self.q0 = self.robot.standing_configuration()
-        self.backend: GatewayBackend = backend or BACKENDS[stack.gateway](self.cfg, self.desc, self.robot)
-        if abs(self.backend.step_s - self.cfg.sim_dt) > 1e-12:
-            raise ValueError(
-                f"the backend steps {self.backend.step_s} s, the run's sim_dt is {self.cfg.sim_dt} s"
-            )
+        self.backend: GatewayBackend = backend or BACKENDS[stack.gateway](
+            stack, self.cfg, self.desc, self.robot
+        )
         self.limit = self.robot.torque_limit
         self.period = 1.0 / self.cfg.control_hz
+        self.steps_per_tick = int(round(self.period / self.backend.step_s))
+        if self.steps_per_tick < 1 or abs(self.steps_per_tick * self.backend.step_s - self.period) > 1e-9:
+            raise ValueError(
+                f"the backend steps {self.backend.step_s} s: not a whole part of the control period "
+                f"{self.period} s"
+            )
         self.stale_s = stack.stale_command_periods * self.period  # realtime watchdog
         self.mode = ActuationMode.TORQUE
         self.reason = "start"
@@ -333,6 +337,7 @@ class Gateway:
             other_contacts=others,
             leg_contacts=self.leg_contacts,
             mode=self.mode,
+            estimated=list(self.backend.estimated),
         )
         return others, q
 
@@ -364,7 +369,7 @@ class Gateway:
         wall0 = time.perf_counter()
         status_every = max(1, int(round(cfg.control_hz / 10)))
         end_reason = "duration reached"
-        fall = None
+        fall = lost = None
         for tick in range(n_ticks):
             if self.stop.is_set():
                 end_reason = "stopped"
@@ -388,24 +393,31 @@ class Gateway:
                 if cmd is not None:
                     self.torque = cmd
                     self.applied += 1
-            for sub in range(cfg.decimation):
+            for sub in range(self.steps_per_tick):
                 if realtime and not warmup:
-                    target = wall0 + (tick * cfg.decimation + sub) * cfg.sim_dt
-                    if (d := target - time.perf_counter()) > 0:
+                    target = wall0 + (tick * self.steps_per_tick + sub) * self.backend.step_s
+                    if not self.backend.paced_by_robot and (d := target - time.perf_counter()) > 0:
                         # one sleep per physics step (never spin: a spinning loop holds the GIL
                         # and delays the Zenoh thread that delivers the commands)
                         time.sleep(d)
                     self._realtime_command(tick, sub)
                 if self.mode != ActuationMode.TORQUE:
                     self.torque = self._stop_torque(sub)
-                self.backend.step(self.torque)
+                try:
+                    self.backend.step(self.torque)
+                except RobotSilent as e:
+                    end_reason, lost = "robot lost", str(e)
+                    log.error("robot lost at t=%.3f s: %s", self.backend.time, e)
+                    break
                 self.leg_contacts += self.backend.leg_contacts()
+            if lost:
+                break
             if tick % status_every == 0:
                 self._publish_status()
         self._publish_status()
         stats = self.timing_stats(n_ticks)
         stats["end"] = end_reason
-        stats["fall_reason"] = fall
+        stats["fall_reason"] = fall or lost
         stats.update(self.backend.report())
         stats["leg_collisions"] = self.leg_contacts
         report = LoopReport(**stats)
@@ -431,7 +443,7 @@ class Gateway:
                 return
             else:
                 self.torque = latest[1]
-            if sub == self.cfg.decimation - 1:
+            if sub == self.steps_per_tick - 1:
                 self.realtime_ticks += 1
                 if tick not in self.commands:
                     self.late += 1
