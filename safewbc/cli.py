@@ -249,6 +249,7 @@ def main(argv: list[str] | None = None) -> int:
     rs.add_argument(
         "--start-held", action="store_true", help="drives hold the standing posture until the first command"
     )
+    rs.add_argument("--truth-log", default=None, metavar="PATH", help="write the ground truth to this MCAP")
     rs.add_argument(
         "--lockstep", action="store_true", help="step one state period per command taken (no wall clock)"
     )

@@ -3,7 +3,9 @@
 The run configuration, the measured states (q, contact wrenches), the references, the commands
 and the controller's diagnostics are all in the log; measured quantities are recomputed from the
 logged q with MuJoCo's kinematics, through the same `Recorder` as the single-process runner, so
-both produce the same summary for the same trajectory.
+both produce the same summary for the same trajectory. A run on a robot stand-in (`--gateway
+unitree-g1 --robot-sim`) logged estimates; its `ground_truth.mcap` beside the log then takes their
+place for judging, and the estimates are compared with it (`EstimationAccount`).
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
+import pinocchio as pin
 
 from schemas import (
     ActuationMode,
@@ -31,6 +34,7 @@ from schemas import (
 from schemas.topics import PREFIX, key
 
 from ..experiments import RunSetup, experiment
+from ..physics import fall_reason, weight
 from ..robot.conventions import StateMap
 from ..robot.loader import build_mujoco
 from ..runtime.mcap_log import LogError, messages_by_topic
@@ -53,6 +57,57 @@ def _parse(rows, model):
         except ValueError:
             pass
     return out
+
+
+TRUTH_LOG = "ground_truth.mcap"  # written by the stand-in (`safewbc robot-sim --truth-log`)
+
+
+def _truth_by_ms(path: Path, robot: str) -> dict | None:
+    """The stand-in's ground-truth states by robot time in ms (the gateway's tick clock), or None
+    without a truth log (a MuJoCo gateway's states are the simulator's own)."""
+    if not path.exists():
+        return None
+    try:
+        rows = messages_by_topic(path).get(key(robot, "state"), [])
+    except LogError as e:
+        raise ReportError(f"unreadable ground truth {path}: {e}") from e
+    return {round(m.header.t * 1e3): m for m in _parse(rows, RobotState)}
+
+
+class EstimationJudge:
+    """The gateway's states against the truth at the same robot time (`EstimationAccount`)."""
+
+    def __init__(self, mass: float):
+        self.loaded = 0.1 * weight(mass)
+        self.missing = 0
+        self.ang, self.vel, self.pos, self.contact, self.fz = [], [], [], [], []
+
+    def add(self, est: RobotState, true: RobotState) -> None:
+        qe, qt = np.asarray(est.q), np.asarray(true.q)
+        Re, Rt = StateMap.base_rotation(qe), StateMap.base_rotation(qt)
+        self.ang.append(float(np.linalg.norm(pin.log3(Rt.T @ Re))))
+        self.vel.append(Re @ np.asarray(est.v[:3]) - Rt @ np.asarray(true.v[:3]))
+        self.pos.append(qe[:3] - qt[:3])
+        for name, w in true.wrenches.items():
+            we = est.wrenches.get(name)
+            if we is not None:
+                self.contact.append((we[2] > self.loaded) == (w[2] > self.loaded))
+                self.fz.append(we[2] - w[2])
+
+    def account(self, estimated: list[str]) -> dict:
+        if not self.ang:
+            raise ReportError("no state of the run has a ground-truth state at its time")
+        pos = np.array(self.pos)
+        return {
+            "states_judged": len(self.ang),
+            "states_without_truth": self.missing,
+            "orientation_rms_rad": float(np.sqrt(np.mean(np.square(self.ang)))),
+            "velocity_rms_mps": np.sqrt(np.mean(np.square(self.vel), axis=0)).tolist(),
+            "position_drift_max_m": np.abs(pos - pos[0]).max(axis=0).tolist(),
+            "contact_right_share": float(np.mean(self.contact)) if self.contact else 1.0,
+            "normal_force_rms_n": float(np.sqrt(np.mean(np.square(self.fz)))) if self.fz else 0.0,
+            "estimated": estimated,
+        }
 
 
 def _touchdowns(refs: dict) -> list:
@@ -105,11 +160,20 @@ def build_report(
     if not states:
         raise ReportError(f"{mcap_path}: no robot states in the log")
 
+    truth = _truth_by_ms(mcap_path.parent / TRUTH_LOG, robot_name)
+    judge = EstimationJudge(robot.mass) if truth is not None else None
     failures = 0
     for st in states:
         r, c, dg = refs.get(st.tick), cmds.get(st.tick), diags.get(st.tick)
         if r is None or c is None:
             continue  # a tick without an answer (e.g. after the wbc died) has nothing to score
+        if judge is not None:  # judged on the robot's truth, the gateway's estimate compared with it
+            true_st = truth.get(round(st.header.t * 1e3))
+            if true_st is None:
+                judge.missing += 1
+                continue
+            judge.add(st, true_st)
+            st = true_st.model_copy(update={"tick": st.tick, "header": st.header})
         load_state(mj, data, smap, np.asarray(st.q), np.asarray(st.v))
         wrenches = {name: np.asarray(w) for name, w in st.wrenches.items()}
         ok = dg.ok if dg is not None else c.ok
@@ -155,7 +219,15 @@ def build_report(
     fell = loop.get("end") == "fell"
     duration = done[-1].header.t if done else states[-1].header.t
     fall = {"t_s": duration, "reason": loop.get("fall_reason") or "fell"} if fell else None
-    record = RunRecord(cfg, rec, _touchdowns(refs), states[-1].leg_contacts)
+    leg_contacts = states[-1].leg_contacts
+    if judge is not None:  # a fall is the truth's, whatever the estimate said
+        base0 = float(robot.standing_configuration()[2])
+        for t_ms, ts in sorted(truth.items()):
+            if t_ms <= round(duration * 1e3) and (why := fall_reason(ts.other_contacts, ts.q[2], base0)):
+                fell, fall = True, {"t_s": ts.header.t, "reason": why}
+                break
+        leg_contacts = max(ts.leg_contacts for ts in truth.values())
+    record = RunRecord(cfg, rec, _touchdowns(refs), leg_contacts)
     summary = summarize(
         rec,
         cfg.scenario,
@@ -190,8 +262,15 @@ def build_report(
             ],
             "config": cfg.model_dump(mode="json"),
             **experiment(cfg.scenario).metrics(record),
+            **(
+                {"estimation": judge.account(sorted({f for st in states for f in st.estimated}))}
+                if judge is not None
+                else {}
+            ),
         },
     )
+    if judge is not None:
+        summary.metrics_from = "mujoco (the stand-in's ground truth, ground_truth.mcap)"
     if out_dir is not None:
         out = Path(out_dir)
         summary.write(out)

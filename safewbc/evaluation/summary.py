@@ -90,6 +90,21 @@ class SafetyAccount(_Part):
     missing_from_log: int | None = None
 
 
+class EstimationAccount(_Part):
+    """A run whose gateway estimated its state (a hardware gateway), judged on the robot's ground
+    truth (the stand-in's `ground_truth.mcap`): how far the estimates the controller acted on were
+    from the truth. `metrics_from` then says the rest of the summary is judged on the truth too."""
+
+    states_judged: int
+    states_without_truth: int
+    orientation_rms_rad: float
+    velocity_rms_mps: list[float]  # world axes
+    position_drift_max_m: list[float]  # world axes, |error - error at the first state|
+    contact_right_share: float  # contact = normal force above 10 % of the weight, estimate vs truth
+    normal_force_rms_n: float
+    estimated: list[str]  # the field groups the gateway said were estimates
+
+
 class Summary(_Part):
     scenario: str
     robot: str
@@ -121,6 +136,7 @@ class Summary(_Part):
     loop: dict | None = None
     messages: dict[str, int] | None = None
     safety: SafetyAccount | None = None
+    estimation: EstimationAccount | None = None
     service_events: list[str] | None = None
     # walking experiments (walk, push)
     leg_collisions: int | None = None

@@ -12,7 +12,7 @@ from __future__ import annotations
 from pydantic import ValidationError
 
 from .arms import Arms
-from .base import Check, ConfigError, Experiment, RunConfig, RunSetup, ScenarioPlanner, parse_value
+from .base import Check, ConfigError, Experiment, RunConfig, RunSetup, ScenarioPlanner, fmt, parse_value
 from .bow import Bow
 from .push import Push
 from .squat import Squat, SquatComFloor
@@ -73,4 +73,37 @@ def make_planner(cfg: RunConfig, robot) -> ScenarioPlanner:
 def acceptance(summary) -> list[Check]:
     """The acceptance checks of a measured `Summary`, by its experiment."""
     exp = experiment(summary.scenario)
-    return exp.checks(summary, exp.config.model_validate(summary.config))
+    checks = exp.checks(summary, exp.config.model_validate(summary.config))
+    return checks + estimation_checks(summary)
+
+
+def estimation_checks(summary) -> list[Check]:
+    """A run on estimates (a hardware gateway judged on a stand-in's truth): the estimator's
+    errors against the targets of the unitree-g1 gateway (docs/gateway-contract.md). Position
+    drift is judged when the robot stands (the feet anchor it), reported while it walks."""
+    e = summary.estimation
+    if e is None:
+        return []
+    walking = summary.steps is not None
+    return [
+        Check(
+            "estimate: attitude <= 0.01 rad RMS",
+            e.orientation_rms_rad <= 0.01,
+            fmt(e.orientation_rms_rad, "rad"),
+        ),
+        Check(
+            "estimate: velocity <= 0.05 m/s RMS",
+            max(e.velocity_rms_mps) <= 0.05,
+            fmt(e.velocity_rms_mps, "m/s", nd=4),
+        ),
+        Check(
+            "estimate: drift <= 2 cm",
+            None if walking else max(e.position_drift_max_m) <= 0.02,
+            fmt(e.position_drift_max_m, "m", nd=4),
+        ),
+        Check(
+            "estimate: contacts right >= 99 %",
+            e.contact_right_share >= 0.99,
+            f"{100 * e.contact_right_share:.2f} % of {e.states_judged} states",
+        ),
+    ]

@@ -29,9 +29,12 @@ from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
 from cyclonedds.util import duration
 
+from schemas import Header, RobotState, key
+
 from ..gateway import unitree_dds as dds
 from ..robot.description import load_description
 from ..robot.model import RobotModel
+from ..runtime.mcap_log import McapLogger
 from .standin import StandIn, hold_command
 
 GROUND_TRUTH_TOPIC = "safewbc/ground_truth"
@@ -54,6 +57,7 @@ def run(
     start_held: bool = False,
     stop: threading.Event | None = None,
     lockstep: bool = False,
+    truth_log_path: str | None = None,
 ) -> dict:
     desc = load_description(robot_name)
     robot = RobotModel(desc)
@@ -72,11 +76,15 @@ def run(
     n_steps = int(round(duration_s / dt))
     states = 0
 
+    truth_log = TruthLog(truth_log_path, robot_name) if truth_log_path else None
+
     def publish() -> None:
         nonlocal states
         w_state.write(dds.lowstate_to_dds(standin.lowstate()))
         truth = standin.ground_truth()
         w_truth.write(GroundTruth_(truth["t"], truth["q"].tolist(), truth["v"].tolist()))
+        if truth_log is not None:
+            truth_log.write(states, truth, standin.leg_contacts)
         states += 1
 
     if lockstep:
@@ -94,6 +102,8 @@ def run(
             if (d := wall0 + (k + 1) * dt - time.perf_counter()) > 0:
                 time.sleep(d)
     del keep
+    if truth_log is not None:
+        truth_log.close()
     return {
         "steps": standin.steps,
         "states": states,
@@ -101,6 +111,31 @@ def run(
         "commands_rejected": dict(standin.bus.rejected),
         "base_height_m": round(float(standin.ground_truth()["q"][2]), 4),
     }
+
+
+class TruthLog:
+    """The ground truth of every state written, as `RobotState` messages (source `robot_sim`) on
+    the `state` channel of an MCAP of its own: the same shape as the gateway's states, so that
+    `safewbc report` judges the run and the estimates on it (`evaluation.report`)."""
+
+    def __init__(self, path: str, robot: str):
+        self.logger = McapLogger(path, robot)
+        self.key = key(robot, "state")
+
+    def write(self, seq: int, truth: dict, leg_contacts: int) -> None:
+        msg = RobotState(
+            header=Header(seq=seq & 0xFFFFFFFF, stamp_ns=time.time_ns(), t=truth["t"], source="robot_sim"),
+            tick=seq,
+            q=truth["q"].tolist(),
+            v=truth["v"].tolist(),
+            wrenches={k: w.tolist() for k, w in truth["wrenches"].items()},
+            other_contacts=truth["other_contacts"],
+            leg_contacts=leg_contacts,
+        )
+        self.logger.write(self.key, msg.model_dump_json().encode(), seq=seq & 0xFFFFFFFF)
+
+    def close(self) -> None:
+        self.logger.close()
 
 
 def _lockstep(standin: StandIn, r_cmd, publish, every: int, n_steps: int, stop) -> None:
@@ -137,7 +172,15 @@ def main(args) -> int:
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     report = run(
-        args.robot, args.domain, args.duration, args.rate, args.loopback, args.start_held, stop, args.lockstep
+        args.robot,
+        args.domain,
+        args.duration,
+        args.rate,
+        args.loopback,
+        args.start_held,
+        stop,
+        args.lockstep,
+        args.truth_log,
     )
     print(json.dumps(report), flush=True)
     return 0

@@ -42,12 +42,14 @@ class StandIn:
         self.imu = Imu(self.sim.model, desc.imu_link, imu_noise)
         self.applied = np.zeros(robot.nu)  # the drives' torques of the last step
         self.steps = 0
+        self.leg_contacts = 0  # contacts between the legs so far (counted per physics step)
 
     def step(self) -> None:
         q, v = self.sim.state()
         self.applied = self.bus.torque(q[self.joint_q], v[self.joint_v])
         self.sim.set_torque(self.applied)
         self.sim.step(1)
+        self.leg_contacts += self.sim.leg_contacts()
         self.steps += 1
 
     def lowstate(self) -> np.ndarray:

@@ -175,7 +175,8 @@ class Launch:
     def start_robot_sim(self) -> None:
         """The stand-in robot (`safewbc robot-sim`) on the run's DDS domain: lockstep with a lockstep
         run (it steps on each command), on the wall clock and held until the first command in
-        realtime. Its log and its end-of-run report line go to `logs/robot_sim.log`."""
+        realtime. Its ground truth goes to `ground_truth.mcap` (what `safewbc report` judges the run
+        on), its log and its end-of-run report line to `logs/robot_sim.log`."""
         link = self.stack.unitree
         run = self.stack.run_config()
         cmd = [
@@ -191,6 +192,7 @@ class Launch:
             "--rate",
             str(run.control_hz),
         ]
+        cmd += ["--truth-log", str((self.out / "ground_truth.mcap").resolve())]
         cmd += ["--loopback"] if link.loopback else []
         cmd += ["--lockstep"] if self.stack.mode == RunMode.LOCKSTEP else ["--start-held"]
         log = open(self.out / "logs" / "robot_sim.log", "wb")
