@@ -249,6 +249,13 @@ def main(argv: list[str] | None = None) -> int:
     rs.add_argument(
         "--start-held", action="store_true", help="drives hold the standing posture until the first command"
     )
+    rs.add_argument("--imu-noise", default=None, metavar="JSON", help='IMU noise, e.g. {"gyro_noise": 0.003}')
+    rs.add_argument(
+        "--perturbation",
+        default=None,
+        metavar="JSON",
+        help='the model against the description, e.g. {"seed": 3}',
+    )
     rs.add_argument("--truth-log", default=None, metavar="PATH", help="write the ground truth to this MCAP")
     rs.add_argument(
         "--lockstep", action="store_true", help="step one state period per command taken (no wall clock)"

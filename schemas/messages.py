@@ -335,7 +335,9 @@ class LoopReport(_Msg):
     fall_reason: Text | None = None
     pushes: list[PushRecord] = Field(default_factory=list, max_length=MAX_ITEMS)
     leg_collisions: int = 0
-    robot_states: int | None = Field(None, description="hardware gateway: genuine states taken from the robot")
+    robot_states: int | None = Field(
+        None, description="hardware gateway: genuine states taken from the robot"
+    )
     robot_states_skipped: int | None = Field(
         None, description="genuine states passed over for a newer one (the robot ran ahead)"
     )

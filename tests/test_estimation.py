@@ -14,7 +14,7 @@ from safewbc.experiments import RunSetup, experiment, make_config
 from safewbc.gateway.unitree_backend import RobotSilent, UnitreeG1Backend
 from safewbc.gateway.unitree_hg import LOW_STATE, seal
 from safewbc.robot.conventions import StateMap
-from safewbc.robot_sim.imu import ImuNoise
+from safewbc.robot_sim.noise import ImuNoise
 from safewbc.robot_sim.standin import StandIn, StandInLink
 
 NOISE = ImuNoise(attitude_noise=0.002, gyro_noise=0.003, accel_noise=0.03, accel_bias=0.02, seed=3)
@@ -127,10 +127,10 @@ def test_bad_states_are_dropped_counted_and_the_next_genuine_one_taken(g1_states
         "wrong_mode_machine": 1,
         "non_finite": 1,
         "wrong_type": 1,
-        "not_newer": 1,
     }
+    assert backend.skipped == 1  # s0 again: a repeat, not a replay
     backend.step(np.zeros(len(desc.actuated_joints)))  # s1 is older than s2: a replay
-    assert backend.rejected["not_newer"] == 2 and backend.time == pytest.approx(0.006)
+    assert backend.rejected["not_newer"] == 1 and backend.time == pytest.approx(0.006)
     with pytest.raises(RobotSilent):
         backend.step(np.zeros(len(desc.actuated_joints)))
 

@@ -46,7 +46,7 @@ def test_the_mujoco_backend_applies_the_scenarios_pushes(g1):
     cfg = make_config(
         "squat", pushes=[PushSpec(t=0.005, body=desc.base_link, force=[30.0, 0, 0], duration=0.01)]
     )
-    b = MujocoBackend.for_run(cfg, desc, robot)
+    b = MujocoBackend.for_run(None, cfg, desc, robot)
     for _ in range(20):
         b.step(np.zeros(robot.nu))
     assert [p["force"] for p in b.report()["pushes"]] == [[30.0, 0.0, 0.0]]

@@ -46,3 +46,16 @@ def test_drive_armature_reaches_both_models_alike(g1_desc):
     knee_v = robot.joint_v_indices(["left_knee_joint"])[0]
     assert robot.model.armature[knee_v] == 0.02 and mj.dof_armature[knee_v] == 0.02
     assert np.count_nonzero(robot.model.armature) == np.count_nonzero(mj.dof_armature) == 2
+
+
+def test_torque_constants_change_only_when_asked_and_leave_the_other_draws(g1_desc):
+    robot = RobotModel(g1_desc)
+    plain = MujocoSimulator(g1_desc, robot.model, perturbation=SimPerturbation(seed=5)).model
+    kt = MujocoSimulator(
+        g1_desc, robot.model, perturbation=SimPerturbation(seed=5, torque_constant_scale=0.05)
+    ).model
+    np.testing.assert_array_equal(plain.actuator_gear[:, 0], 1.0)  # off by default
+    gear = kt.actuator_gear[:, 0]
+    assert np.all((gear >= 0.95 - 1e-12) & (gear <= 1.05 + 1e-12)) and np.ptp(gear) > 0.02
+    np.testing.assert_array_equal(plain.body_mass, kt.body_mass)  # the same robot otherwise
+    np.testing.assert_array_equal(plain.dof_frictionloss, kt.dof_frictionloss)

@@ -6,7 +6,8 @@ import pytest
 
 from safewbc.robot.description import load_description
 from safewbc.robot.model import RobotModel
-from safewbc.robot_sim.imu import Imu, ImuNoise
+from safewbc.robot_sim.imu import Imu
+from safewbc.robot_sim.noise import ImuNoise
 from safewbc.sim.mujoco_sim import MujocoSimulator
 
 

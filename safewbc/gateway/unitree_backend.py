@@ -17,7 +17,7 @@ that sends no genuine state within `state_timeout_s` is lost: `step` raises `Rob
 
 The link to the robot is anything with `send(LOW_CMD record)` and `receive(timeout_s)` (the
 `LOW_STATE` records waiting, oldest first; empty after the timeout): DDS (`unitree_link.DdsLink`)
-or the stand-in in this process (`robot_sim.standin.StandInLink`).
+or the stand-in in this process (`StandInLink`, for tests).
 """
 
 from __future__ import annotations
@@ -82,13 +82,17 @@ class UnitreeG1Backend(GatewayBackend):
 
     # --- the robot's side --------------------------------------------------------------------
     def _receive(self) -> np.ndarray:
-        """The robot's newest genuine state, newer than the last; bad ones dropped and counted, older
-        genuine ones skipped (counted: the robot ran ahead of the gateway)."""
+        """The robot's newest genuine state, newer than the last; bad ones (and older ones: replays)
+        dropped and counted by reason; genuine ones passed over for a newer one, or repeats of the
+        last, skipped (counted)."""
         deadline = time.monotonic() + self.state_timeout_s
         while True:
             newest = None
             for st in self.link.receive(max(0.0, deadline - time.monotonic())):
                 why = self._reject_reason(st, newest)
+                if why == "not_newer" and self._same_tick(st, newest):
+                    self.skipped += 1  # the same state again (a robot repeating it), not a replay
+                    continue
                 if why is not None:
                     self.rejected[why] += 1
                     continue
@@ -99,6 +103,10 @@ class UnitreeG1Backend(GatewayBackend):
                 return newest
             if time.monotonic() >= deadline:
                 raise RobotSilent(f"no genuine rt/lowstate from the robot within {self.state_timeout_s} s")
+
+    def _same_tick(self, st: np.ndarray, newest: np.ndarray | None) -> bool:
+        last = self.last_tick if newest is None else int(newest["tick"])
+        return int(st["tick"]) == last
 
     def _reject_reason(self, st: np.ndarray, newer_than: np.ndarray | None) -> str | None:
         if st.dtype != LOW_STATE or st.shape != ():

@@ -20,24 +20,11 @@ from __future__ import annotations
 
 import mujoco
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+
+from .noise import ImuNoise
 
 # the body's own frame (mjOBJ_BODY would be its inertial frame: another origin and other axes)
 XBODY = mujoco.mjtObj.mjOBJ_XBODY
-
-
-class ImuNoise(BaseModel):
-    """Per-axis standard deviations and biases; the biases are drawn once per seed."""
-
-    model_config = ConfigDict(extra="forbid")
-    attitude_noise: float = Field(
-        0.0, ge=0, description="rad, white noise per sample and axis of the attitude filter's quaternion"
-    )
-    gyro_noise: float = Field(0.0, ge=0, description="rad/s, white noise per sample")
-    gyro_bias: float = Field(0.0, ge=0, description="rad/s, std of the constant per-axis bias")
-    accel_noise: float = Field(0.0, ge=0, description="m/s^2, white noise per sample")
-    accel_bias: float = Field(0.0, ge=0, description="m/s^2, std of the constant per-axis bias")
-    seed: int = 0
 
 
 class Imu:

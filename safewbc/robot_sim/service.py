@@ -35,6 +35,8 @@ from ..gateway import unitree_dds as dds
 from ..robot.description import load_description
 from ..robot.model import RobotModel
 from ..runtime.mcap_log import McapLogger
+from ..sim.perturbation import SimPerturbation
+from .noise import ImuNoise
 from .standin import StandIn, hold_command
 
 GROUND_TRUTH_TOPIC = "safewbc/ground_truth"
@@ -58,10 +60,12 @@ def run(
     stop: threading.Event | None = None,
     lockstep: bool = False,
     truth_log_path: str | None = None,
+    imu_noise: ImuNoise | None = None,
+    perturbation: SimPerturbation | None = None,
 ) -> dict:
     desc = load_description(robot_name)
     robot = RobotModel(desc)
-    standin = StandIn(desc, robot)
+    standin = StandIn(desc, robot, imu_noise=imu_noise, perturbation=perturbation)
     keep = Domain(domain, config=dds.loopback_config(domain)) if loopback else None
     p = DomainParticipant(domain)
     reliable = Qos(Policy.Reliability.Reliable(duration(seconds=1)), Policy.History.KeepLast(16))
@@ -168,6 +172,12 @@ def main(args) -> int:
     if not 0 <= args.domain <= 232:
         print(f"safewbc robot-sim: error: --domain {args.domain} outside 0..232 (DDS)", file=sys.stderr)
         return 2
+    try:
+        imu_noise = ImuNoise.model_validate_json(args.imu_noise) if args.imu_noise else None
+        perturbation = SimPerturbation.model_validate_json(args.perturbation) if args.perturbation else None
+    except ValueError as e:
+        print(f"safewbc robot-sim: error: {' '.join(str(e).split())}", file=sys.stderr)
+        return 2
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     signal.signal(signal.SIGINT, lambda *_: stop.set())
@@ -181,6 +191,8 @@ def main(args) -> int:
         stop,
         args.lockstep,
         args.truth_log,
+        imu_noise,
+        perturbation,
     )
     print(json.dumps(report), flush=True)
     return 0

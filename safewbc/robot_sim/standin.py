@@ -16,8 +16,9 @@ from ..gateway.unitree_hg import LOW_CMD, LOW_STATE, seal
 from ..robot.description import RobotDescription
 from ..robot.model import RobotModel
 from ..sim.mujoco_sim import MujocoSimulator
-from .imu import Imu, ImuNoise
+from .imu import Imu
 from .motors import MotorBus
+from .noise import ImuNoise
 
 
 class StandIn:

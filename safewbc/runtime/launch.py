@@ -193,6 +193,9 @@ class Launch:
             str(run.control_hz),
         ]
         cmd += ["--truth-log", str((self.out / "ground_truth.mcap").resolve())]
+        cmd += ["--imu-noise", link.standin_imu.model_dump_json()]
+        if link.standin_perturbation is not None:
+            cmd += ["--perturbation", link.standin_perturbation.model_dump_json()]
         cmd += ["--loopback"] if link.loopback else []
         cmd += ["--lockstep"] if self.stack.mode == RunMode.LOCKSTEP else ["--start-held"]
         log = open(self.out / "logs" / "robot_sim.log", "wb")

@@ -16,7 +16,9 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from schemas import RunMode
 
 from ..experiments import ConfigError, RunConfig, make_config, parse_value
+from ..robot_sim.noise import ImuNoise
 from ..safety.safe_stop import StopKind
+from ..sim.perturbation import SimPerturbation
 
 
 class GatewayKind(StrEnum):
@@ -37,6 +39,10 @@ class UnitreeLinkConfig(BaseModel):
     )
     observer_bandwidth: float = Field(200.0, gt=0, description="contact-wrench observer, 1/s")
     robot_sim: bool = Field(False, description="the launcher also starts the stand-in (`safewbc robot-sim`)")
+    standin_imu: ImuNoise = Field(default_factory=ImuNoise, description="the stand-in's IMU noise and biases")
+    standin_perturbation: SimPerturbation | None = Field(
+        None, description="the stand-in's MuJoCo model against the description (masses, friction, ...)"
+    )
 
 
 class WbcWait(StrEnum):

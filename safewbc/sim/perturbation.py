@@ -4,7 +4,9 @@ The controller keeps the nominal description; the simulator's model is changed a
 every body's mass and inertia scaled by (1 + e), e ~ U(−mass_scale, mass_scale); every body's
 centre of mass moved by U(−com_offset_m, com_offset_m) per axis; every actuated joint given dry
 friction U(0, joint_friction_nm) N m; the drives' armature scaled by U(1 − armature_scale,
-1 + armature_scale). The same seed gives the same robot. Measurements that judge the run (the
+1 + armature_scale); optionally every drive's torque constant scaled by U(1 − torque_constant_scale,
+1 + torque_constant_scale) (its actuator gear: the torque it makes for the one commanded, which
+is what a robot's `tau_est` reports). The same seed gives the same robot. Measurements that judge the run (the
 summary's CoM, contact wrenches) come from this perturbed model: it is the robot.
 """
 
@@ -21,6 +23,9 @@ class SimPerturbation(BaseModel):
     com_offset_m: float = Field(0.01, ge=0, le=0.05, description="per body and axis, m")
     joint_friction_nm: float = Field(0.2, ge=0, le=5.0, description="dry friction per actuated joint, N m")
     armature_scale: float = Field(0.2, ge=0, le=1.0, description="relative, per drive")
+    torque_constant_scale: float = Field(
+        0.0, ge=0, le=0.3, description="relative, per drive: the torque it makes for the one commanded"
+    )
 
 
 def perturb(model, actuated_joints: list[str], p: SimPerturbation) -> dict:
@@ -38,6 +43,9 @@ def perturb(model, actuated_joints: list[str], p: SimPerturbation) -> dict:
     )
     model.dof_frictionloss[dofs] = rng.uniform(0.0, p.joint_friction_nm, len(dofs))
     model.dof_armature[dofs] *= rng.uniform(1.0 - p.armature_scale, 1.0 + p.armature_scale, len(dofs))
+    if p.torque_constant_scale:  # drawn last: the draws above stay those of the same seed without it
+        kt = rng.uniform(1.0 - p.torque_constant_scale, 1.0 + p.torque_constant_scale, model.nu)
+        model.actuator_gear[:, 0] *= kt
     data = mujoco.MjData(model)
     mujoco.mj_setConst(model, data)
     return {
