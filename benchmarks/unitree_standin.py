@@ -9,7 +9,7 @@ estimate; the stand-in is not its model (masses and inertias ±10 %, link CoM of
 joint friction up to 0.2 N m, drive armature ±20 %, torque constants ±5 %, seeded) and its IMU is
 a MEMS one (attitude-filter noise, gyroscope and accelerometer noise and bias). `stand` is the
 squat with zero depth and amplitude (20 s standing: the position drift). Prints one line per
-run and writes `results.json` in the output directory.
+run and writes `results.json` in the output directory and `results/unitree_standin_<mode>.json`.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ import sys
 import time
 from pathlib import Path
 
+RESULTS = Path(__file__).resolve().parent / "results"
 DURATIONS = {"squat": 20.0, "bow": 8.0, "arms": 30.0, "walk": 20.0, "stand": 20.0}
 IMU = {
     "attitude_noise": 0.002,
@@ -96,9 +97,9 @@ def main() -> int:
         rows.append(row)
         print(json.dumps(row), flush=True)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "results.json").write_text(
-        json.dumps({"mode": args.mode, "seed": args.seed, "runs": rows}, indent=2)
-    )
+    text = json.dumps({"mode": args.mode, "seed": args.seed, "imu": IMU, "runs": rows}, indent=2)
+    (out / "results.json").write_text(text)
+    (RESULTS / f"unitree_standin_{args.mode}.json").write_text(text)
     return 0 if all(r["rc"] == 0 for r in rows) else 1
 
 

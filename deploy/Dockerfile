@@ -22,7 +22,9 @@ COPY schemas /tmp/src/schemas
 # Non-editable install into the image's site-packages, every dependency at the version
 # constraints.txt locks (the same set as the README's install), then drop the sources: the
 # services run from the installed packages (`python -m services.<name>`, console script `safewbc`).
-RUN pip install -c /tmp/src/constraints.txt /tmp/src \
+# The `unitree` extra (Cyclone DDS) is in: the gateway can drive a G1 (`--gateway unitree-g1`) and
+# the image can run the stand-in (`safewbc robot-sim g1`).
+RUN pip install -c /tmp/src/constraints.txt "/tmp/src[unitree]" \
     && rm -rf /tmp/src \
     && useradd --create-home --uid 1000 --shell /usr/sbin/nologin safewbc \
     && mkdir -p /config /logs /deploy/zenoh \

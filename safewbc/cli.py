@@ -74,9 +74,13 @@ def cmd_launch(args) -> int:
     if not mcap.exists():
         print(f"safewbc: error: no log written ({mcap})", file=sys.stderr)
         return rc or 1
-    from .evaluation.report import build_report
+    from .evaluation.report import ReportError, build_report
 
-    summary = build_report(mcap, out)
+    try:
+        summary = build_report(mcap, out)
+    except ReportError as e:
+        print(f"safewbc: error: {e} (service logs: {out / 'logs'})", file=sys.stderr)
+        return rc or 1
     ok = print_summary(summary)
     print_loop(summary.loop)
     print(f"  wrote {mcap}, {out / 'summary.json'} and plots")

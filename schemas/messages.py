@@ -228,6 +228,11 @@ class SafetyStatus(_Msg):
         max_length=64,
         description="services whose liveliness tokens the monitor sees (the gateway starts when all are)",
     )
+    on_estimates: list[Name] = Field(
+        default_factory=list,
+        max_length=16,
+        description="checks that ran on estimates (the newest state's `estimated` field groups)",
+    )
 
 
 class EStop(_Msg):
@@ -335,6 +340,9 @@ class LoopReport(_Msg):
     fall_reason: Text | None = None
     pushes: list[PushRecord] = Field(default_factory=list, max_length=MAX_ITEMS)
     leg_collisions: int = 0
+    robot_tick0_ms: int | None = Field(
+        None, description="hardware gateway: the robot's tick (ms) at the run's t = 0 (its clock)"
+    )
     robot_states: int | None = Field(
         None, description="hardware gateway: genuine states taken from the robot"
     )

@@ -314,9 +314,13 @@ def test_dockerfile_installs_the_project_and_all_its_packages():
             )
     runs = " && ".join(rest for op, rest in ins if op == "RUN")
     m = re.search(r"pip install\s+(?:(?:-c|--constraint)\s+\S+\s+|-\S+\s+)*(\S+)", runs)
-    assert m and m.group(1).rstrip("/") in (project_dir, "."), (
+    target = m.group(1).strip("\"'") if m else ""
+    extras = re.search(r"\[([^\]]*)\]$", target)
+    assert target.split("[")[0].rstrip("/") in (project_dir, "."), (
         f"pip install does not install {project_dir}: {runs}"
     )
+    # the image drives a G1 too (`--gateway unitree-g1`, `safewbc robot-sim`)
+    assert extras and "unitree" in extras.group(1).split(","), f"the unitree extra is not installed: {runs}"
     assert "-e " not in runs and "--editable" not in runs
     # the same locked dependency set as the README's install (dev.py)
     assert copies.get("constraints.txt", "").rstrip("/") == project_dir, "constraints.txt is not copied"

@@ -85,3 +85,22 @@ def test_the_readings_land_in_each_joints_slot_sealed(g1_bus):
         assert state["motor_state"]["q"][slot] == pytest.approx(q[j], abs=1e-6)
         assert state["motor_state"]["tau_est"][slot] == pytest.approx(tau[j], abs=1e-5)
     assert np.all(state["motor_state"]["q"][29:] == 0)  # the unused slots stay empty
+
+
+def test_a_command_counter_that_does_not_advance_is_a_replay(g1_bus):
+    desc, bus = g1_bus
+    n = len(desc.actuated_joints)
+
+    def counted(counter, tau):
+        cmd = _command(desc, tau=tau)
+        cmd["reserve"][0] = counter
+        return seal(cmd)
+
+    assert bus.take(counted(7, 1.0))
+    assert not bus.take(counted(7, 9.0)) and not bus.take(counted(3, 9.0))  # again, older
+    assert bus.rejected == {"replayed": 2}
+    np.testing.assert_allclose(bus.torque(np.zeros(n), np.zeros(n)), 1.0)
+    assert bus.take(counted(8, 2.0))
+    assert bus.take(counted(0, 3.0))  # no counter (Unitree's SDK): taken as the robot takes it
+    assert bus.take(counted(2**32 - 1, 4.0)) is False  # far behind 8 in the uint32 window
+    assert bus.take(counted(9, 5.0)) and bus.taken == 4

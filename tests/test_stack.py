@@ -535,13 +535,17 @@ def test_hung_monitor_neither_stalls_the_loop_nor_loses_the_log(tmp_path):
 
 
 def test_a_monitor_behind_in_realtime_checks_the_present_and_logs_the_past(tmp_path):
-    """Realtime, a monitor frozen for 0.3 s (SIGSTOP) finds 150 states waiting when it resumes: it
+    """Realtime, a monitor frozen for 0.3 s (SIGSTOP) finds 75 states waiting when it resumes: it
     checks them `shed_spacing_ms` apart and the newest (CheckShedding), every state is still
     logged, its status is about the present again, and the gateway never stops (the lag budget
     here, 1 s, is well above the freeze)."""
     frozen, threads = {}, []
     freeze = _freeze_monitor_hook(0.3, frozen, threads)
-    stack = _stack("squat", 3.0, mode="realtime", monitor_max_lag_s=1.0)
+    # 250 Hz: at 500 Hz the four services need both cores of this VM, and in its noisy stretches the
+    # monitor is behind before the freeze already (shedding from the start): the test would
+    # measure the VM, not the catch-up
+    cfg = make_config("squat", ["control_hz=250"], duration=3.0)
+    stack = StackConfig.for_run(cfg, "realtime", monitor_max_lag_s=1.0)
     try:
         rc, _ = _launch(stack, tmp_path, hooks=[(1.5, freeze)])
     finally:

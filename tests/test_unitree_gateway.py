@@ -5,6 +5,7 @@ does not measure; the run is judged on the stand-in's ground truth (`ground_trut
 no controller-side service reads.
 """
 
+import json
 import os
 import random
 import signal
@@ -23,7 +24,7 @@ from safewbc.robot.model import RobotModel  # noqa: E402
 from safewbc.runtime.launch import Launch  # noqa: E402
 from safewbc.runtime.mcap_log import messages_by_topic  # noqa: E402
 from safewbc.runtime.stack import GatewayKind, StackConfig, UnitreeLinkConfig  # noqa: E402
-from schemas import GatewayStatus, RobotState, TorqueCommand  # noqa: E402
+from schemas import GatewayStatus, RobotState, SafetyStatus, TorqueCommand  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -60,6 +61,10 @@ def test_a_squat_on_the_stand_in_passes_judged_on_its_ground_truth(tmp_path):
     failed = [c for c in acceptance(summary) if c.passed is False]
     assert not failed, failed
     assert summary.loop["robot_states_rejected"] == {}
+    # the monitor says which of its checks ran on estimates
+    statuses = _rows(tmp_path / "run.mcap", "safety/status", SafetyStatus)
+    assert statuses[-1].on_estimates == ["barriers", "cop", "fall", "friction", "zmp"]
+    assert summary.safety.checks_on_estimates == statuses[-1].on_estimates
 
 
 def test_killing_the_wbc_the_stand_in_gets_stop_commands_in_20_ms_and_stays_up(tmp_path):
@@ -106,3 +111,79 @@ def test_no_controller_side_service_reads_the_ground_truth():
             text = path.read_text()
             for word in ("ground_truth", "GroundTruth", "robot_sim"):
                 assert word not in text, f"{path} names {word}"
+
+
+def test_forged_and_replayed_dds_samples_are_dropped_counted_and_survived(tmp_path):
+    """A participant on the robot's DDS domain replays genuine rt/lowcmd and rt/lowstate samples
+    it recorded, sends them with a broken CRC, with NaN under a valid CRC, and as another machine:
+    the stand-in and the gateway drop each kind and count it, and the squat passes on the truth."""
+    import threading
+    import time
+
+    import numpy as np
+    from cyclonedds.domain import Domain, DomainParticipant
+    from cyclonedds.pub import DataWriter
+    from cyclonedds.qos import Policy, Qos
+    from cyclonedds.sub import DataReader
+    from cyclonedds.topic import Topic
+
+    from safewbc.gateway import unitree_dds as dds
+    from safewbc.gateway.unitree_hg import seal
+
+    stack = _stack("squat", 2.5)
+    dom = stack.unitree.domain
+    keep = Domain(dom, config=dds.loopback_config(dom))
+    p = DomainParticipant(dom)
+    history = Qos(Policy.History.KeepLast(64))
+    r_cmd = DataReader(p, Topic(p, dds.LOWCMD_TOPIC, dds.LowCmd_), qos=history)
+    r_state = DataReader(p, Topic(p, dds.LOWSTATE_TOPIC, dds.LowState_), qos=history)
+    w_cmd = DataWriter(p, Topic(p, dds.LOWCMD_TOPIC, dds.LowCmd_))
+    w_state = DataWriter(p, Topic(p, dds.LOWSTATE_TOPIC, dds.LowState_))
+    sent = {"cmd": 0, "state": 0}
+    threads = []
+
+    def attack(_launch):
+        def run():
+            cmds = [dds.lowcmd_from_dds(m) for m in dds.take_valid(r_cmd, 200)][:50]
+            states = [dds.lowstate_from_dds(m) for m in dds.take_valid(r_state, 200)][:50]
+            time.sleep(0.3)  # the robot has moved on: these are replays now
+            for c in cmds:
+                bad = c.copy()
+                bad["crc"] ^= 0xFFFF
+                nan = c.copy()
+                nan["motor_cmd"]["tau"][0] = np.nan
+                other = c.copy()
+                other["mode_machine"] = (int(c["mode_machine"]) + 1) % 256
+                for rec in (c, bad, seal(nan), seal(other)):
+                    w_cmd.write(dds.lowcmd_to_dds(rec))
+                    sent["cmd"] += 1
+            for s in states:
+                bad = s.copy()
+                bad["crc"] ^= 1
+                for rec in (s, bad):
+                    w_state.write(dds.lowstate_to_dds(rec))
+                    sent["state"] += 1
+
+        t = threading.Thread(target=run)
+        threads.append(t)
+        t.start()
+
+    dds.take_valid(r_cmd, 1000)
+    try:
+        rc, _ = _launch(stack, tmp_path, hooks=[(1.0, attack)])
+    finally:
+        for t in threads:
+            t.join()
+        del keep
+    assert rc == 0 and sent["cmd"] > 0 and sent["state"] > 0, sent
+    report = json.loads((tmp_path / "logs" / "robot_sim.log").read_text().strip().splitlines()[-1])
+    dropped = report["commands_rejected"]
+    print("stand-in dropped", dropped)
+    for reason in ("replayed", "bad_crc", "non_finite", "wrong_mode_machine"):
+        assert dropped.get(reason, 0) > 0, (reason, dropped)
+    summary = build_report(tmp_path / "run.mcap", plots=False)
+    rejected = summary.loop["robot_states_rejected"]
+    print("gateway dropped", rejected)
+    assert rejected.get("bad_crc", 0) > 0 and rejected.get("not_newer", 0) > 0, rejected
+    failed = [c for c in acceptance(summary) if c.passed is False]
+    assert not failed, failed

@@ -11,14 +11,14 @@ constants:
   still (`calibrate`);
 - velocity, at the IMU's origin (where the accelerometer measures, so no lever-arm terms):
   predict  v_i ← v_i + Δt (R_i f_i + g)                     (g = (0, 0, −9.81) m/s²)
-  correct  v_i ← v_i + (Δt / τ_v) (v_i,legs − v_i)
+  correct  v_i ← v_i + (1 − e^{−Δt/τ_v}) (v_i,legs − v_i)      (≈ Δt/τ_v: a steady-state gain)
   where every foot in contact is taken as still: from its Jacobian J_c (LOCAL_WORLD_ALIGNED, the
   base's linear columns are R_b), 0 = R_b v_b + J_c,ω [ω_b; q̇_j] gives v_b, and
   v_i,legs = R_b (v_b + ω_b × p_bi), averaged over the feet in contact;
 - position: each foot that touches down is anchored where the estimate puts it, on the floor
   (z = `floor_z`: the flat-floor assumption); while it stays in contact p_b,legs = anchor − (p_c − p_b)
   from the kinematics, averaged over the feet in contact, and
-  p_b ← p_b + Δt v_b + (Δt / τ_p) (p_b,legs − p_b − Δt v_b).
+  p_b ← p_b + Δt v_b + (1 − e^{−Δt/τ_p}) (p_b,legs − p_b − Δt v_b).
 With no foot in contact (a flight or a fall) velocity and position are integrated from the IMU
 alone. The estimate starts with the soles on the floor under the base at x = y = 0 (the robot's
 own world: where it stood up), at rest.
@@ -30,6 +30,7 @@ as that filter's does; the gyro bias is constant after calibration.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -39,6 +40,12 @@ from pydantic import BaseModel, ConfigDict, Field
 from ..robot.model import RobotModel
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
+
+
+def gain(dt: float, tau: float) -> float:
+    """The correction gain of a first-order filter with time constant `tau` over a step `dt`:
+    dt / tau for short steps, never above 1 for long ones (a gap in the state stream)."""
+    return 1.0 - math.exp(-dt / tau)
 
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -159,12 +166,12 @@ class BaseStateEstimator:
                 p_legs += self.anchors[name] - rel
             v_legs /= len(in_contact)
             p_legs /= len(in_contact)
-            self.v_imu += (dt / self.cfg.velocity_tau_s) * (v_legs - self.v_imu)
+            self.v_imu += gain(dt, self.cfg.velocity_tau_s) * (v_legs - self.v_imu)
         v_base_w = self.v_imu - cross(omega_w, lever_w)
         self.v[:3] = R_b.T @ v_base_w
         self.q[:3] = p_pred
         if in_contact:
-            self.q[:3] += (dt / self.cfg.position_tau_s) * (p_legs - p_pred)
+            self.q[:3] += gain(dt, self.cfg.position_tau_s) * (p_legs - p_pred)
         return self.q, self.v
 
     def _anchor(self, name: str) -> None:

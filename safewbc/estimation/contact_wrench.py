@@ -6,8 +6,11 @@ al. 2017, "Robot collisions", eq. 26). With p = M(q) v and the dynamics M v̇ + 
 
     r_k = K_o (p_k − p_0 − Σ_{j≤k} Δt (B τ_j + C_jᵀ v_j − g_j + r_{j−1}))
 
-follows τ_c through a first-order lag of bandwidth K_o (1/s) without differentiating v; it starts
-from the static estimate r_0 = g − B τ (the robot at rest at the first sample). The
+follows τ_c through a first-order lag of bandwidth K_o (1/s) without differentiating v. Written as
+r_k = r_{k−1} + α ((p_k − p_{k−1})/Δt − β_k − r_{k−1}) (β = B τ + Cᵀ v − g) it is the same for
+α = K_o Δt; α = 1 − e^{−K_o Δt} keeps it stable when states arrive late (a gap in the robot's
+stream). It starts from the static estimate r_0 = g − B τ (the robot at rest at the first
+sample). The
 wrenches are then the least-squares split λ = argmin ‖Σ_c J_cᵀ λ_c − r‖ over the contact frames'
 Jacobians (LOCAL_WORLD_ALIGNED: world axes, about each sole origin, as the `state` message's
 wrenches). It assumes: the model's masses and inertias (a real robot differs: the error goes into
@@ -37,26 +40,25 @@ class ContactWrenchObserver:
         self.K = float(bandwidth)
         self.names = list(robot.contact_frame_ids)
         self.r = np.zeros(robot.nv)
-        self.integral = np.zeros(robot.nv)
-        self.p0: np.ndarray | None = None
+        self.p_last: np.ndarray | None = None
 
     def update(self, dt: float, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> dict[str, np.ndarray]:
         """One observer step with the motors' torques τ (description order); returns the wrench
         [f; m] per contact frame."""
-        if self.K * dt >= 1.0:
-            raise ValueError(f"observer bandwidth {self.K} /s is unstable at dt = {dt} s (K dt >= 1)")
+        if not dt > 0:
+            raise ValueError(f"observer step must be > 0 s, got {dt}")
         rob = self.robot
         rob.update(q, v)  # M, nle = C v + g, Jacobians
         C = pin.computeCoriolisMatrix(rob.model, rob.data, q, v)
         g = rob.h - C @ v  # nle = C v + g
         p = rob.M @ v
-        if self.p0 is None:  # at rest: τ_c = g − B τ, and r starts there (no transient)
-            self.p0 = p.copy()
-            self.r = g - rob.B @ tau
-            self.integral = -self.r / self.K - dt * (rob.B @ tau + C.T @ v - g + self.r)
         beta = rob.B @ tau + C.T @ v - g
-        self.integral += dt * (beta + self.r)
-        self.r = self.K * (p - self.p0 - self.integral)
+        if self.p_last is None:  # at rest: τ_c = g − B τ, and r starts there (no transient)
+            self.r = g - rob.B @ tau
+        else:
+            alpha = 1.0 - np.exp(-self.K * dt)  # K Δt for Δt ≪ 1/K; stable for any Δt
+            self.r += alpha * ((p - self.p_last) / dt - beta - self.r)
+        self.p_last = p
         A = np.hstack([rob.frame_jacobian(rob.contact_frame_ids[n]).T for n in self.names])
         # least squares through the normal equations (12 unknowns for two feet; A has full column
         # rank: each foot's wrench moves its own leg's joints)

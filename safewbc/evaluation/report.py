@@ -62,16 +62,23 @@ def _parse(rows, model):
 TRUTH_LOG = "ground_truth.mcap"  # written by the stand-in (`safewbc robot-sim --truth-log`)
 
 
-def _truth_by_ms(path: Path, robot: str) -> dict | None:
-    """The stand-in's ground-truth states by robot time in ms (the gateway's tick clock), or None
-    without a truth log (a MuJoCo gateway's states are the simulator's own)."""
+def _truth_by_ms(path: Path, robot: str, tick0_ms: int = 0) -> dict | None:
+    """The stand-in's ground-truth states by the run's time in ms (the robot's tick less its tick
+    at the run's start, `LoopReport.robot_tick0_ms`: the stand-in's clock starts when it does), or
+    None without a truth log (a MuJoCo gateway's states are the simulator's own). Each is
+    re-stamped with the run's time."""
     if not path.exists():
         return None
     try:
         rows = messages_by_topic(path).get(key(robot, "state"), [])
     except LogError as e:
         raise ReportError(f"unreadable ground truth {path}: {e}") from e
-    return {round(m.header.t * 1e3): m for m in _parse(rows, RobotState)}
+    out = {}
+    for m in _parse(rows, RobotState):
+        ms = round(m.header.t * 1e3) - tick0_ms
+        if ms >= 0:
+            out[ms] = m.model_copy(update={"header": m.header.model_copy(update={"t": ms * 1e-3})})
+    return out
 
 
 class EstimationJudge:
@@ -160,7 +167,9 @@ def build_report(
     if not states:
         raise ReportError(f"{mcap_path}: no robot states in the log")
 
-    truth = _truth_by_ms(mcap_path.parent / TRUTH_LOG, robot_name)
+    done = [e for e in events if e.service == "sim" and e.event == "done"]
+    tick0 = (done[-1].data.robot_tick0_ms or 0) if done and done[-1].data else 0
+    truth = _truth_by_ms(mcap_path.parent / TRUTH_LOG, robot_name, tick0)
     judge = EstimationJudge(robot.mass) if truth is not None else None
     failures = 0
     for st in states:
@@ -206,7 +215,6 @@ def build_report(
             degraded=dg is not None and dg.degraded == "barrier_slack",
         )
 
-    done = [e for e in events if e.service == "sim" and e.event == "done"]
     loop = done[-1].data.model_dump(mode="json", exclude={"kind"}) if done and done[-1].data else {}
     monitor = None
     for e in events:
@@ -255,6 +263,7 @@ def build_report(
                 "monitor_states_checked": monitor.states_checked if monitor else None,
                 "monitor_states_shed": monitor.states_shed if monitor else None,
                 "missing_from_log": monitor.missing_from_log if monitor else None,
+                "checks_on_estimates": sorted({c for st in statuses for c in st.on_estimates}) or None,
             },
             "service_events": [
                 f"{e.service}:{e.event}" + (f" ({e.detail[:120]})" if e.detail and e.event != "done" else "")

@@ -88,6 +88,7 @@ class SafetyAccount(_Part):
     monitor_states_checked: int | None = None  # None: the monitor was killed before its account
     monitor_states_shed: int | None = None  # logged, not checked: the monitor was behind
     missing_from_log: int | None = None
+    checks_on_estimates: list[str] | None = None  # the monitor's checks that read estimated fields
 
 
 class EstimationAccount(_Part):

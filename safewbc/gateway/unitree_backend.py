@@ -1,9 +1,10 @@
 """A Unitree G1 as the gateway's robot: `rt/lowcmd` out, `rt/lowstate` in, the base estimated.
 
 Each `step` sends one sealed `LowCmd_` (every used motor in mode 1 with τ_ff = the core's torque,
-k_p = k_d = 0: the drives apply the torque as is) and waits for the robot's next `LowState_`
-(a newer `tick`). That state is checked (CRC, `mode_machine`, finite values; a bad one is
-dropped, counted, and the next awaited) and turned into what the `state` message carries:
+k_p = k_d = 0: the drives apply the torque as is; `reserve[0]` counts the commands, under the
+CRC) and waits for the robot's next `LowState_` (a newer `tick`). That state is checked (CRC,
+`mode_machine`, finite values; a bad one is dropped, counted, and the next awaited) and turned
+into what the `state` message carries:
 joints as measured; base orientation, angular and linear velocity and position estimated from
 the IMU and the legs (`estimation.BaseStateEstimator`); contact wrenches estimated from the
 motors' `tau_est` (`estimation.ContactWrenchObserver`) and contact states from those
@@ -74,6 +75,7 @@ class UnitreeG1Backend(GatewayBackend):
         self.mode_machine: int | None = None  # the robot's, from its first genuine state
         self.last_tick: int | None = None
         self.skipped = 0
+        self.sent = 0
         self.contacts = dict(self.detector.state)  # a robot starts standing
         first = self._receive()
         self.mode_machine = int(first["mode_machine"])
@@ -157,6 +159,8 @@ class UnitreeG1Backend(GatewayBackend):
         mc = cmd["motor_cmd"]
         mc["mode"][self.slots] = 1
         mc["tau"][self.slots] = torque
+        self.sent += 1
+        cmd["reserve"][0] = self.sent & 0xFFFFFFFF or 1  # a counter under the CRC (never 0)
         return seal(cmd)
 
     def step(self, torque: np.ndarray) -> None:
@@ -169,6 +173,7 @@ class UnitreeG1Backend(GatewayBackend):
 
     def report(self) -> dict:
         return {
+            "robot_tick0_ms": self.tick0,
             "robot_states": self.states,
             "robot_states_skipped": self.skipped,
             "robot_states_rejected": dict(self.rejected),
@@ -176,18 +181,22 @@ class UnitreeG1Backend(GatewayBackend):
 
 
 def for_run(stack, cfg, desc, robot) -> UnitreeG1Backend:
-    """The backend of a distributed run (`StackConfig.unitree`) over DDS. Lockstep (only with the
-    stand-in, which steps on each command): a reliable state reader and the lockstep command
-    timeout as the wait for a state; realtime: `state_timeout_s`."""
+    """The backend of a distributed run (`StackConfig.unitree`) over DDS. The first state is awaited
+    up to `start_timeout_s`. Lockstep (only with the stand-in, which steps on each command): a
+    reliable state reader and the lockstep command timeout as the wait for a state; realtime:
+    `unitree.state_timeout_s`."""
     from .unitree_link import DdsLink  # the `unitree` extra
 
     link_cfg = stack.unitree
     lockstep = str(stack.mode) == "lockstep"
     link = DdsLink(link_cfg.domain, link_cfg.loopback, reliable_state=lockstep)
-    timeout = stack.start_timeout_s if lockstep else link_cfg.state_timeout_s
+    # the first state may take discovery: the start timeout; then the run's
     backend = UnitreeG1Backend(
-        desc, link, cfg.control_hz, observer_bandwidth=link_cfg.observer_bandwidth, state_timeout_s=timeout
+        desc,
+        link,
+        cfg.control_hz,
+        observer_bandwidth=link_cfg.observer_bandwidth,
+        state_timeout_s=stack.start_timeout_s,
     )
-    if lockstep:
-        backend.state_timeout_s = stack.command_timeout_s
+    backend.state_timeout_s = stack.command_timeout_s if lockstep else link_cfg.state_timeout_s
     return backend

@@ -8,6 +8,12 @@ its CRC matches (`unitree_hg`), its `mode_machine` is the robot's, and every val
 otherwise it is dropped and counted by reason, and the drives keep running the last command they
 took. That is also what they do when commands stop coming: the drives hold the last setpoint
 (the stand-in has no timeout of its own; the gateway's watchdog is the robot-side safety).
+
+Replays: a command whose `reserve[0]` counter (the unitree-g1 gateway writes one, under the CRC)
+is not newer than the last one taken is dropped and counted. Unitree documents no such check for
+the G1: on the robot a replayed LowCmd_ has a valid CRC and is a command, and what keeps one out
+is the network (the robot's own LAN, DDS security). Commands without a counter (0, as Unitree's
+SDK sends them) are taken as the robot takes them.
 """
 
 from __future__ import annotations
@@ -33,6 +39,7 @@ class MotorBus:
         self.tau_ff, self.kp, self.kd = np.zeros(n), np.zeros(n), np.zeros(n)
         self.q_des, self.dq_des = np.zeros(n), np.zeros(n)
         self.taken = 0
+        self.counter: int | None = None  # the newest command counter taken (`reserve[0]`, 0 = none)
         self.rejected: Counter = Counter()
 
     def take(self, cmd: np.ndarray) -> bool:
@@ -51,8 +58,13 @@ class MotorBus:
         if not np.all(np.isfinite(values)):
             self.rejected["non_finite"] += 1
             return False
+        counter = int(cmd["reserve"][0])
+        if counter and self.counter is not None and not 0 < (counter - self.counter) % 2**32 < 2**31:
+            self.rejected["replayed"] += 1
+            return False
         self.tau_ff, self.kp, self.kd, self.q_des, self.dq_des = values
         self.enabled = m["mode"] != 0
+        self.counter = counter or self.counter
         self.taken += 1
         return True
 

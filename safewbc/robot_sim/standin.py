@@ -15,6 +15,7 @@ from ..control.rotations import euler_zyx
 from ..gateway.unitree_hg import LOW_CMD, LOW_STATE, seal
 from ..robot.description import RobotDescription
 from ..robot.model import RobotModel
+from ..safety.safe_stop import StandingGravity
 from ..sim.mujoco_sim import MujocoSimulator
 from .imu import Imu
 from .motors import MotorBus
@@ -77,13 +78,16 @@ class StandIn:
 
 
 def hold_command(standin: StandIn, desc: RobotDescription, robot: RobotModel) -> np.ndarray:
-    """A sealed LowCmd_ holding the standing posture with the description's stop gains."""
+    """A sealed LowCmd_ holding the standing posture: the description's stop gains around it and
+    its static gravity torques on both feet as feed-forward (a robot's own stand mode)."""
     kp, kd, _ = desc.safe_stop_arrays()
+    q0 = robot.standing_configuration()
     cmd = np.zeros((), LOW_CMD)
     cmd["mode_machine"] = standin.bus.mode_machine
     mc, slots = cmd["motor_cmd"], desc.motor_slots()
     mc["mode"][slots], mc["kp"][slots], mc["kd"][slots] = 1, kp, kd
-    mc["q"][slots] = robot.standing_configuration()[standin.joint_q]
+    mc["q"][slots] = q0[standin.joint_q]
+    mc["tau"][slots] = StandingGravity(robot)(q0)
     return seal(cmd)
 
 

@@ -113,6 +113,13 @@ class StackConfig(BaseModel):
         GatewayKind.MUJOCO, description="the robot behind the gateway (`safewbc.gateway` backends)"
     )
     unitree: UnitreeLinkConfig = Field(default_factory=UnitreeLinkConfig)
+    command_wait_fraction: float = Field(
+        0.8,
+        gt=0,
+        lt=1,
+        description="realtime, a robot that paces the loop (unitree-g1): how long the gateway waits "
+        "for a state's command before it sends the newest one, as a share of the control period",
+    )
     start_timeout_s: float = Field(60.0, gt=0)
     command_timeout_s: float = Field(
         5.0, gt=0, description="lockstep: longest wait for the command of a tick"

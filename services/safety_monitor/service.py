@@ -49,6 +49,20 @@ from schemas.topics import key, topic_of_key
 log = logging.getLogger("safewbc.safety_monitor")
 
 
+# which checks read which field groups of the state: a gateway that estimates a group (a hardware
+# gateway, `RobotState.estimated`) makes those checks judgements on estimates
+CHECKS_OF_FIELDS = {
+    "base_pose": ("barriers", "fall"),  # the monitor's kinematics place the robot by its base
+    "base_velocity": (),  # no check reads velocities
+    "wrenches": ("cop", "friction", "zmp"),
+}
+
+
+def checks_on_estimates(estimated) -> list[str]:
+    """The monitor's checks whose inputs the gateway says are estimates."""
+    return sorted({c for f in estimated for c in CHECKS_OF_FIELDS.get(f, ())})
+
+
 class SafetyChecker:
     """Measured-state safety checks with persistence (robot time)."""
 
@@ -108,6 +122,7 @@ class SafetyChecker:
         condition is reached."""
         d = self.data
         load_state(self.model, d, self.map, np.asarray(msg.q), np.asarray(msg.v))
+        self.status["on_estimates"] = checks_on_estimates(msg.estimated)
         self.last_state_wall = time.monotonic()
         self.checks += 1
         violations = []
@@ -315,6 +330,7 @@ class MonitorService:
             states_shed=self.shedding.shed,
             log_error=None if self.logger.error is None else self.logger.error[:1000],
             peers_alive=sorted(self.peers),
+            on_estimates=st.get("on_estimates", []),
         )
 
     def _drain(self, publish_status: bool = False) -> None:

@@ -393,6 +393,8 @@ class Gateway:
                 if cmd is not None:
                     self.torque = cmd
                     self.applied += 1
+            if realtime and not warmup and self.backend.paced_by_robot:
+                self._await_command(tick)
             for sub in range(self.steps_per_tick):
                 if realtime and not warmup:
                     target = wall0 + (tick * self.steps_per_tick + sub) * self.backend.step_s
@@ -424,6 +426,21 @@ class Gateway:
         self.p_events.put(self.backend.time, service="sim", event="done", detail=end_reason, data=report)
         log.info("done: %s", stats)
         return 0
+
+    def _await_command(self, tick: int) -> None:
+        """Realtime, a robot that paces the loop: its next state comes one period after this one
+        whatever the gateway does, so the command for this tick is awaited until
+        `command_wait_fraction` of the period after the state went out (then the newest command
+        is sent, and the tick counts late if it was not this one)."""
+        with self.cond:
+            sent = self.state_sent_at.get(tick)
+            if sent is None:
+                return
+            deadline = sent + self.stack.command_wait_fraction * self.period
+            while tick not in self.commands and not self.stop.is_set() and self.mode == ActuationMode.TORQUE:
+                if (left := deadline - time.perf_counter()) <= 0:
+                    return
+                self.cond.wait(left)
 
     def _realtime_command(self, tick: int, sub: int) -> None:
         """Realtime: watchdog on the newest command's age (a stale command is never applied),
