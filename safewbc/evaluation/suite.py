@@ -2,7 +2,8 @@
 
 Each experiment runs its own part (`Experiment.run_suite`): one run for most, the push search and
 the barrier runs for `push`; then the parts that are not one experiment (`PARTS`: the
-push-recovery envelope, in-process, `experiments/push_envelope.py`). A run goes through the
+push-recovery envelope, in-process, `experiments/push_envelope.py`; the hardware gateway: walking
+on the G1 stand-in over its own protocol, on estimates). A run goes through the
 distributed stack (the four services over Zenoh, lockstep) and is judged from the summary rebuilt
 from its log, or in one process with `--local`. `suite.json` in the output directory lists every
 run and whether it passed.
@@ -11,6 +12,7 @@ run and whether it passed.
 from __future__ import annotations
 
 import json
+import random
 from pathlib import Path
 
 from ..experiments import EXPERIMENTS, ConfigError, make_config, push_envelope
@@ -20,8 +22,42 @@ from .summary import Summary
 # realtime timing depends on the machine (benchmarks/loop_benchmark.py measures it); --realtime
 # adds this run: (name, scenario, overrides)
 REALTIME = ("squat_realtime", "squat", {"duration": 20.0})
+
+
 # parts of the suite that are not one experiment's runs: name -> procedure(suite) -> passed
-PARTS = {"push_envelope": push_envelope.run_suite_part}
+def hardware_gateway(suite: "Suite") -> bool:
+    """Walking on the G1 stand-in over its own DDS protocol (`--gateway unitree-g1 --robot-sim`):
+    the controller acts on the gateway's estimates, the stand-in is not its model (the default
+    `SimPerturbation`, seed 3) and its IMU is a MEMS one; judged on the stand-in's truth, with the
+    estimator's errors. Needs the stack (skipped with --local)."""
+    if suite.local:
+        suite.say("hardware_gateway: skipped (--local: the stand-in needs the distributed stack)")
+        return True
+    from ..robot_sim.noise import ImuNoise
+    from ..runtime.stack import GatewayKind, UnitreeLinkConfig
+    from ..sim.perturbation import SimPerturbation
+
+    link = UnitreeLinkConfig(
+        domain=random.randint(1, 232),
+        loopback=True,
+        robot_sim=True,
+        standin_imu=ImuNoise(**STANDIN_IMU),
+        standin_perturbation=SimPerturbation(seed=3),
+    )
+    suite.say("\n# hardware gateway: walk on the G1 stand-in over DDS, on estimates")
+    fields = {"gateway": GatewayKind.UNITREE_G1, "unitree": link}
+    return suite.run_checked("walk_standin", "walk", {"duration": 10.0}, stack_fields=fields)
+
+
+# a MEMS IMU: attitude-filter noise, gyroscope and accelerometer noise and bias (per axis, 1 sigma)
+STANDIN_IMU = {
+    "attitude_noise": 0.002,
+    "gyro_noise": 0.005,
+    "gyro_bias": 0.002,
+    "accel_noise": 0.05,
+    "accel_bias": 0.05,
+}
+PARTS = {"push_envelope": push_envelope.run_suite_part, "hardware_gateway": hardware_gateway}
 
 
 class Suite:
@@ -51,10 +87,17 @@ class Suite:
         return str(self.root / name / "summary.json")
 
     def run(
-        self, name: str, scenario: str, overrides: dict, mode: str = "lockstep", judge: bool = False
+        self,
+        name: str,
+        scenario: str,
+        overrides: dict,
+        mode: str = "lockstep",
+        judge: bool = False,
+        stack_fields: dict | None = None,
     ) -> Summary | None:
         """One run; with `judge`, its checks are printed and recorded in the results. None when
-        nothing was logged (the failure is recorded)."""
+        nothing was logged (the failure is recorded). `stack_fields`: StackConfig fields of the
+        distributed run (the gateway, ...)."""
         cfg = make_config(scenario, [], **overrides)
         out = self.root / name
         if self.local:
@@ -66,7 +109,8 @@ class Suite:
             from ..runtime.stack import StackConfig
             from .report import build_report
 
-            launch = Launch(StackConfig.for_run(cfg, mode), out, progress=True, secure=self.secure)
+            stack = StackConfig.for_run(cfg, mode, **(stack_fields or {}))
+            launch = Launch(stack, out, progress=True, secure=self.secure)
             rc = launch.run()
             if launch.interrupted:  # Ctrl-C / SIGTERM: the services are stopped; so is the suite
                 raise KeyboardInterrupt
@@ -94,8 +138,15 @@ class Suite:
             }
         return summary
 
-    def run_checked(self, name: str, scenario: str, overrides: dict, mode: str = "lockstep") -> bool:
-        summary = self.run(name, scenario, overrides, mode, judge=True)
+    def run_checked(
+        self,
+        name: str,
+        scenario: str,
+        overrides: dict,
+        mode: str = "lockstep",
+        stack_fields: dict | None = None,
+    ) -> bool:
+        summary = self.run(name, scenario, overrides, mode, judge=True, stack_fields=stack_fields)
         return summary is not None and self.results[name]["passed"]
 
     # --- the whole suite ------------------------------------------------------------------
