@@ -82,9 +82,16 @@ def run(
 
     truth_log = TruthLog(truth_log_path, robot_name) if truth_log_path else None
 
-    def publish() -> None:
+    last: list = []  # the newest state written (repeated as is: reading the sensors again would
+    # advance the IMU's noise and its interval, and a lockstep run would depend on the wall clock)
+
+    def publish(repeat: bool = False) -> None:
         nonlocal states
-        w_state.write(dds.lowstate_to_dds(standin.lowstate()))
+        if repeat and last:
+            w_state.write(last[0])
+            return
+        last[:] = [dds.lowstate_to_dds(standin.lowstate())]
+        w_state.write(last[0])
         truth = standin.ground_truth()
         w_truth.write(GroundTruth_(truth["t"], truth["q"].tolist(), truth["v"].tolist()))
         if truth_log is not None:
@@ -158,7 +165,7 @@ def _lockstep(standin: StandIn, r_cmd, publish, every: int, n_steps: int, stop) 
                 publish()
                 last_publish = time.monotonic()
         if standin.bus.taken == 0 and time.monotonic() - last_publish > REPEAT_S:
-            publish()
+            publish(repeat=True)
             last_publish = time.monotonic()
 
 
