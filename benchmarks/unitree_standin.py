@@ -21,15 +21,11 @@ import sys
 import time
 from pathlib import Path
 
+from safewbc.evaluation.suite import STANDIN_IMU
+
 RESULTS = Path(__file__).resolve().parent / "results"
 DURATIONS = {"squat": 20.0, "bow": 8.0, "arms": 30.0, "walk": 20.0, "stand": 20.0}
-IMU = {
-    "attitude_noise": 0.002,
-    "gyro_noise": 0.005,
-    "gyro_bias": 0.002,
-    "accel_noise": 0.05,
-    "accel_bias": 0.05,
-}
+IMU = STANDIN_IMU  # the main job's MEMS IMU (safewbc/evaluation/suite.py)
 
 
 def perturbation(seed: int) -> dict:
