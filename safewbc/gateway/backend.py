@@ -17,6 +17,8 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 
+from ..safety.safe_stop import DrivePD
+
 
 class RobotSilent(RuntimeError):
     """A hardware robot sent no genuine state within its timeout: the gateway cannot act on it."""
@@ -43,8 +45,19 @@ class GatewayBackend(ABC):
         """(contact wrench per contact frame of the description, floor contacts on other bodies)."""
 
     @abstractmethod
-    def step(self, torque: np.ndarray) -> None:
-        """Apply `torque` (held) for one step; return with the measurements of the step's end."""
+    def step(self, torque: np.ndarray, pd: DrivePD | None = None) -> None:
+        """Apply `torque` (held) for one step; return with the measurements of the step's end.
+
+        `pd`, when given, is the joint PD law `torque` contains at the newest measurement (a safe
+        stop's). A robot whose drives run PD loops of their own gives it to them, with the rest as
+        feed-forward: the drives then react to the motion within the step, and keep doing so if
+        the gateway falls silent. A backend stepped at the physics rate may ignore it (the core
+        recomputes the torque every step)."""
+
+    def park(self, torque: np.ndarray, pd: DrivePD) -> None:
+        """The run is over: leave the robot with this stop command (`torque` at the newest
+        measurement with the PD law it contains). A robot whose drives keep their last command
+        keeps this one; a simulation ends with the run (the default does nothing)."""
 
     def leg_contacts(self) -> int:
         """Contacts between the legs during the last step (0 for a robot that cannot sense them)."""

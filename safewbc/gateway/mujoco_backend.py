@@ -6,7 +6,7 @@ import numpy as np
 
 from ..sim.mujoco_sim import MujocoSimulator
 from ..sim.pushes import PushInjector
-from .backend import GatewayBackend
+from .backend import DrivePD, GatewayBackend
 
 
 class MujocoBackend(GatewayBackend):
@@ -42,7 +42,8 @@ class MujocoBackend(GatewayBackend):
     def foot_contacts(self) -> tuple[dict[str, np.ndarray], int]:
         return self.sim.foot_contacts()
 
-    def step(self, torque: np.ndarray) -> None:
+    def step(self, torque: np.ndarray, pd: DrivePD | None = None) -> None:
+        # stepped at the physics rate: the core's torque is recomputed every step (pd not needed)
         self.sim.set_torque(torque)
         self.pushes(self.sim, self.sim.time)
         self.sim.step(1)

@@ -2,10 +2,14 @@
 
 Each `step` sends one sealed `LowCmd_` (every used motor in mode 1 with τ_ff = the core's torque,
 k_p = k_d = 0: the drives apply the torque as is; `reserve[0]` counts the commands, under the
-CRC) and waits for the robot's next `LowState_` (a newer `tick`). That state is checked (CRC,
-`mode_machine`, finite values; a bad one is dropped, counted, and the next awaited) and turned
-into what the `state` message carries:
-joints as measured; base orientation, angular and linear velocity and position estimated from
+CRC). In a safe stop the core's torque comes with the PD law it contains (`DrivePD`): the drives
+get q_des, k_p, k_d and τ_ff = τ − k_p (q_des − q) + k_d q̇ (q, q̇ as last measured), so that
+at the measured state they apply the core's torque and between states (and should the gateway
+fall silent) they keep holding or damping by themselves: damping is k_p = 0, k_d = D. The run's
+last command (`park`) is such a stop. Each step then waits for the robot's next `LowState_` (a
+newer `tick`). That state is checked (CRC, `mode_machine`, finite values; a bad one is dropped,
+counted, and the next awaited) and turned into what the `state` message carries: joints as
+measured; base orientation, angular and linear velocity and position estimated from
 the IMU and the legs (`estimation.BaseStateEstimator`); contact wrenches estimated from the
 motors' `tau_est` (`estimation.ContactWrenchObserver`) and contact states from those
 (`ContactDetector`, the estimator's input at the next state). Floor contacts of other bodies
@@ -33,7 +37,7 @@ from ..estimation.base_state import BaseStateEstimator, EstimatorConfig, ImuSamp
 from ..estimation.contact_wrench import ContactDetector, ContactWrenchObserver
 from ..robot.description import RobotDescription
 from ..robot.model import RobotModel
-from .backend import GatewayBackend, RobotSilent
+from .backend import DrivePD, GatewayBackend, RobotSilent
 from .unitree_hg import LOW_CMD, LOW_STATE, crc_ok, seal
 
 TICK_S = 1e-3  # LowState_.tick counts milliseconds
@@ -134,6 +138,7 @@ class UnitreeG1Backend(GatewayBackend):
             imu["accelerometer"].astype(float),
         )
         q_j, dq_j, tau = m["q"].astype(float), m["dq"].astype(float), m["tau_est"].astype(float)
+        self.motor_q, self.motor_dq = q_j, dq_j
         # the estimate with the contacts of the last state (one state behind), then this state's
         # wrenches and contacts from the new estimate (the observer starts at rest: see its doc)
         self.q, self.v = (x.copy() for x in self.estimator.update(dt, sample, q_j, dq_j, self.contacts))
@@ -152,24 +157,34 @@ class UnitreeG1Backend(GatewayBackend):
     def foot_contacts(self) -> tuple[dict[str, np.ndarray], int]:
         return self.wrenches, 0
 
-    def command(self, torque: np.ndarray) -> np.ndarray:
-        """The sealed `LowCmd_` that makes the drives apply `torque` (description order)."""
+    def command(self, torque: np.ndarray, pd: DrivePD | None = None) -> np.ndarray:
+        """The sealed `LowCmd_` that makes the drives apply `torque` (description order) at the
+        last measured joint state; with `pd`, as feed-forward plus that PD law (module doc)."""
         cmd = np.zeros((), LOW_CMD)
         cmd["mode_machine"] = self.mode_machine
         mc = cmd["motor_cmd"]
         mc["mode"][self.slots] = 1
-        mc["tau"][self.slots] = torque
+        if pd is None:
+            mc["tau"][self.slots] = torque
+        else:
+            q_des, kp, kd = (np.broadcast_to(np.asarray(x, float), self.motor_q.shape) for x in pd)
+            mc["tau"][self.slots] = torque - kp * (q_des - self.motor_q) + kd * self.motor_dq
+            mc["q"][self.slots], mc["kp"][self.slots], mc["kd"][self.slots] = q_des, kp, kd
         self.sent += 1
         cmd["reserve"][0] = self.sent & 0xFFFFFFFF or 1  # a counter under the CRC (never 0)
         return seal(cmd)
 
-    def step(self, torque: np.ndarray) -> None:
-        self.link.send(self.command(torque))
+    def step(self, torque: np.ndarray, pd: DrivePD | None = None) -> None:
+        self.link.send(self.command(torque, pd))
         st = self._receive()
         tick = int(st["tick"])
         dt = ((tick - self.last_tick) % 2**32) * TICK_S
         self.last_tick = tick
         self._absorb(st, dt)
+
+    def park(self, torque: np.ndarray, pd: DrivePD) -> None:
+        """The last command of a run: the drives keep it (as Unitree's keep their last one)."""
+        self.link.send(self.command(torque, pd))
 
     def report(self) -> dict:
         return {

@@ -19,10 +19,21 @@ Two kinds (`docs/gateway-contract.md` says which fault leads to which, and when)
 from __future__ import annotations
 
 from enum import StrEnum
+from typing import NamedTuple
 
 import numpy as np
 
 from ..robot.model import LOCAL
+
+
+class DrivePD(NamedTuple):
+    """A joint PD law a torque contains: τ = τ_ff + kp (q_des − q) − kd q̇ (actuated joints,
+    description order). The safe stop hands it to the gateway's backend with its torque
+    (`GatewayBackend.step`): drives with PD loops of their own run it."""
+
+    q_des: np.ndarray
+    kp: np.ndarray
+    kd: np.ndarray
 
 
 class StopKind(StrEnum):
@@ -118,11 +129,24 @@ class SafeStop:
                 tau += self.gravity(q)
         return np.clip(tau, -self.limit, self.limit)
 
+    def _ramp(self, t: float) -> float:
+        return min(1.0, max(0.0, (t - self.t0) / self.ramp_s))
+
     def torque(self, t: float, q: np.ndarray, q_joints: np.ndarray, qd_joints: np.ndarray) -> np.ndarray:
         """The ramp from the last command into the stop's own torque, then that torque; `q` is the
         full configuration (for τ_g), `q_joints`, `qd_joints` the actuated joints'."""
-        a = min(1.0, max(0.0, (t - self.t0) / self.ramp_s))
+        a = self._ramp(t)
         return (1.0 - a) * self.start_torque + a * self.target_torque(t, q, q_joints, qd_joints)
+
+    def drive_pd(self, t: float, q_joints: np.ndarray) -> DrivePD:
+        """The PD law `torque(t, ...)` contains, ramped like it: hold, (reference(t), a Kp, a Kd);
+        damping, (q, 0, a D). Drives that run PD loops take it with the rest as feed-forward
+        (`GatewayBackend.step`), so the stop goes on in the drives should the gateway fall silent."""
+        a = self._ramp(t)
+        if self.kind == StopKind.DAMPING:
+            zero = np.zeros_like(self.limit)
+            return DrivePD(np.array(q_joints, float), zero, zero + a * self.damping_gain)
+        return DrivePD(self.reference(t).copy(), a * self.kp, a * self.kd)
 
 
 def make_safe_stop(robot, kind: StopKind, ramp_s: float) -> SafeStop:

@@ -82,6 +82,7 @@ class Gateway:
             self.balance = BalanceStop(self.cfg, self.desc, RunSetup.of(self.cfg).specs)
             self.balance.warm_up(self.q0)
         self.balancing = False
+        self.stop_pd = None  # the safe stop's PD law this step (`_stop_torque`)
         self.gait_msg = None  # the planner's latest step in progress (TaskReferences.gait), decoded at a stop
         self.loaded_force = self.cfg.touchdown_force_ratio * weight(self.robot.mass) if self.balance else 0.0
         self.joint_q = self.robot.joint_q_indices(self.desc.actuated_joints)
@@ -238,7 +239,9 @@ class Gateway:
 
     def _stop_torque(self, sub: int) -> np.ndarray:
         """The safe stop's torque for this physics step: the balance stop's (once per control
-        period, held between) until it is done or fails, then the hold's."""
+        period, held between) until it is done or fails, then the hold's, whose PD law goes to the
+        backend with it (`self.stop_pd`: drives with PD loops of their own run it)."""
+        self.stop_pd = None
         if self.balancing and sub != 0:
             return self.torque  # one balance solve per control period, held between
         q, v = self.backend.state()
@@ -255,7 +258,9 @@ class Gateway:
                 self.safe_stop.begin(t, self.torque, q[self.joint_q], crouch=False)
                 log.warning("balance stop ends at t=%.3f s: %s", t, why)
                 self._publish_status()
-        return self.safe_stop.torque(self.backend.time, q, q[self.joint_q], v[self.robot.actuated_v_index])
+        t = self.backend.time
+        self.stop_pd = self.safe_stop.drive_pd(t, q[self.joint_q])
+        return self.safe_stop.torque(t, q, q[self.joint_q], v[self.robot.actuated_v_index])
 
     def _check_rearm(self) -> None:
         """Under the lock: leave the safe stop on a re-arm request only if the wbc is alive, no e-stop
@@ -403,10 +408,11 @@ class Gateway:
                         # and delays the Zenoh thread that delivers the commands)
                         time.sleep(d)
                     self._realtime_command(tick, sub)
-                if self.mode != ActuationMode.TORQUE:
+                stopped = self.mode != ActuationMode.TORQUE
+                if stopped:
                     self.torque = self._stop_torque(sub)
                 try:
-                    self.backend.step(self.torque)
+                    self.backend.step(self.torque, self.stop_pd if stopped else None)
                 except RobotSilent as e:
                     end_reason, lost = "robot lost", str(e)
                     log.error("robot lost at t=%.3f s: %s", self.backend.time, e)
@@ -416,6 +422,7 @@ class Gateway:
                 break
             if tick % status_every == 0:
                 self._publish_status()
+        self._park(end_reason)
         self._publish_status()
         stats = self.timing_stats(n_ticks)
         stats["end"] = end_reason
@@ -426,6 +433,21 @@ class Gateway:
         self.p_events.put(self.backend.time, service="sim", event="done", detail=end_reason, data=report)
         log.info("done: %s", stats)
         return 0
+
+    def _park(self, end_reason: str) -> None:
+        """The run is over: the robot is left with a stop command its drives keep (`backend.park`;
+        a simulation ignores it). In a stop already: the stop's command now. Otherwise the
+        configured stop at full gain holding the posture it has now, without a crouch (hold:
+        PD + gravity; damping) — and damping after a fall (a fallen robot is not held up)."""
+        q, v = self.backend.state()
+        qj, vj, t = q[self.joint_q], v[self.robot.actuated_v_index], self.backend.time
+        stop = self.safe_stop
+        if end_reason == "fell":
+            stop = make_safe_stop(RobotModel(self.desc), StopKind.DAMPING, self.stack.damping_ramp_s)
+        if end_reason == "fell" or self.mode == ActuationMode.TORQUE or self.balancing:
+            stop.begin(t - stop.ramp_s, self.torque, qj, crouch=False)  # fully ramped in at t
+        self.backend.park(stop.torque(t, q, qj, vj), stop.drive_pd(t, qj))
+        log.info("run over (%s): robot left in %s at t=%.3f s", end_reason, stop.kind, t)
 
     def _await_command(self, tick: int) -> None:
         """Realtime, a robot that paces the loop: its next state comes one period after this one
