@@ -5,7 +5,9 @@ Same problem as ../shared/peers (TSID, placo): G1 29-dof, two 6-D foot contacts 
 torque limits; 1000 closed-loop ticks at 1 kHz integrating the controller's own accelerations.
 
 Prints median / p99 of model update, QP assembly, solve, the rest of `compute` (post: rebuilding
-X, residual and torque checks, ZMP) and the whole tick, for each formulation; `--repeat` runs
+X, residual and torque checks, ZMP), the tick as `compute` times itself (total) and the whole
+call timed from outside (call: also the task errors and barrier diagnostics it returns), for
+each formulation; `--repeat` runs
 each formulation several times (fresh controller each run) and reports the median over runs of
 the per-run medians (p99: median of per-run p99). Saves a JSON under benchmarks/results/. Not a
 test: timings depend on the machine; compare within one run.
@@ -30,12 +32,13 @@ from safewbc.control.references import References, TaskReference
 from safewbc.control.solver_backend import BACKEND, proxsuite
 from safewbc.robot.description import load_description
 
-KEYS = ("model", "assembly", "solve", "post", "total")
+KEYS = ("model", "assembly", "solve", "post", "total", "call")
 
 
-def run(formulation: str, n_ticks: int, dt: float) -> dict:
+def run(formulation: str, n_ticks: int, dt: float, barriers=()) -> dict:
+    """The closed loop of the module doc; `barriers`: BarrierSpecs added to the problem."""
     desc = load_description("g1")
-    ctrl = WholeBodyController(desc, formulation=formulation)
+    ctrl = WholeBodyController(desc, formulation=formulation, barriers=barriers)
     r = ctrl.robot
     q = r.standing_configuration()
     v = np.zeros(r.nv)
@@ -54,11 +57,14 @@ def run(formulation: str, n_ticks: int, dt: float) -> dict:
             ),
             torso=TaskReference(np.zeros(3)),
         )
+        c0_call = time.perf_counter()
         out = ctrl.compute(q, v, refs)
+        call_us = (time.perf_counter() - c0_call) * 1e6  # the whole call, its diagnostics included
         if not out.ok:
             raise RuntimeError(f"QP failed at tick {k}: {out.status}")
         tm = dict(out.timings_us)
         tm["post"] = tm["total"] - tm["model"] - tm["assembly"] - tm["solve"]
+        tm["call"] = call_us
         rows.append(tm)
         iterations.append(out.iterations)
         v = v + dt * out.qdd

@@ -124,6 +124,7 @@ class Barrier:
 
     # source of truth for r (the length of the η that `evaluate` returns); specs must agree (build_barriers)
     relative_degree = 2
+    group = None  # a class evaluating several of this kind together (`JointLimitGroup`, ...), if any
 
     def __init__(self, name: str):
         self.name = name
@@ -317,6 +318,70 @@ class SphereDistanceBarrier(Barrier):
             + (dd @ dd - nd * nd) / dist
         )
         return BarrierState(np.array([dist - self.clearance, nd]), float(F), n @ (JA - JB))
+
+
+# --- evaluated together ----------------------------------------------------------------------
+# A controller with many barriers of one kind evaluates them in one pass (the same math as their
+# `evaluate`, one numpy call per quantity instead of one per row): `Barrier.group(barriers)`.
+
+
+class JointLimitGroup:
+    """Several `JointLimitBarrier`s: η = [s (q_j - limit), s q̇_j], F = 0, G constant."""
+
+    constant_G = True
+
+    def __init__(self, barriers: list[JointLimitBarrier]):
+        self.qi = np.array([b.qi for b in barriers], int)
+        self.vi = np.array([b.vi for b in barriers], int)
+        self.sign = np.array([b.sign for b in barriers], float)
+        self.limit = np.array([b.limit for b in barriers], float)
+        self.F = np.zeros(len(barriers))
+        self.G = np.array([b.G for b in barriers])
+
+    def evaluate(self, robot: RobotModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(η (n, 2), F (n,), G (n, nv))."""
+        eta = np.empty((len(self.qi), 2))
+        eta[:, 0] = self.sign * (robot.q[self.qi] - self.limit)
+        eta[:, 1] = self.sign * robot.v[self.vi]
+        return eta, self.F, self.G
+
+
+class SphereDistanceGroup:
+    """Several `SphereDistanceBarrier`s, their formulas stacked over the pairs (each frame's
+    Jacobian, position and drift fetched once)."""
+
+    constant_G = False
+
+    def __init__(self, barriers: list[SphereDistanceBarrier]):
+        self.frames = sorted({f for b in barriers for f in (b.fa, b.fb)})
+        where = {f: k for k, f in enumerate(self.frames)}
+        self.S = np.zeros((len(barriers), len(self.frames)))  # pair k: frame a minus frame b
+        for k, b in enumerate(barriers):
+            self.S[k, where[b.fa]] += 1.0
+            self.S[k, where[b.fb]] -= 1.0
+        self.clearance = np.array([b.clearance for b in barriers], float)
+
+    def evaluate(self, robot: RobotModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(η (n, 2), F (n,), G (n, nv))."""
+        J = np.array([robot.frame_jacobian(f, WORLD_ALIGNED)[:3] for f in self.frames])
+        p = np.array([robot.placement(f).translation for f in self.frames])
+        a = np.array([robot.frame_drift(f, WORLD_ALIGNED)[:3] for f in self.frames])
+        S = self.S
+        D, d, acc = (S @ J.reshape(len(J), -1)).reshape(len(S), 3, -1), S @ p, S @ a
+        dist = np.sqrt((d * d).sum(axis=1))
+        n = d / dist[:, None]
+        dd = D @ robot.v  # (n, 3)
+        nd = (n * dd).sum(axis=1)
+        F = (n * acc).sum(axis=1) + ((dd * dd).sum(axis=1) - nd * nd) / dist
+        G = np.matmul(n[:, None, :], D)[:, 0]
+        eta = np.empty((len(S), 2))
+        eta[:, 0] = dist - self.clearance
+        eta[:, 1] = nd
+        return eta, F, G
+
+
+JointLimitBarrier.group = JointLimitGroup
+SphereDistanceBarrier.group = SphereDistanceGroup
 
 
 # --- from configuration ---------------------------------------------------------------------

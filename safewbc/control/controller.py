@@ -69,7 +69,6 @@ class BarrierInstance:
     poles: list
     gains: np.ndarray
     active: bool = False
-    state: BarrierState | None = None
 
     @property
     def name(self) -> str:
@@ -93,6 +92,7 @@ class _Domain:
         nb = len(self.barriers)
         self.G = np.zeros((nb, robot.nv))
         self.lower = np.zeros(nb)
+        self._barrier_arrays(barriers)
         self.frame_ids = [robot.frame_id(c) for c in contacts]
         self.soles = [desc.contact(c).sole for c in contacts]
         nc = len(contacts)
@@ -143,6 +143,34 @@ class _Domain:
         self.torque_fraction: dict[str, float] = {}  # what the QP's torque limits were set for
         self.torque_limit = robot.torque_limit.copy()
         self._force_limits = (INF,) * nc  # the bounds set above
+
+    def _barrier_arrays(self, every: list[BarrierInstance]) -> None:
+        """Row-wise arrays of the domain's barriers, so that a tick costs numpy calls per kind
+        rather than per row: η (padded to relative degree 2), F, K_α (set at activation),
+        margins; barriers of a kind with a `group` are evaluated together (`barriers.py`), the
+        others one by one."""
+        nb = len(self.barriers)
+        self.names = [b.name for b in self.barriers]
+        self.eta = np.zeros((nb, 2))
+        self.F = np.zeros(nb)
+        self.K = np.zeros((nb, 2))  # K_α of each row, refreshed when a barrier (re)activates
+        self.margins = np.array([b.spec.margin for b in self.barriers], float)
+        self.degree_one = np.array([b.barrier.relative_degree == 1 for b in self.barriers], bool)
+        kinds: dict[type, list[int]] = {}
+        for i, b in enumerate(self.barriers):
+            if b.barrier.group is not None:
+                kinds.setdefault(b.barrier.group, []).append(i)
+        self.groups = []
+        for group, rows in kinds.items():
+            g = group([self.barriers[i].barrier for i in rows])
+            self.groups.append((np.array(rows, int), g))
+            if g.constant_G:
+                self.G[rows] = g.G
+        grouped = {i for rows in kinds.values() for i in rows}
+        self.single_rows = [i for i in range(nb) if i not in grouped]
+        mine = {id(b) for b in self.barriers}
+        self.outside = [b for b in every if id(b) not in mine]  # inactive while this domain runs
+        self.all_active = False  # every barrier of the domain active (reset on a domain switch)
 
     def relaxed_qp(self, robot: RobotModel):
         """The same problem with every barrier soft (the degraded problem): a hard barrier that
@@ -411,15 +439,14 @@ class WholeBodyController:
         }
         errors = {t.name: t.error for t in tasks}  # fresh arrays every tick (see Task)
         diag = {}
-        for i, b in enumerate(dom.barriers):
-            st = b.state
-            margin = float(dom.G[i] @ sol.qdd - dom.lower[i]) if ok else float("nan")  # (30): >= 0 when held
-            diag[b.name] = {
-                "h": float(st.eta[0]),
-                "hdot": float(st.eta[1]) if len(st.eta) > 1 else float(st.F + st.G @ sol.qdd),
-                "margin": margin,
-                "slack": float(sol.slack[i]),
-            }
+        if dom.barriers:
+            Gq = dom.G @ sol.qdd
+            margin = Gq - dom.lower if ok else np.full(len(dom.barriers), np.nan)  # (30): >= 0 when held
+            hdot = np.where(dom.degree_one, dom.F + Gq, dom.eta[:, 1])
+            for name, h, hd, m, sl in zip(
+                dom.names, dom.eta[:, 0].tolist(), hdot.tolist(), margin.tolist(), sol.slack.tolist()
+            ):
+                diag[name] = {"h": h, "hdot": hd, "margin": m, "slack": sl}
         self._ticks += 1
         return ControlOutput(
             torque=torque,
@@ -445,22 +472,37 @@ class WholeBodyController:
         )
 
     def _update_barriers(self, dom: _Domain) -> None:
-        """Evaluate the domain's barriers; check Theorem 1 for those becoming active (eq. 26)."""
-        active = set()
-        for i, b in enumerate(dom.barriers):
-            if hasattr(b.barrier, "configure"):  # barriers whose frames follow the contact schedule
-                b.barrier.configure(self.robot.contact_frame_ids, dom.contacts)
-            st = b.barrier.evaluate(self.robot)
-            if not b.active:
-                self._activate(b, st)
-            b.state = st
+        """Evaluate the domain's barriers (joint limits together, the others one by one); check
+        Theorem 1 for those becoming active (eq. 26); the rows of (30)."""
+        r = self.robot
+        for rows, group in dom.groups:
+            eta, F, G = group.evaluate(r)
+            dom.eta[rows] = eta
+            dom.F[rows] = F
+            if not group.constant_G:
+                dom.G[rows] = G
+        for i in dom.single_rows:
+            b = dom.barriers[i].barrier
+            if hasattr(b, "configure"):  # barriers whose frames follow the contact schedule
+                b.configure(r.contact_frame_ids, dom.contacts)
+            st = b.evaluate(r)
             dom.G[i] = st.G
-            # (30): G q̈ >= -K_α η - F, on h - margin (the controller's set is h >= margin)
-            dom.lower[i] = -b.gains @ st.eta - st.F + b.gains[0] * b.spec.margin
-            active.add(id(b))
-        for b in self.barriers:
-            if id(b) not in active:
+            dom.F[i] = st.F
+            dom.eta[i, : len(st.eta)] = st.eta
+        if not dom.all_active:  # first tick in this domain: activate its barriers, the others off
+            for b in dom.outside:
                 b.active = False
+            for i, b in enumerate(dom.barriers):
+                if not b.active:
+                    degree = b.barrier.relative_degree
+                    self._activate(b, BarrierState(dom.eta[i, :degree].copy(), float(dom.F[i]), dom.G[i]))
+                dom.K[i] = 0.0
+                dom.K[i, : len(b.gains)] = b.gains
+            for other in self._domains.values():
+                other.all_active = other is dom
+        # (30): G q̈ >= -K_α η - F, on h - margin (the controller's set is h >= margin)
+        K = dom.K
+        dom.lower[:] = -(K[:, 0] * dom.eta[:, 0] + K[:, 1] * dom.eta[:, 1]) - dom.F + K[:, 0] * dom.margins
 
     def _activate(self, b: BarrierInstance, st: BarrierState) -> None:
         poles = b.spec.default_poles()
