@@ -22,6 +22,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..robot.model import WORLD_ALIGNED, RobotModel
+from .rotations import cross
 
 
 class BarrierState(NamedTuple):
@@ -175,12 +176,12 @@ class FrameAxisBarrier(Barrier):
             d = pA - oMb.translation
             dd = vA - JB[:3] @ robot.v
             w = JB[3:] @ robot.v
-            we = np.cross(w, e)
-            exd = np.cross(e, d)
+            we = cross(w, e)
+            exd = cross(e, d)
             y = e @ d
             yd = e @ dd + we @ d
             G = e @ (JA[:3] - JB[:3]) + exd @ JB[3:]
-            F = e @ (aA[:3] - aB[:3]) + exd @ aB[3:] + d @ np.cross(w, we) + 2 * we @ dd
+            F = e @ (aA[:3] - aB[:3]) + exd @ aB[3:] + d @ cross(w, we) + 2 * we @ dd
         s = self.sign
         return BarrierState(np.array([s * (y - self.limit), s * yd]), float(s * F), s * G)
 
@@ -235,8 +236,8 @@ class TiltBarrier(Barrier):
         J = robot.frame_jacobian(self.frame, WORLD_ALIGNED)[3:]
         w = J @ robot.v
         c = np.array([u[1], -u[0], 0.0])  # u × e_z
-        hd = np.cross(w, u)[2]
-        F = c @ robot.frame_drift(self.frame, WORLD_ALIGNED)[3:] + np.cross(w, np.cross(w, u))[2]
+        hd = cross(w, u)[2]
+        F = c @ robot.frame_drift(self.frame, WORLD_ALIGNED)[3:] + cross(w, cross(w, u))[2]
         return BarrierState(np.array([u[2] - self.cos_max, hd]), float(F), c @ J)
 
 

@@ -99,3 +99,9 @@ def euler_zyx_kinematics(R, omega, omega_dot_drift):
 def wrap_angle_float(a: float) -> float:
     """wrap_angle for one Python float (same result, in [-pi, pi))."""
     return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a × b of two 3-vectors, the same arithmetic as `np.cross` without its generality (which
+    costs ~10-40 µs per call: several per controller tick)."""
+    return np.array((a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]))

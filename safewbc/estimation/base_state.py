@@ -37,6 +37,7 @@ import numpy as np
 import pinocchio as pin
 from pydantic import BaseModel, ConfigDict, Field
 
+from ..control.rotations import cross
 from ..robot.model import RobotModel
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
@@ -46,11 +47,6 @@ def gain(dt: float, tau: float) -> float:
     """The correction gain of a first-order filter with time constant `tau` over a step `dt`:
     dt / tau for short steps, never above 1 for long ones (a gap in the state stream)."""
     return 1.0 - math.exp(-dt / tau)
-
-
-def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a × b of two 3-vectors (numpy's `cross` costs ~40 µs per call for its generality)."""
-    return np.array((a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]))
 
 
 class EstimatorConfig(BaseModel):

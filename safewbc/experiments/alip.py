@@ -48,6 +48,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..control.references import GaitState
+from ..control.rotations import cross
 from ..physics import GRAVITY as G
 from ..physics import weight
 from ..robot.model import RobotModel
@@ -302,7 +303,7 @@ class WalkPlanner(ScenarioPlanner):
         pin.computeCentroidalMomentum(r.model, r.data, r.q, r.v)
         c, cd = r.com(), r.com_velocity()
         k = r.data.hg.angular
-        L = k + self.m * np.cross(c - stance_p, cd)
+        L = k + self.m * cross(c - stance_p, cd)
         R = _rz(self.yaw).T
         rel, Lh = R @ (c - stance_p), R @ L
         return rel[0], rel[1], Lh[1], -Lh[0]
