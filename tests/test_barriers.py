@@ -258,9 +258,11 @@ def test_soft_barrier_reports_slack_every_tick(g1_desc):
         assert d["margin"] >= -d["slack"] - 1e-6  # (30) holds up to the reported slack
 
 
-def test_mid_run_activation_outside_the_set_fails_safe(g1_desc):
-    """A barrier that becomes active at a domain switch from outside its set: the tick falls back
-    to the safe command with the reason (the first tick raises, as a configuration error)."""
+def test_mid_run_activation_outside_the_set_leaves_it_unarmed_until_certified(g1_desc):
+    """A barrier that becomes active at a domain switch from outside its set: the tick is solved
+    with its row open and says so (before: damping for every such tick, a fall for a walking
+    robot); it arms at the first tick its state can be certified. The first tick raises, as a
+    configuration error."""
     from safewbc.control.controller import WholeBodyController
     from safewbc.control.references import References, TaskReference
 
@@ -279,8 +281,16 @@ def test_mid_run_activation_outside_the_set_fails_safe(g1_desc):
         contacts=("left_sole",), com=TaskReference(r.com().copy()), torso=TaskReference(np.zeros(3))
     )
     assert ctrl.compute(q, v, both).ok  # barrier not in the double-support domain
-    out = ctrl.compute(q, v, one)
-    assert out.fallback and out.status.startswith("BARRIER_ACTIVATION") and "high_floor" in out.status
-    assert np.all(np.isfinite(out.torque))
+    for _ in range(3):
+        out = ctrl.compute(q, v, one)
+        assert out.ok and not out.fallback and "unarmed: high_floor" in out.status, out.status
+        assert np.isnan(out.barriers["high_floor"]["margin"]) and out.barriers["high_floor"]["h"] < 0
+    assert sum("unarmed" in e for e in ctrl.barrier_log) == 1  # logged once, not per tick
+    high = q.copy()
+    high[2] += 0.2  # the same posture 0.2 m higher: the CoM above the floor, at rest
+    out = ctrl.compute(high, v, one)
+    assert out.ok and "unarmed" not in out.status
+    assert np.isfinite(out.barriers["high_floor"]["margin"]) and out.barriers["high_floor"]["margin"] >= -1e-6
+    assert any("'high_floor' armed (3 ticks unarmed)" in e for e in ctrl.barrier_log), ctrl.barrier_log
     with pytest.raises(Exception, match="outside the safe set"):
         WholeBodyController(g1_desc, barriers=[spec]).compute(q, v, one)

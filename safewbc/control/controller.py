@@ -12,7 +12,10 @@ in `ControlOutput.degraded`, `status` and `binding`:
    stay hard; the hard barriers whose slack is used are named as binding. The slack is not
    bounded on purpose: the next level drops the robot, which is worse than any relaxation.
 3. `damping`: τ = −D q̇ clipped (the last resort, counted in `failures`).
-NaN never leaves this class.
+A barrier that becomes active (a domain switch) from a state Theorem 1 cannot certify (outside
+its set, or nearing its boundary faster than its poles allow, eq. 26) is left unarmed, its row
+open, until the first tick it can be certified (`status` names it, `barrier_log` says when it was
+armed); only at the first tick is that a configuration error. NaN never leaves this class.
 """
 
 from __future__ import annotations
@@ -171,6 +174,7 @@ class _Domain:
         mine = {id(b) for b in self.barriers}
         self.outside = [b for b in every if id(b) not in mine]  # inactive while this domain runs
         self.all_active = False  # every barrier of the domain active (reset on a domain switch)
+        self.unarmed: list[int] = []  # rows of barriers that could not be activated yet (open)
 
     def relaxed_qp(self, robot: RobotModel):
         """The same problem with every barrier soft (the degraded problem): a hard barrier that
@@ -261,6 +265,7 @@ class WholeBodyController:
             for spec, b in build_barriers(barriers, self.robot)
         ]
         self.barrier_log: list[str] = []  # activation events (poles used, Theorem-1 adjustments)
+        self.unarmed_since: dict[str, int] = {}  # barriers left open since that tick (`_unarmed`)
         self._ticks = 0
         g = desc.gains
         r = self.robot
@@ -403,6 +408,8 @@ class WholeBodyController:
             r.M, r.h, dom.J, dom.drift, terms, dom.rows, dom.bounds, dom.G, dom.lower
         )
         ok, degraded, binding, status = self._valid(sol), "nominal", [], sol.status
+        if dom.unarmed:
+            status = f"{status}; unarmed: {', '.join(dom.names[i] for i in dom.unarmed)}"
         if not ok and dom.has_hard_barriers:
             # degrade, in order: the hard barriers' decay (bounded slack), never the dynamics,
             # contact, friction, CoP/ZMP or torque rows; the binding barriers are named
@@ -442,6 +449,8 @@ class WholeBodyController:
         if dom.barriers:
             Gq = dom.G @ sol.qdd
             margin = Gq - dom.lower if ok else np.full(len(dom.barriers), np.nan)  # (30): >= 0 when held
+            if dom.unarmed:
+                margin[dom.unarmed] = np.nan  # no row to hold
             hdot = np.where(dom.degree_one, dom.F + Gq, dom.eta[:, 1])
             for name, h, hd, m, sl in zip(
                 dom.names, dom.eta[:, 0].tolist(), hdot.tolist(), margin.tolist(), sol.slack.tolist()
@@ -492,17 +501,45 @@ class WholeBodyController:
         if not dom.all_active:  # first tick in this domain: activate its barriers, the others off
             for b in dom.outside:
                 b.active = False
+            dom.unarmed = []
             for i, b in enumerate(dom.barriers):
                 if not b.active:
                     degree = b.barrier.relative_degree
-                    self._activate(b, BarrierState(dom.eta[i, :degree].copy(), float(dom.F[i]), dom.G[i]))
+                    try:
+                        self._activate(b, BarrierState(dom.eta[i, :degree].copy(), float(dom.F[i]), dom.G[i]))
+                    except TheoremOneError as e:
+                        if self._ticks == 0:
+                            raise  # at the start: a configuration error (bad poles)
+                        self._unarmed(b, e)
+                        dom.unarmed.append(i)
+                        continue
+                    self._armed(b)
                 dom.K[i] = 0.0
                 dom.K[i, : len(b.gains)] = b.gains
-            for other in self._domains.values():
-                other.all_active = other is dom
+            for other in self._domains.values():  # a domain with unarmed barriers retries each tick
+                other.all_active = other is dom and not dom.unarmed
         # (30): G q̈ >= -K_α η - F, on h - margin (the controller's set is h >= margin)
         K = dom.K
         dom.lower[:] = -(K[:, 0] * dom.eta[:, 0] + K[:, 1] * dom.eta[:, 1]) - dom.F + K[:, 0] * dom.margins
+        if dom.unarmed:
+            dom.lower[dom.unarmed] = -INF  # open until the barrier can be certified (`_unarmed`)
+
+    def _unarmed(self, b: BarrierInstance, e: TheoremOneError) -> None:
+        """A barrier that becomes active (a domain switch) from a state Theorem 1 cannot certify
+        (outside its set, or approaching its boundary faster than its poles allow) stays unarmed:
+        its row is left open and it is armed at the first tick it can be certified. Before, the
+        whole tick fell back to damping, and so did every tick while the state stayed uncertified:
+        a robot pushed into the band dropped. The monitor still judges h >= 0."""
+        if b.name not in self.unarmed_since:
+            self.unarmed_since[b.name] = self._ticks
+            self.barrier_log.append(f"tick {self._ticks}: unarmed: {e}")
+
+    def _armed(self, b: BarrierInstance) -> None:
+        since = self.unarmed_since.pop(b.name, None)
+        if since is not None:
+            self.barrier_log.append(
+                f"tick {self._ticks}: barrier {b.name!r} armed ({self._ticks - since} ticks unarmed)"
+            )
 
     def _activate(self, b: BarrierInstance, st: BarrierState) -> None:
         poles = b.spec.default_poles()
