@@ -392,17 +392,7 @@ class WholeBodyController:
                 limit[self.desc.actuated_joints.index(j)] *= frac
             dom.set_torque_limit(limit)
         dom.update(r)
-        try:
-            self._update_barriers(dom)
-        except TheoremOneError as e:
-            # at the first tick this is a configuration error (bad poles) and is raised; later, a
-            # barrier activated at a domain switch from a state it cannot certify (e.g. already
-            # outside its set) makes this tick fail safe, with the reason, instead of crashing
-            if self._ticks == 0:
-                raise
-            self.barrier_log.append(f"tick {self._ticks}: {e}")
-            self._ticks += 1
-            return self._fallback(v, f"BARRIER_ACTIVATION: {e}", t0)
+        self._update_barriers(dom)  # raises TheoremOneError only at the first tick (bad poles)
         t2 = time.perf_counter()
         sol: QPSolution = dom.qp.solve(
             r.M, r.h, dom.J, dom.drift, terms, dom.rows, dom.bounds, dom.G, dom.lower
@@ -481,7 +471,7 @@ class WholeBodyController:
         )
 
     def _update_barriers(self, dom: _Domain) -> None:
-        """Evaluate the domain's barriers (joint limits together, the others one by one); check
+        """Evaluate the domain's barriers (kinds with a `group` together, the others one by one); check
         Theorem 1 for those becoming active (eq. 26); the rows of (30)."""
         r = self.robot
         for rows, group in dom.groups:
