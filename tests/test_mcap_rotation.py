@@ -6,7 +6,16 @@ import json
 import os
 import time
 
-from safewbc.runtime.mcap_log import McapLogger, log_files, messages_by_topic, read_records
+from mcap.reader import make_reader
+from mcap.writer import CompressionType, IndexType, Writer
+
+from safewbc.runtime.mcap_log import (
+    McapLogger,
+    _pack_chunk_index,
+    log_files,
+    messages_by_topic,
+    read_records,
+)
 
 
 def _fill(logger, n, size=1500):
@@ -42,3 +51,29 @@ def test_a_full_disk_stops_the_logging_not_the_caller():
     time.sleep(0.05)
     assert logger.error is not None and "No space left" in logger.error, logger.error
     logger.close()
+
+
+def _write_chunks(path, pack: bool) -> None:
+    with open(path, "wb") as f:
+        w = Writer(f, chunk_size=2048, compression=CompressionType.ZSTD, index_types=IndexType.CHUNK)
+        if pack:
+            _pack_chunk_index(w)
+        w.start(profile="", library="test")
+        sid = w.register_schema("S", "jsonschema", b"{}")
+        cid = w.register_channel("safewbc/g1/state", "json", sid)
+        for i in range(400):
+            w.add_message(cid, 1000 + i, json.dumps({"i": i, "x": [i * 0.1] * 20}).encode(), 1000 + i, i)
+        w.finish()
+
+
+def test_the_packed_chunk_index_writes_the_same_file_as_the_library(tmp_path):
+    """The logger keeps the chunk index as bytes (bounded memory); the file must not change."""
+    _write_chunks(tmp_path / "packed.mcap", pack=True)
+    _write_chunks(tmp_path / "plain.mcap", pack=False)
+    packed = (tmp_path / "packed.mcap").read_bytes()
+    assert packed == (tmp_path / "plain.mcap").read_bytes()
+    with open(tmp_path / "packed.mcap", "rb") as f:  # the index leads a reader to every chunk
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        assert len(summary.chunk_indexes) > 20
+        assert [m.sequence for _, _, m in reader.iter_messages()] == list(range(400))

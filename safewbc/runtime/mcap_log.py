@@ -16,6 +16,8 @@ its summary) and the log goes on in the next one: `run.mcap`, `run-0001.mcap`, `
 ... Each file starts with the schemas, the channels, the metadata and the sticky messages (the run
 configuration), so `safewbc report` reads any one of them alone, or the whole set from the first
 file or the directory (`log_files`). The writer's indexes are per file: memory stays bounded.
+The chunk index (one record per chunk, kept until the file is finished) is held as its serialized
+bytes (`PackedChunkIndex`, ~80 B a chunk) instead of the library's record objects (~400 B).
 
 Write errors (a full disk): the logger stops writing, keeps the error in `error` (the monitor
 reports it on `safety/status`) and never raises into its caller: losing the log must not stop
@@ -32,8 +34,9 @@ import threading
 import time
 from pathlib import Path
 
+from mcap.data_stream import RecordBuilder
 from mcap.exceptions import McapError
-from mcap.records import Channel, Message, Schema
+from mcap.records import Channel, ChunkIndex, Message, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, IndexType, Writer
 
@@ -51,6 +54,47 @@ REJECTED_SCHEMA = {
         "payload_b64": {"type": "string"},
     },
 }
+
+
+class PackedChunkIndex:
+    """The Writer's list of chunk-index records, kept as their serialized bytes in one buffer.
+
+    `mcap.writer.Writer` appends one `ChunkIndex` object per chunk and, when the file is finished,
+    writes each into the summary with `index.write(builder)`; a 60 s log at 500 Hz has ~2600
+    chunks, whose objects (a dataclass, a dict, ten ints) grew the monitor by ~0.85 MB a minute.
+    Here each record is serialized as it is appended, and iterating yields one object that writes
+    them all: the same bytes in the file."""
+
+    def __init__(self):
+        self._records = bytearray()
+        self._builder = RecordBuilder()
+        self.count = 0
+
+    def append(self, index: ChunkIndex) -> None:
+        index.write(self._builder)
+        self._records += self._builder.end()
+        self.count += 1
+
+    def __len__(self) -> int:
+        return self.count
+
+    def __iter__(self):
+        if self.count:
+            yield self
+
+    def write(self, stream: RecordBuilder) -> None:
+        stream.write(self._records)
+
+
+def _pack_chunk_index(writer: Writer) -> None:
+    """Replace the writer's chunk-index list by a `PackedChunkIndex` (before its first chunk)."""
+    attr = "_Writer__chunk_indices"
+    if not isinstance(getattr(writer, attr, None), list) or getattr(writer, attr):
+        raise RuntimeError(
+            "mcap.writer.Writer no longer keeps its chunk indices in an empty list "
+            f"`{attr}` at start: update safewbc.runtime.mcap_log.PackedChunkIndex for this mcap version"
+        )
+    setattr(writer, attr, PackedChunkIndex())
 
 
 class McapLogger:
@@ -95,6 +139,7 @@ class McapLogger:
             compression=CompressionType.ZSTD,
             index_types=IndexType.CHUNK | IndexType.ATTACHMENT | IndexType.METADATA,
         )
+        _pack_chunk_index(self._w)
         self._w.start(profile="", library="safewbc")
         self.channels: dict[str, int] = {}
         for name, topic in TOPICS.items():
