@@ -65,3 +65,19 @@ def test_ankle_assist_puts_the_cop_at_the_outer_edge_of_the_sole(g1_desc):
         assert ref.acc[1] == pytest.approx(p.ell**2 * (rel[1] - outer * half), abs=1e-9)
         assert ref.acc[0] == pytest.approx(p.ell**2 * rel[0], abs=1e-9)
         assert ref.pos[2] == 0.7 and ref.vel[2] == 0.0
+
+
+def test_a_light_landing_needs_the_sole_at_the_ground(g1_desc):
+    """Once the step's time is up, a swing foot counts as landed with a light load
+    (`touchdown_light_ratio`) when the legs put its sole at the ground; a force estimate's error
+    while the foot is in the air does not count."""
+    robot = RobotModel(g1_desc)
+    p = WalkPlanner(make_config("walk"), robot)
+    light = p.cfg.touchdown_light_ratio * p.weight
+    robot.update(p.q0, np.zeros(robot.model.nv))
+    assert p._landed_lightly(p.left, 1.5 * light)  # at the ground, a light load
+    assert not p._landed_lightly(p.left, 0.5 * light)  # at the ground, no load to speak of
+    q = p.q0.copy()
+    q[2] += 2 * p.cfg.touchdown_height  # both soles in the air
+    robot.update(q, np.zeros(robot.model.nv))
+    assert not p._landed_lightly(p.left, 0.3 * p.weight)

@@ -604,6 +604,16 @@ class WalkPlanner(ScenarioPlanner):
         pos[2], vel[2], acc[2] = self.ground_z + z, zd, zdd
         return TaskReference(pos, vel, acc)
 
+    def _landed_lightly(self, foot: str, load: float) -> bool:
+        """A light landing: the sole at the ground (within `touchdown_height`, by the measured
+        state's kinematics) carrying `touchdown_light_ratio` of the weight. It counts once the
+        step's time is up (x ≥ 1): a foot set down where the plan put it while the stance leg still
+        carries the robot may stay below `touchdown_force_ratio` for tens of ms (seen with a force
+        estimate on a hardware gateway), and the swing reference would keep pushing it down. The
+        height rules out a force estimate's error while the foot is in the air."""
+        height = float(self.robot.placement(self.fid[foot]).translation[2]) - self.ground_z
+        return height < self.cfg.touchdown_height and load > self.cfg.touchdown_light_ratio * self.weight
+
     def _advance(self, t: float, loads: dict) -> None:
         cfg = self.cfg
         if self.phase == Phase.START:
@@ -620,7 +630,10 @@ class WalkPlanner(ScenarioPlanner):
         self.x = self._x_anchor[0] + (t - self._x_anchor[1]) / self.step_T
         sw = self.swing()
         load = loads.get(sw)
-        by_contact = load is not None and self.x > 0.5 and load > cfg.touchdown_force_ratio * self.weight
+        by_contact = load is not None and (
+            (self.x > 0.5 and load > cfg.touchdown_force_ratio * self.weight)
+            or (self.x >= 1.0 and self._landed_lightly(sw, load))
+        )
         by_time = (self.x - 1.0) * self.step_T > cfg.touchdown_timeout
         if by_contact or by_time:
             self._correct_from_steps(t, sw)

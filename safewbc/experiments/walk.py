@@ -83,6 +83,12 @@ class WalkConfig(RunConfig):
     touchdown_force_ratio: float = Field(
         0.15, gt=0, lt=1, description="swing normal force / weight that means touchdown"
     )
+    touchdown_light_ratio: float = Field(
+        0.05, gt=0, lt=1, description="... once the step's time is up, with the sole at the ground"
+    )
+    touchdown_height: float = Field(
+        0.02, gt=0, le=0.1, description="the sole at the ground: within this height of it, m"
+    )
     touchdown_timeout: float = Field(0.1, gt=0, description="time-based touchdown fallback after T, s")
     touchdown_speed: float = Field(
         0.15, gt=0, le=1.0, description="downward speed of the swing-foot reference at T and after, m/s"
