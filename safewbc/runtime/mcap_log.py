@@ -17,7 +17,7 @@ its summary) and the log goes on in the next one: `run.mcap`, `run-0001.mcap`, `
 configuration), so `safewbc report` reads any one of them alone, or the whole set from the first
 file or the directory (`log_files`). The writer's indexes are per file: memory stays bounded.
 The chunk index (one record per chunk, kept until the file is finished) is held as its serialized
-bytes (`PackedChunkIndex`, ~80 B a chunk) instead of the library's record objects (~400 B).
+bytes (`PackedChunkIndex`: 80-odd bytes a chunk) instead of one Python record object per chunk.
 
 Write errors (a full disk): the logger stops writing, keeps the error in `error` (the monitor
 reports it on `safety/status`) and never raises into its caller: losing the log must not stop
@@ -59,11 +59,11 @@ REJECTED_SCHEMA = {
 class PackedChunkIndex:
     """The Writer's list of chunk-index records, kept as their serialized bytes in one buffer.
 
-    `mcap.writer.Writer` appends one `ChunkIndex` object per chunk and, when the file is finished,
-    writes each into the summary with `index.write(builder)`; a 60 s log at 500 Hz has ~2600
-    chunks, whose objects (a dataclass, a dict, ten ints) grew the monitor by ~0.85 MB a minute.
-    Here each record is serialized as it is appended, and iterating yields one object that writes
-    them all: the same bytes in the file."""
+    `mcap.writer.Writer` appends one `ChunkIndex` object per chunk (a dataclass, a dict, ten ints)
+    and, when the file is finished, writes each into the summary with `index.write(builder)`; at
+    500 Hz a file gathers thousands of chunks a minute, and those objects were the monitor's
+    growing memory (benchmarks/results/robustness-history.md). Here each record is serialized as
+    it is appended, and iterating yields one object that writes them all: the same bytes."""
 
     def __init__(self):
         self._records = bytearray()
