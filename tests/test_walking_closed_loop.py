@@ -6,6 +6,7 @@ import time
 
 import numpy as np
 import pytest
+import zenoh
 
 from safewbc.evaluation.report import build_report
 from safewbc.evaluation.runner import run_scenario
@@ -108,10 +109,13 @@ def test_velocity_commands_over_zenoh_are_validated_and_the_last_valid_one_kept(
             pub.put(0.0, vx=0.1, vy=0.0, yaw_rate=0.1)  # valid
             pub.put(0.0, vx=0.9, vy=0.0, yaw_rate=0.0)  # beyond max_vx = 0.5
             head = '{"header": {"schema_version": 1, "seq": 99, "stamp_ns": 0, "t": 0, "source": "joystick"}'
-            node.session.put("safewbc/g1/cmd_vel", head + ', "vx": NaN, "vy": 0, "yaw_rate": 0}')  # NaN
-            node.session.put(
-                "safewbc/g1/cmd_vel", head.replace("99", "100") + ', "speed": 1}'
-            )  # wrong schema
+            # raw puts block like the service's publishers in lockstep (Zenoh's default for a put
+            # drops it when the session's queue is congested: one went missing in CI)
+            block = zenoh.CongestionControl.BLOCK
+            nan = head + ', "vx": NaN, "vy": 0, "yaw_rate": 0}'
+            node.session.put("safewbc/g1/cmd_vel", nan, congestion_control=block)
+            wrong_schema = head.replace("99", "100") + ', "speed": 1}'
+            node.session.put("safewbc/g1/cmd_vel", wrong_schema, congestion_control=block)
             time.sleep(0.3)  # closing right after a put could drop it in transit (seen once in CI)
         finally:
             node.close()
