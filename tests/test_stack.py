@@ -145,7 +145,7 @@ def test_killing_the_wbc_makes_the_gateway_stop(tmp_path):
     print(f"last command -> safe stop: {dt_ms:.1f} ms")
     # found by the wbc's liveliness, not by the lockstep command timeout (5 s); how fast (the
     # 20 ms target) is a wall-clock figure of the machine: printed here, measured by benchmarks
-    assert 0 <= dt_ms < 500.0 * stack.command_timeout_s, dt_ms
+    assert 0 <= dt_ms < 1000.0 * stack.command_timeout_s / 2, dt_ms
     # the log holds every command up to the kill: sequence numbers have no gaps
     seqs = [m.header.seq for _, m in cmds]
     assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))

@@ -71,7 +71,8 @@ def test_killing_the_wbc_the_stand_in_gets_stop_commands_and_stays_up(tmp_path):
     def kill_wbc(launch):
         os.kill(launch.procs["wbc"].pid, signal.SIGKILL)
 
-    rc, _ = _launch(_stack("squat", 3.0), tmp_path, hooks=[(1.0, kill_wbc)], stop_on_failure=False)
+    stack = _stack("squat", 3.0)
+    rc, _ = _launch(stack, tmp_path, hooks=[(1.0, kill_wbc)], stop_on_failure=False)
     assert rc != 0  # a service died: the launcher says so
     cmds = _rows(tmp_path / "run.mcap", "command", TorqueCommand)
     stops = [s for s in _rows(tmp_path / "run.mcap", "gateway/status", GatewayStatus) if s.mode != "torque"]
@@ -86,7 +87,7 @@ def test_killing_the_wbc_the_stand_in_gets_stop_commands_and_stays_up(tmp_path):
     print(f"last wbc command -> first stop command taken by the stand-in: {dt_ms:.1f} ms")
     # by the wbc's liveliness, not the command timeout; the 20 ms target is the machine's wall
     # clock (printed, measured by benchmarks), not asserted here
-    assert dt_ms < 500.0 * _stack("squat", 3.0).command_timeout_s, dt_ms
+    assert dt_ms < 1000.0 * stack.command_timeout_s / 2, dt_ms
     base0 = RobotModel(load_description("g1")).standing_configuration()[2]
     assert truth[-1].header.t >= 2.9
     late = [s for s in truth if s.header.t >= 2.5]

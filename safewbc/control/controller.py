@@ -517,9 +517,8 @@ class WholeBodyController:
     def _unarmed(self, b: BarrierInstance, e: TheoremOneError) -> None:
         """A barrier that becomes active (a domain switch) from a state Theorem 1 cannot certify
         (outside its set, or approaching its boundary faster than its poles allow) stays unarmed:
-        its row is left open and it is armed at the first tick it can be certified. Before, the
-        whole tick fell back to damping, and so did every tick while the state stayed uncertified:
-        a robot pushed into the band dropped. The monitor still judges h >= 0."""
+        its row is left open and it is armed at the first tick it can be certified (damping every
+        such tick would drop a robot pushed into the band). The monitor still judges h >= 0."""
         if b.name not in self.unarmed_since:
             self.unarmed_since[b.name] = self._ticks
             self.barrier_log.append(f"tick {self._ticks}: unarmed: {e}")

@@ -102,6 +102,6 @@ def wrap_angle_float(a: float) -> float:
 
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a × b of two 3-vectors, the same arithmetic as `np.cross` without its generality
-    (benchmarks/results/tick-history.md: np.cross 23.8 µs per call, this 1.5 µs)."""
+    """a × b of two 3-vectors, the same arithmetic as `np.cross` without its generality, which
+    costs several times more per call (timed in benchmarks/results/tick-history.md)."""
     return np.array((a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]))

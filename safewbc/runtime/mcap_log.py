@@ -68,18 +68,13 @@ class PackedChunkIndex:
     def __init__(self):
         self._records = bytearray()
         self._builder = RecordBuilder()
-        self.count = 0
 
     def append(self, index: ChunkIndex) -> None:
         index.write(self._builder)
         self._records += self._builder.end()
-        self.count += 1
-
-    def __len__(self) -> int:
-        return self.count
 
     def __iter__(self):
-        if self.count:
+        if self._records:
             yield self
 
     def write(self, stream: RecordBuilder) -> None:
