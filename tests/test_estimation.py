@@ -160,3 +160,19 @@ def test_contacts_switch_with_hysteresis():
     seq = [0.15, 0.05, 0.15, 0.25, 0.15, 0.09]
     got = [det.update({"l": np.array([0, 0, f * w, 0, 0, 0])})["l"] for f in seq]
     assert got == [True, False, False, True, True, False]
+
+
+def test_the_estimators_kinematics_only_update_matches_the_full_one(g1_desc):
+    """`RobotModel.update_kinematics` (what the base-state estimator runs) gives the frame
+    placements and world-aligned Jacobians of the full `update`, at a random configuration."""
+    from safewbc.robot.model import RobotModel
+
+    full, kin = RobotModel(g1_desc), RobotModel(g1_desc)
+    rng = np.random.default_rng(3)
+    q = pin.randomConfiguration(full.model, -np.ones(full.nq), np.ones(full.nq))
+    full.update(q, rng.normal(size=full.nv))
+    kin.update_kinematics(q)
+    for fid in [*full.contact_frame_ids.values(), full.frame_id(g1_desc.imu_link)]:
+        assert np.allclose(kin.placement(fid).homogeneous, full.placement(fid).homogeneous, atol=1e-12)
+        assert np.allclose(kin.frame_jacobian(fid), full.frame_jacobian(fid), atol=1e-12)
+    assert kin.v is None  # the dynamics were not computed: using them fails loudly

@@ -76,7 +76,7 @@ class BaseStateEstimator:
     """q, v (Pinocchio convention) of a floating-base robot from joints, IMU and contacts."""
 
     def __init__(self, robot: RobotModel, imu_frame: str, config: EstimatorConfig | None = None):
-        self.robot = robot  # its own model: `update` runs its kinematics with the estimate
+        self.robot = robot  # its own model: `update` runs its kinematics (only) with the estimate
         self.cfg = config or EstimatorConfig()
         model = robot.model
         fid = robot.frame_id(imu_frame)
@@ -120,7 +120,7 @@ class BaseStateEstimator:
         self._set_joints(imu, q_j, dq_j)
         self.q[:3] = 0.0
         self.v[:3] = 0.0
-        self.robot.update(self.q, self.v)
+        self.robot.update_kinematics(self.q)
         lowest = min(self.robot.placement(fid).translation[2] for fid in self.contact_ids.values())
         self.q[2] = self.cfg.floor_z - lowest
         self.v_imu[:] = 0.0
@@ -141,7 +141,7 @@ class BaseStateEstimator:
         R_i = R_b @ self.R_bi
         self.v_imu += dt * (R_i @ np.asarray(imu.accel, float) + GRAVITY)
         p_pred = self.q[:3] + dt * (R_b @ self.v[:3])
-        self.robot.update(self.q, self.v)  # kinematics at the predicted attitude and joints
+        self.robot.update_kinematics(self.q)  # at the predicted attitude and joints
         in_contact = [n for n, on in contact.items() if on]
         for name in list(self.anchors):
             if name not in in_contact:

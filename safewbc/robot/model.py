@@ -133,6 +133,16 @@ class RobotModel:
                 self.M[:] = np.triu(d.M) + np.triu(d.M, 1).T
         self._cache.clear()
 
+    def update_kinematics(self, q: np.ndarray) -> None:
+        """Frame placements and Jacobians at q only, ~5x cheaper than `update`: for a user of the
+        kinematics alone (the base-state estimator). M, h, the CoM and the drifts are not computed:
+        they are invalid until the next `update`."""
+        m, d = self.model, self.data
+        self.q, self.v = q, None
+        pin.computeJointJacobians(m, d, q)  # forward kinematics and the joint Jacobians
+        pin.updateFramePlacements(m, d)
+        self._cache.clear()
+
     def com(self) -> np.ndarray:
         return self._com[0]
 
