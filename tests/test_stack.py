@@ -670,3 +670,62 @@ def test_fuzz_ten_thousand_payloads_per_topic_are_each_applied_or_rejected(locks
             assert accepted + rejected == 10_000 and rejected > 0, (topic, accepted, rejected)
     finally:
         node.close()
+
+
+def _foxglove_decoder(path, topic):
+    """Decode a channel with the schema the log carries (Foxglove's own protobuf definitions)."""
+    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        ch = next(c for c in summary.channels.values() if c.topic == topic)
+        schema = summary.schemas[ch.schema_id]
+        assert ch.message_encoding == schema.encoding == "protobuf"
+        pool = descriptor_pool.DescriptorPool()
+        for fd in descriptor_pb2.FileDescriptorSet.FromString(schema.data).file:
+            pool.Add(fd)
+        cls = message_factory.GetMessageClass(pool.FindMessageTypeByName(schema.name))
+        return [
+            (m.log_time, cls.FromString(m.data)) for _s, c, m in reader.iter_messages() if c.topic == topic
+        ]
+
+
+def test_the_log_shows_the_robot_in_foxglove_schemas_at_robot_time(lockstep_squat):
+    """Every link's transform in the log, composed along Foxglove's transform tree, is where
+    Pinocchio's forward kinematics of the logged state puts that link (<= 1e-9 m, 1e-9 rad);
+    joint states carry names; in lockstep the log time is robot time."""
+    import pinocchio as pin
+
+    _, out = lockstep_squat
+    states = {round(m.header.t, 6): m for _t, m in _parse(out, "state")}
+    tfs = _foxglove_decoder(out / "run.mcap", "safewbc/g1/viz/transforms")
+    joints = _foxglove_decoder(out / "run.mcap", "safewbc/g1/viz/joints")
+    assert len(tfs) >= 50 and len(joints) == len(tfs)  # 30 Hz over the 2 s squat
+    robot = RobotModel(load_description("g1"))
+    checked = 0
+    for _log_time, msg in tfs[:: max(1, len(tfs) // 5)]:
+        t = msg.transforms[0].timestamp.seconds + msg.transforms[0].timestamp.nanos * 1e-9
+        state = states[round(t, 6)]
+        robot.update(np.asarray(state.q), np.asarray(state.v))
+        world = {"world": pin.SE3.Identity()}
+        for tf in msg.transforms:  # parents come first (MuJoCo's body order)
+            local = pin.SE3(
+                pin.Quaternion(tf.rotation.w, tf.rotation.x, tf.rotation.y, tf.rotation.z).matrix(),
+                np.array([tf.translation.x, tf.translation.y, tf.translation.z]),
+            )
+            world[tf.child_frame_id] = world[tf.parent_frame_id] * local
+        for link in ("pelvis", "torso_link", "left_ankle_roll_link", "right_wrist_yaw_link"):
+            expected = robot.placement(robot.frame_id(link))
+            assert np.abs(world[link].translation - expected.translation).max() <= 1e-9, link
+            assert np.abs(pin.log3(world[link].rotation.T @ expected.rotation)).max() <= 1e-9, link
+            checked += 1
+    assert checked >= 20
+    names = {j.name for j in joints[0][1].joints}
+    assert set(load_description("g1").actuated_joints) <= names
+    # lockstep: log time advances with robot time, not with the wall clock of the run
+    first, last = tfs[0], tfs[-1]
+    span_t = (last[1].transforms[0].timestamp.seconds + last[1].transforms[0].timestamp.nanos * 1e-9) - (
+        first[1].transforms[0].timestamp.seconds + first[1].transforms[0].timestamp.nanos * 1e-9
+    )
+    assert (last[0] - first[0]) * 1e-9 == pytest.approx(span_t, abs=1e-6)

@@ -19,6 +19,13 @@ file or the directory (`log_files`). The writer's indexes are per file: memory s
 The chunk index (one record per chunk, kept until the file is finished) is held as its serialized
 bytes (`PackedChunkIndex`: 80-odd bytes a chunk) instead of one Python record object per chunk.
 
+Beside the wire, the log carries what Foxglove draws (`viz_channels`: e.g. `<prefix>/viz/transforms`
+as `foxglove.FrameTransforms`), in Foxglove's own protobuf schemas (foxglove-sdk), written by the
+monitor from the states it checks (`write_viz`).
+
+Log time: each message's log time is `clock()` when it is written (the wall clock, or what the
+caller sets: the monitor gives robot time in lockstep runs, so playback runs at the robot's speed).
+
 Write errors (a full disk): the logger stops writing, keeps the error in `error` (the monitor
 reports it on `safety/status`) and never raises into its caller: losing the log must not stop
 the safety checks or the robot.
@@ -103,6 +110,7 @@ class McapLogger:
         flush_s: float = 0.2,
         rotate_bytes: int | None = None,
         sticky_topics: tuple[str, ...] = STICKY_TOPICS,
+        viz_channels: dict[str, type] | None = None,
     ):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -110,6 +118,8 @@ class McapLogger:
         self.sticky_keys = {key(robot, t) for t in sticky_topics}
         self._sticky: dict[str, tuple[bytes, int, int]] = {}  # key -> the newest (raw, publish_ns, seq)
         self._metadata: list[tuple[str, dict]] = []
+        self.viz = dict(viz_channels or {})  # topic under the robot's prefix -> foxglove message class
+        self.clock = time.time_ns  # the log time of what is written now (module doc)
         self._lock = threading.Lock()
         self.counts: dict[str, int] = {}
         self.files: list[Path] = []
@@ -145,9 +155,15 @@ class McapLogger:
             self.channels[k] = self._w.register_channel(k, "json", sid, {"model": topic.model.__name__})
         sid = self._w.register_schema("RejectedSample", "jsonschema", json.dumps(REJECTED_SCHEMA).encode())
         self.rejected_channel = self._w.register_channel(key(self.robot, "_rejected"), "json", sid)
+        for name, cls in self.viz.items():
+            schema = cls.get_schema()
+            sid = self._w.register_schema(schema.name, schema.encoding, bytes(schema.data))
+            self.channels[key(self.robot, name)] = self._w.register_channel(
+                key(self.robot, name), schema.encoding, sid
+            )
         for name, data in self._metadata:
             self._w.add_metadata(name, data)
-        now = time.time_ns()
+        now = self.clock()
         for k, (raw, publish_ns, seq) in self._sticky.items():
             self._w.add_message(self.channels[k], now, raw, publish_ns, seq)
 
@@ -173,8 +189,12 @@ class McapLogger:
             nxt = self.path.with_name(f"{self.path.stem}-{len(self.files):04d}{self.path.suffix}")
             self._open(nxt)
 
+    def write_viz(self, name: str, message) -> None:
+        """A Foxglove message on one of `viz_channels` (encoded with its own schema)."""
+        self.write(key(self.robot, name), message.encode())
+
     def write(self, key_expr: str, raw: bytes, publish_ns: int | None = None, seq: int = 0) -> None:
-        now = time.time_ns()
+        now = self.clock()
         with self._lock:
             if key_expr in self.sticky_keys:
                 self._sticky[key_expr] = (raw, publish_ns or now, seq)
@@ -190,7 +210,7 @@ class McapLogger:
         data = json.dumps(
             {"key": key_expr, "reason": reason, "payload_b64": base64.b64encode(raw).decode()}
         ).encode()
-        now = time.time_ns()
+        now = self.clock()
         with self._lock:
 
             def add():

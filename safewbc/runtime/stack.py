@@ -73,6 +73,12 @@ class MonitorConfig(BaseModel):
             "in the longest lag the gateway lets the monitor have (`StackConfig.monitor_inbox`)"
         ),
     )
+    viz_hz: float = Field(
+        30.0,
+        ge=0,
+        le=1000,
+        description="link transforms and joint states logged for Foxglove (robot time; 0: none), Hz",
+    )
     barrier_tolerance: float = Field(0.002, ge=0, description="h below -tolerance is a violation")
     zmp_tolerance: float = Field(0.005, ge=0, description="m outside the measured support polygon")
     friction_tolerance: float = Field(0.05, ge=0, description="friction margin below -tolerance")

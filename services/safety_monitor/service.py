@@ -27,6 +27,7 @@ import time
 
 import mujoco
 import numpy as np
+from foxglove.messages import FrameTransforms, JointStates
 
 from safewbc.control.contacts import halfplanes, support_polygon
 from safewbc.evaluation.metrics import measured_cop
@@ -43,6 +44,7 @@ from safewbc.runtime.wire import StateChecker, WireError
 from safewbc.safety.check_shedding import CheckShedding
 from safewbc.safety.measured_barriers import MeasuredBarriers
 from safewbc.sim.mujoco_sim import load_state
+from safewbc.viz.foxglove_frames import RobotFrames
 from schemas import MonitorAccount, RunMode
 from schemas.topics import key, topic_of_key
 
@@ -191,18 +193,24 @@ class MonitorService:
     def __init__(self, node: Node, stack: StackConfig, stop: threading.Event):
         self.node, self.stack, self.stop = node, stack, stop
         self.checker = SafetyChecker(stack)
+        self.frames = RobotFrames(self.checker.model)
         self.logger = McapLogger(
             stack.mcap_path,
             stack.robot,
             stack.monitor.mcap_chunk_bytes,
             rotate_bytes=stack.monitor.mcap_rotate_bytes,
+            viz_channels={"viz/transforms": FrameTransforms, "viz/joints": JointStates},
         )
+        self.t = 0.0
+        if stack.mode == RunMode.LOCKSTEP:  # log time = robot time from the start: real-speed playback
+            t0_ns = time.time_ns()
+            self.logger.clock = lambda: t0_ns + int(round(self.t * 1e9))
+        self.next_viz_t = 0.0
         self.logger.metadata("stack", {"json": json.dumps(stack.model_dump(mode="json"))})
         self.p_status = node.publisher("safety/status")
         self.p_estop = node.publisher("safety/estop")
         self.p_events = node.publisher("events")
         self.estopped = False
-        self.t = 0.0
         self.last_logged_seq: dict[tuple[str, str], int] = {}
         self.missing = 0
         self.trim_max_ms = 0.0  # the longest release_free_heap() call, reported at the stop
@@ -262,7 +270,12 @@ class MonitorService:
             self.t = msg.header.t
             if not self.shedding.wants(self.t):
                 return  # behind: this state is logged, not checked (CheckShedding)
-            if self.checker.on_state(msg) and not self.estopped:
+            estop = self.checker.on_state(msg)
+            if self.stack.monitor.viz_hz > 0 and self.t >= self.next_viz_t:
+                self.next_viz_t = self.t + 1.0 / self.stack.monitor.viz_hz - 1e-9
+                self.logger.write_viz("viz/transforms", self.frames.transforms(self.checker.data, self.t))
+                self.logger.write_viz("viz/joints", self.frames.joint_states(self.checker.data, self.t))
+            if estop and not self.estopped:
                 self.estopped = True
                 reason = "; ".join(self.checker.status["violations"])
                 log.error("E-STOP at t=%.3f s: %s", self.t, reason)

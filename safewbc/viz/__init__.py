@@ -1,0 +1,1 @@
+"""Visualization: the robot and its safety state in Foxglove's well-known schemas."""
