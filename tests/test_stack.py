@@ -723,6 +723,13 @@ def test_the_log_shows_the_robot_in_foxglove_schemas_at_robot_time(lockstep_squa
     assert checked >= 20
     names = {j.name for j in joints[0][1].joints}
     assert set(load_description("g1").actuated_joints) <= names
+    # the geometry, once at the start: every link with a mesh, locked to its frame, and the floor
+    ((_t, scene),) = _foxglove_decoder(out / "run.mcap", "safewbc/g1/viz/scene")
+    bodies = {e.frame_id: e for e in scene.entities if e.frame_id != "world"}
+    assert bodies["torso_link"].triangles and bodies["left_ankle_roll_link"].spheres  # G1's feet: spheres
+    for e in bodies.values():
+        assert e.frame_locked and all(len(tri.indices) % 3 == 0 and tri.points for tri in e.triangles)
+    assert any(e.frame_id == "world" and e.cubes for e in scene.entities)
     # lockstep: log time advances with robot time, not with the wall clock of the run
     first, last = tfs[0], tfs[-1]
     span_t = (last[1].transforms[0].timestamp.seconds + last[1].transforms[0].timestamp.nanos * 1e-9) - (

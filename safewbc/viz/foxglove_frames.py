@@ -6,7 +6,11 @@ messages (foxglove-sdk, protobuf encoding):
 - `foxglove.FrameTransforms`: one transform per body, child = the body's name, parent = its parent
   body's (the root's parent is `world`), the pose of the child in the parent's frame:
   p = R_pᵀ (x_c − x_p), q = q_p* ⊗ q_c, so Foxglove's transform tree is the kinematic tree;
-- `foxglove.JointStates`: every hinge and slide joint by name, position and velocity.
+- `foxglove.JointStates`: every hinge and slide joint by name, position and velocity;
+- `foxglove.SceneUpdate` (`scene`, sent once): the robot's geometry (the MuJoCo model's geoms:
+  meshes as triangle lists, spheres, cylinders, boxes) locked to their bodies' frames, each mesh
+  simplified by vertex clustering on a `mesh_cell` grid (the vertices of a cell merge into their
+  mean, faces that collapse are dropped); and the floor.
 Pure functions of (model, data, t): no Zenoh, testable alone.
 """
 
@@ -40,10 +44,23 @@ def _quat_conj_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     )
 
 
+def simplify_mesh(vertices: np.ndarray, faces: np.ndarray, cell: float) -> tuple[np.ndarray, np.ndarray]:
+    """Vertex clustering: vertices in one cube of side `cell` become their mean; faces whose
+    corners fall into fewer than three cells are dropped. Returns (vertices, faces)."""
+    keys = np.floor(vertices / cell).astype(np.int64)
+    _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+    inverse = inverse.ravel()
+    merged = np.stack([np.bincount(inverse, vertices[:, k]) / counts for k in range(3)], axis=1)
+    f = inverse[faces]
+    keep = (f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])
+    return merged, f[keep]
+
+
 class RobotFrames:
     """Foxglove transforms and joint states of one MuJoCo robot model (module doc)."""
 
     def __init__(self, model: mujoco.MjModel):
+        self.model = model
         self.bodies = [(b, int(model.body_parentid[b]), model.body(b).name) for b in range(1, model.nbody)]
         names = [n for _, _, n in self.bodies]
         if len(set(names)) != len(names) or "" in names or WORLD in names:
@@ -78,6 +95,78 @@ class RobotFrames:
                 for (parent, child), (dx, dy, dz), (w, x, y, z) in zip(self._pairs, d, q)
             ]
         )
+
+    def scene(self, robot: str, mesh_cell: float = 0.01, floor_size: float = 10.0) -> fm.SceneUpdate:
+        """The robot's geometry, each shape locked to its body's frame, and a floor plate at z = 0
+        in `world` (entity ids `<robot>/<body>`, `<robot>/floor`; no lifetime: they stay)."""
+        m = self.model
+        per_body: dict[int, dict[str, list]] = {}
+        kind = mujoco.mjtGeom
+        for g in range(m.ngeom):
+            t, body = int(m.geom_type[g]), int(m.geom_bodyid[g])
+            if body == 0:
+                continue
+            (px, py, pz), (w, x, y, z) = m.geom_pos[g].tolist(), m.geom_quat[g].tolist()
+            pose = fm.Pose(
+                position=fm.Vector3(x=px, y=py, z=pz), orientation=fm.Quaternion(x=x, y=y, z=z, w=w)
+            )
+            r, gr, b, a = m.geom_rgba[g].tolist()
+            color = fm.Color(r=r, g=gr, b=b, a=a)
+            size = m.geom_size[g].tolist()
+            shapes = per_body.setdefault(body, {"triangles": [], "spheres": [], "cylinders": [], "cubes": []})
+            if t == int(kind.mjGEOM_MESH):
+                i = int(m.geom_dataid[g])
+                va, vn, fa, fn = m.mesh_vertadr[i], m.mesh_vertnum[i], m.mesh_faceadr[i], m.mesh_facenum[i]
+                verts, faces = simplify_mesh(m.mesh_vert[va : va + vn], m.mesh_face[fa : fa + fn], mesh_cell)
+                shapes["triangles"].append(
+                    fm.TriangleListPrimitive(
+                        pose=pose,
+                        points=[fm.Point3(x=u, y=v, z=s) for u, v, s in verts.tolist()],
+                        color=color,
+                        indices=faces.ravel().tolist(),
+                    )
+                )
+            elif t == int(kind.mjGEOM_SPHERE):
+                d = 2 * size[0]
+                shapes["spheres"].append(
+                    fm.SpherePrimitive(pose=pose, size=fm.Vector3(x=d, y=d, z=d), color=color)
+                )
+            elif t == int(kind.mjGEOM_CYLINDER):
+                d = 2 * size[0]
+                shapes["cylinders"].append(
+                    fm.CylinderPrimitive(
+                        pose=pose,
+                        size=fm.Vector3(x=d, y=d, z=2 * size[1]),
+                        bottom_scale=1.0,
+                        top_scale=1.0,
+                        color=color,
+                    )
+                )
+            elif t == int(kind.mjGEOM_BOX):
+                hx, hy, hz = size
+                shapes["cubes"].append(
+                    fm.CubePrimitive(pose=pose, size=fm.Vector3(x=2 * hx, y=2 * hy, z=2 * hz), color=color)
+                )
+            # capsules and ellipsoids are not drawn (G1's model has none)
+        names = {b: n for b, _, n in self.bodies}
+        stamp = timestamp(0.0)
+        entities = [
+            fm.SceneEntity(
+                timestamp=stamp,
+                frame_id=names[b],
+                id=f"{robot}/{names[b]}",
+                frame_locked=True,
+                **shapes,
+            )
+            for b, shapes in sorted(per_body.items())
+        ]
+        floor = fm.CubePrimitive(
+            pose=fm.Pose(position=fm.Vector3(x=0.0, y=0.0, z=-0.005), orientation=fm.Quaternion(w=1.0)),
+            size=fm.Vector3(x=floor_size, y=floor_size, z=0.01),
+            color=fm.Color(r=0.6, g=0.6, b=0.62, a=1.0),
+        )
+        entities.append(fm.SceneEntity(timestamp=stamp, frame_id=WORLD, id=f"{robot}/floor", cubes=[floor]))
+        return fm.SceneUpdate(entities=entities)
 
     def joint_states(self, data: mujoco.MjData, t: float) -> fm.JointStates:
         """Every hinge/slide joint: name, position, velocity."""

@@ -27,7 +27,7 @@ import time
 
 import mujoco
 import numpy as np
-from foxglove.messages import FrameTransforms, JointStates
+from foxglove.messages import FrameTransforms, JointStates, SceneUpdate
 
 from safewbc.control.contacts import halfplanes, support_polygon
 from safewbc.evaluation.metrics import measured_cop
@@ -35,7 +35,7 @@ from safewbc.experiments import RunSetup
 from safewbc.physics import domain_of, loaded_feet, weight
 from safewbc.robot.conventions import StateMap
 from safewbc.robot.loader import build_mujoco
-from safewbc.runtime.mcap_log import McapLogger
+from safewbc.runtime.mcap_log import STICKY_TOPICS, McapLogger
 from safewbc.runtime.realtime import release_free_heap
 from safewbc.runtime.service import memory_account
 from safewbc.runtime.stack import StackConfig
@@ -199,13 +199,20 @@ class MonitorService:
             stack.robot,
             stack.monitor.mcap_chunk_bytes,
             rotate_bytes=stack.monitor.mcap_rotate_bytes,
-            viz_channels={"viz/transforms": FrameTransforms, "viz/joints": JointStates},
+            viz_channels={
+                "viz/transforms": FrameTransforms,
+                "viz/joints": JointStates,
+                "viz/scene": SceneUpdate,
+            },
+            sticky_topics=(*STICKY_TOPICS, "viz/scene"),  # the robot's geometry starts every file
         )
         self.t = 0.0
         if stack.mode == RunMode.LOCKSTEP:  # log time = robot time from the start: real-speed playback
             t0_ns = time.time_ns()
             self.logger.clock = lambda: t0_ns + int(round(self.t * 1e9))
         self.next_viz_t = 0.0
+        if stack.monitor.viz_hz > 0:
+            self.logger.write_viz("viz/scene", self.frames.scene(stack.robot))
         self.logger.metadata("stack", {"json": json.dumps(stack.model_dump(mode="json"))})
         self.p_status = node.publisher("safety/status")
         self.p_estop = node.publisher("safety/estop")
