@@ -730,6 +730,16 @@ def test_the_log_shows_the_robot_in_foxglove_schemas_at_robot_time(lockstep_squa
     for e in bodies.values():
         assert e.frame_locked and all(len(tri.indices) % 3 == 0 and tri.points for tri in e.triangles)
     assert any(e.frame_id == "world" and e.cubes for e in scene.entities)
+    # the monitor's view, with each transform: support polygon, ZMP inside it, CoM, the feet's forces
+    safety = _foxglove_decoder(out / "run.mcap", "safewbc/g1/viz/safety")
+    assert len(safety) == len(tfs)
+    weight = 9.81 * RobotModel(load_description("g1")).mass
+    for _t, upd in safety[len(safety) // 2 :: 10]:
+        (e,) = upd.entities
+        loop = next(line for line in e.lines if len(line.points) > 2)
+        assert len(loop.points) >= 4 and len(e.arrows) == 2  # the squat stands on both soles
+        lengths = sum(a.shaft_length + a.head_length for a in e.arrows)
+        assert lengths == pytest.approx(weight / 1000.0, rel=0.1)  # 1 m per 1000 N, all the weight
     # lockstep: log time advances with robot time, not with the wall clock of the run
     first, last = tfs[0], tfs[-1]
     span_t = (last[1].transforms[0].timestamp.seconds + last[1].transforms[0].timestamp.nanos * 1e-9) - (

@@ -177,3 +177,97 @@ class RobotFrames:
                 for n, a, v in self.joints
             ],
         )
+
+
+def _x_to(direction: np.ndarray) -> fm.Quaternion:
+    """The rotation taking +x to the unit vector `direction` (Foxglove's arrows point along +x)."""
+    d = direction / np.linalg.norm(direction)
+    c = float(d[0])  # cos of the angle between +x and d
+    axis = np.array([0.0, -d[2], d[1]])  # x × d
+    s = float(np.linalg.norm(axis))
+    if s < 1e-9:
+        return fm.Quaternion(w=1.0) if c > 0 else fm.Quaternion(x=0.0, y=0.0, z=1.0, w=0.0)
+    half = 0.5 * np.arctan2(s, c)
+    ax = axis / s * np.sin(half)
+    return fm.Quaternion(x=float(ax[0]), y=float(ax[1]), z=float(ax[2]), w=float(np.cos(half)))
+
+
+GOOD, BAD, NEUTRAL = (
+    fm.Color(r=0.2, g=0.8, b=0.3, a=0.9),
+    fm.Color(r=0.9, g=0.2, b=0.2, a=1.0),
+    fm.Color(r=0.2, g=0.5, b=1.0, a=1.0),
+)
+
+
+def safety_overlay(
+    robot: str,
+    t: float,
+    com: np.ndarray,
+    polygon: np.ndarray | None,
+    zmp: np.ndarray | None,
+    zmp_margin: float | None,
+    forces: dict[str, tuple[np.ndarray, np.ndarray]],
+    newton_per_m: float = 1000.0,
+) -> fm.SceneUpdate:
+    """What the monitor judges, in `world`: the support polygon of the loaded soles (green, red
+    when the measured ZMP is outside it), the measured ZMP, the CoM and its floor projection, and
+    each loaded foot's measured contact force as an arrow from its sole (1 m per `newton_per_m`).
+    Entity ids are fixed (`<robot>/safety/...`): each update replaces the last."""
+    stamp = timestamp(t)
+    inside = zmp_margin is None or zmp_margin >= 0.0
+    lines, spheres, arrows = [], [], []
+    if polygon is not None and len(polygon) >= 2:
+        pts = [fm.Point3(x=float(x), y=float(y), z=0.002) for x, y in polygon.tolist()]
+        lines.append(
+            fm.LinePrimitive(
+                type=fm.LinePrimitiveLineType.LineLoop,
+                pose=fm.Pose(position=fm.Vector3(), orientation=fm.Quaternion(w=1.0)),
+                thickness=0.01,
+                scale_invariant=False,
+                points=pts,
+                color=GOOD if inside else BAD,
+            )
+        )
+    ball = fm.Vector3(x=0.03, y=0.03, z=0.03)
+    if zmp is not None:
+        spheres.append(
+            fm.SpherePrimitive(
+                pose=fm.Pose(position=fm.Vector3(x=float(zmp[0]), y=float(zmp[1]), z=0.002)),
+                size=ball,
+                color=NEUTRAL if inside else BAD,
+            )
+        )
+    cx, cy, cz = (float(v) for v in com)
+    spheres.append(
+        fm.SpherePrimitive(pose=fm.Pose(position=fm.Vector3(x=cx, y=cy, z=cz)), size=ball, color=NEUTRAL)
+    )
+    lines.append(
+        fm.LinePrimitive(
+            type=fm.LinePrimitiveLineType.LineStrip,
+            pose=fm.Pose(position=fm.Vector3(), orientation=fm.Quaternion(w=1.0)),
+            thickness=0.005,
+            scale_invariant=False,
+            points=[fm.Point3(x=cx, y=cy, z=cz), fm.Point3(x=cx, y=cy, z=0.0)],
+            color=NEUTRAL,
+        )
+    )
+    for origin, f in forces.values():
+        n = float(np.linalg.norm(f))
+        if n < 1e-6:
+            continue
+        ox, oy, oz = (float(v) for v in origin)
+        length = n / newton_per_m
+        arrows.append(
+            fm.ArrowPrimitive(
+                pose=fm.Pose(position=fm.Vector3(x=ox, y=oy, z=oz), orientation=_x_to(np.asarray(f, float))),
+                shaft_length=0.8 * length,
+                shaft_diameter=0.01,
+                head_length=0.2 * length,
+                head_diameter=0.025,
+                color=fm.Color(r=1.0, g=0.6, b=0.0, a=1.0),
+            )
+        )
+    entity = fm.SceneEntity(
+        timestamp=stamp, frame_id=WORLD, id=f"{robot}/safety", lines=lines, spheres=spheres, arrows=arrows
+    )
+    return fm.SceneUpdate(entities=[entity])

@@ -44,7 +44,7 @@ from safewbc.runtime.wire import StateChecker, WireError
 from safewbc.safety.check_shedding import CheckShedding
 from safewbc.safety.measured_barriers import MeasuredBarriers
 from safewbc.sim.mujoco_sim import load_state
-from safewbc.viz.foxglove_frames import RobotFrames
+from safewbc.viz.foxglove_frames import RobotFrames, safety_overlay
 from schemas import MonitorAccount, RunMode
 from schemas.topics import key, topic_of_key
 
@@ -101,6 +101,7 @@ class SafetyChecker:
         }
         self.last_state_wall: float | None = None
         self.checks = 0
+        self.view = (None, None, None, {})  # the last check's polygon, ZMP, its margin, forces
         self._polygons: dict[tuple[str, ...], tuple[np.ndarray, np.ndarray]] = {}
 
     def _margin(self, contacts: tuple[str, ...], poses, keys: list[np.ndarray], point: np.ndarray) -> float:
@@ -110,8 +111,9 @@ class SafetyChecker:
         pose_key = keys[0] if len(keys) == 1 else np.concatenate(keys)
         cached = self._polygons.get(contacts)
         if cached is None or np.abs(cached[0] - pose_key).max() > 1e-3:
-            A, b = halfplanes(support_polygon(poses, [self.desc.contact(c).sole for c in contacts]))
-            cached = self._polygons[contacts] = (pose_key.copy(), A, b)
+            polygon = support_polygon(poses, [self.desc.contact(c).sole for c in contacts])
+            A, b = halfplanes(polygon)
+            cached = self._polygons[contacts] = (pose_key.copy(), A, b, polygon)
         return float((cached[2] - cached[1] @ point).min())
 
     def on_command(self, torque: list[float]) -> None:
@@ -140,7 +142,7 @@ class SafetyChecker:
                 and hs[s.name] < -self.mon.barrier_tolerance
             ):
                 violations.append(f"barrier {s.name}: h = {hs[s.name]:.4f}")
-        zmp_margin, cop_margins, fric = None, {}, None
+        zmp_margin, cop_margins, fric, cop = None, {}, None, None
         if loaded:
             poses = [(d.site_xmat[self.site[c]].reshape(3, 3), d.site_xpos[self.site[c]]) for c in loaded]
             keys = [np.concatenate((p, R[:, 0])) for R, p in poses]
@@ -162,6 +164,14 @@ class SafetyChecker:
         tr = self.status.get("torque_ratio")
         if tr is not None and tr > 1.0 + 1e-6:
             violations.append(f"torque command beyond limits ({tr:.3f} x limit)")
+        # what the Foxglove overlay draws (`safety_overlay`): the polygon, the ZMP, the forces
+        polygon = self._polygons[tuple(loaded)][3] if loaded and cop is not None else None
+        self.view = (
+            polygon,
+            cop,
+            zmp_margin,
+            {c: (d.site_xpos[self.site[c]].copy(), feet[c][:3]) for c in loaded},
+        )
         self.status.update(
             ok=not violations,
             violations=violations,
@@ -203,6 +213,7 @@ class MonitorService:
                 "viz/transforms": FrameTransforms,
                 "viz/joints": JointStates,
                 "viz/scene": SceneUpdate,
+                "viz/safety": SceneUpdate,
             },
             sticky_topics=(*STICKY_TOPICS, "viz/scene"),  # the robot's geometry starts every file
         )
@@ -282,6 +293,11 @@ class MonitorService:
                 self.next_viz_t = self.t + 1.0 / self.stack.monitor.viz_hz - 1e-9
                 self.logger.write_viz("viz/transforms", self.frames.transforms(self.checker.data, self.t))
                 self.logger.write_viz("viz/joints", self.frames.joint_states(self.checker.data, self.t))
+                polygon, zmp, margin, forces = self.checker.view
+                com = self.checker.data.subtree_com[1]  # the floating base's subtree: the whole robot
+                self.logger.write_viz(
+                    "viz/safety", safety_overlay(self.stack.robot, self.t, com, polygon, zmp, margin, forces)
+                )
             if estop and not self.estopped:
                 self.estopped = True
                 reason = "; ".join(self.checker.status["violations"])
