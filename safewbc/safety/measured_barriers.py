@@ -98,6 +98,46 @@ class MeasuredBarriers:
         pb, Rb = self._pose(data, ref)
         return float(Rb[:, _AXES[axis]] @ (p - pb))
 
+    def boundary_planes(
+        self, data: mujoco.MjData, contacts: tuple[str, ...] | None = None
+    ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """The boundary h = 0 of each barrier that is a plane (frame_position, frame_distance,
+        swing_clearance, com_height), as (point, unit normal) in world: the point is where the
+        guarded frame (the CoM) projects onto the plane, the normal e_a of the axis the bound is
+        taken along. Drawn by the Foxglove overlay; swing_clearance only in single support."""
+        out = {}
+        for s in self.specs:
+            t = s.type
+            if t == "swing_clearance":
+                if not contacts or len(contacts) != 1 or len(self.contact_frames) < 2:
+                    continue
+                stance = contacts[0]
+                swing = next(c for c in self.contact_frames[:2] if c != stance)
+                side = 1.0 if swing == self.contact_frames[0] else -1.0
+                frame, ref, axis, bound = swing, stance, "y", side * s.min
+            elif t in ("frame_position", "frame_distance"):
+                ref = s.relative_to if t == "frame_position" else s.from_frame
+                if t == "frame_position":
+                    bound = s.max if s.max is not None else s.min
+                else:
+                    bound = s.side * s.min
+                frame, axis = s.frame, s.axis
+            elif t == "com_height":
+                p = np.array(data.subtree_com[self.root])
+                z = s.max if s.max is not None else s.min
+                out[s.name] = (np.array([p[0], p[1], z]), np.array([0.0, 0.0, 1.0]))
+                continue
+            else:
+                continue
+            p, _ = self._pose(data, frame)
+            if ref is None:
+                origin, e = np.zeros(3), np.eye(3)[_AXES[axis]]
+            else:
+                origin, R = self._pose(data, ref)
+                e = R[:, _AXES[axis]].copy()
+            out[s.name] = (p - (float(e @ (p - origin)) - bound) * e, e)
+        return out
+
     def evaluate(self, data: mujoco.MjData, contacts: tuple[str, ...] | None = None) -> dict[str, float]:
         """h per barrier; `contacts` (the feet in contact) selects stance and swing for
         swing_clearance, which is absent from the result outside single support."""

@@ -192,6 +192,27 @@ def _x_to(direction: np.ndarray) -> fm.Quaternion:
     return fm.Quaternion(x=float(ax[0]), y=float(ax[1]), z=float(ax[2]), w=float(np.cos(half)))
 
 
+def _z_to(direction: np.ndarray) -> fm.Quaternion:
+    """The rotation taking +z to the unit vector `direction` (a plate's normal)."""
+    d = direction / np.linalg.norm(direction)
+    axis = np.array([-d[1], d[0], 0.0])  # z × d
+    s, c = float(np.linalg.norm(axis)), float(d[2])
+    if s < 1e-9:
+        return fm.Quaternion(w=1.0) if c > 0 else fm.Quaternion(x=1.0, y=0.0, z=0.0, w=0.0)
+    half = 0.5 * np.arctan2(s, c)
+    ax = axis / s * np.sin(half)
+    return fm.Quaternion(x=float(ax[0]), y=float(ax[1]), z=float(ax[2]), w=float(np.cos(half)))
+
+
+def margin_color(h: float, near: float = 0.02, alpha: float = 0.35) -> fm.Color:
+    """A barrier's boundary by its margin h: red when violated (h < 0), amber within `near`, green."""
+    if h < 0.0:
+        return fm.Color(r=0.9, g=0.15, b=0.15, a=alpha + 0.2)
+    if h < near:
+        return fm.Color(r=1.0, g=0.65, b=0.0, a=alpha)
+    return fm.Color(r=0.2, g=0.8, b=0.3, a=alpha)
+
+
 GOOD, BAD, NEUTRAL = (
     fm.Color(r=0.2, g=0.8, b=0.3, a=0.9),
     fm.Color(r=0.9, g=0.2, b=0.2, a=1.0),
@@ -207,12 +228,16 @@ def safety_overlay(
     zmp: np.ndarray | None,
     zmp_margin: float | None,
     forces: dict[str, tuple[np.ndarray, np.ndarray]],
+    barriers: dict[str, tuple[np.ndarray, np.ndarray, float]] | None = None,
     newton_per_m: float = 1000.0,
+    plate_m: float = 0.3,
 ) -> fm.SceneUpdate:
     """What the monitor judges, in `world`: the support polygon of the loaded soles (green, red
     when the measured ZMP is outside it), the measured ZMP, the CoM and its floor projection, and
-    each loaded foot's measured contact force as an arrow from its sole (1 m per `newton_per_m`).
-    Entity ids are fixed (`<robot>/safety/...`): each update replaces the last."""
+    each loaded foot's measured contact force as an arrow from its sole (1 m per `newton_per_m`),
+    and each plane barrier's boundary h = 0 (`barriers`: name -> (point, normal, h), from
+    `MeasuredBarriers.boundary_planes`) as a `plate_m` square plate coloured by its margin
+    (`margin_color`). Entity ids are fixed (`<robot>/safety`): each update replaces the last."""
     stamp = timestamp(t)
     inside = zmp_margin is None or zmp_margin >= 0.0
     lines, spheres, arrows = [], [], []
@@ -267,7 +292,33 @@ def safety_overlay(
                 color=fm.Color(r=1.0, g=0.6, b=0.0, a=1.0),
             )
         )
+    plates, texts = [], []
+    for name, (point, normal, h) in (barriers or {}).items():
+        px, py, pz = (float(v) for v in point)
+        where = fm.Pose(position=fm.Vector3(x=px, y=py, z=pz), orientation=_z_to(np.asarray(normal, float)))
+        plates.append(
+            fm.CubePrimitive(
+                pose=where, size=fm.Vector3(x=plate_m, y=plate_m, z=0.002), color=margin_color(h)
+            )
+        )
+        texts.append(
+            fm.TextPrimitive(
+                pose=fm.Pose(position=fm.Vector3(x=px, y=py, z=pz + 0.05)),
+                billboard=True,
+                font_size=12.0,
+                scale_invariant=True,
+                color=fm.Color(r=1.0, g=1.0, b=1.0, a=1.0),
+                text=f"{name} h={h * 1000:+.0f} mm",
+            )
+        )
     entity = fm.SceneEntity(
-        timestamp=stamp, frame_id=WORLD, id=f"{robot}/safety", lines=lines, spheres=spheres, arrows=arrows
+        timestamp=stamp,
+        frame_id=WORLD,
+        id=f"{robot}/safety",
+        lines=lines,
+        spheres=spheres,
+        arrows=arrows,
+        cubes=plates,
+        texts=texts,
     )
     return fm.SceneUpdate(entities=[entity])

@@ -102,6 +102,7 @@ class SafetyChecker:
         self.last_state_wall: float | None = None
         self.checks = 0
         self.view = (None, None, None, {})  # the last check's polygon, ZMP, its margin, forces
+        self.loaded: tuple[str, ...] = ()  # the feet that carried load at the last check
         self._polygons: dict[tuple[str, ...], tuple[np.ndarray, np.ndarray]] = {}
 
     def _margin(self, contacts: tuple[str, ...], poses, keys: list[np.ndarray], point: np.ndarray) -> float:
@@ -172,6 +173,7 @@ class SafetyChecker:
             zmp_margin,
             {c: (d.site_xpos[self.site[c]].copy(), feet[c][:3]) for c in loaded},
         )
+        self.loaded = tuple(loaded)
         self.status.update(
             ok=not violations,
             violations=violations,
@@ -293,11 +295,17 @@ class MonitorService:
                 self.next_viz_t = self.t + 1.0 / self.stack.monitor.viz_hz - 1e-9
                 self.logger.write_viz("viz/transforms", self.frames.transforms(self.checker.data, self.t))
                 self.logger.write_viz("viz/joints", self.frames.joint_states(self.checker.data, self.t))
-                polygon, zmp, margin, forces = self.checker.view
-                com = self.checker.data.subtree_com[1]  # the floating base's subtree: the whole robot
-                self.logger.write_viz(
-                    "viz/safety", safety_overlay(self.stack.robot, self.t, com, polygon, zmp, margin, forces)
-                )
+                ch = self.checker
+                polygon, zmp, margin, forces = ch.view
+                com = ch.data.subtree_com[1]  # the floating base's subtree: the whole robot
+                hs = ch.status["barriers"]
+                planes = {
+                    n: (p, e, hs[n])
+                    for n, (p, e) in ch.measured.boundary_planes(ch.data, ch.loaded).items()
+                    if n in hs
+                }
+                overlay = safety_overlay(self.stack.robot, self.t, com, polygon, zmp, margin, forces, planes)
+                self.logger.write_viz("viz/safety", overlay)
             if estop and not self.estopped:
                 self.estopped = True
                 reason = "; ".join(self.checker.status["violations"])
