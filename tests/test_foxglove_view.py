@@ -67,3 +67,48 @@ def test_plane_boundaries_are_h_away_from_what_they_guard(g1_desc):
     assert len(e.cubes) == len(planes) and all(t.text for t in e.texts)
     red, amber, green = (_decoded(margin_color(h)) for h in (-0.01, 0.01, 0.05))
     assert red.r > 0.8 > green.r and green.g > 0.7 > red.g and amber.r > amber.b  # by the margin
+
+
+def _field_exists(schema: dict, fields: list[str]) -> bool:
+    """Whether a JSON schema (pydantic's, with $defs) has the nested field path."""
+    defs = schema.get("$defs", {})
+
+    def resolve(node):
+        while "$ref" in node:
+            node = defs[node["$ref"].rsplit("/", 1)[-1]]
+        return node
+
+    node = resolve(schema)
+    for f in fields:
+        options = [resolve(o) for o in node.get("anyOf", [node])]
+        nxt = None
+        for o in options:
+            if f in o.get("properties", {}):
+                nxt = o["properties"][f]
+            elif isinstance(o.get("additionalProperties"), dict):
+                nxt = o["additionalProperties"]
+        if nxt is None:
+            return False
+        node = resolve(nxt)
+    return True
+
+
+def test_the_shipped_layout_is_current_and_every_path_is_in_the_log():
+    """deploy/foxglove/g1-layout.json is what `python -m safewbc.viz.layout g1` writes, and every
+    message path it plots names a channel the log registers and a field of that channel's schema."""
+    import json
+
+    from safewbc.viz import layout as lay
+    from schemas import TOPICS, key
+
+    assert lay.shipped_path("g1").read_text() == lay.layout_json("g1")
+    by_key = {key("g1", n): t.model.model_json_schema() for n, t in TOPICS.items()}
+    paths = [p for ps in lay.message_paths("g1", lay.barrier_names("g1")).values() for p in ps]
+    assert {"swing_clearance", "com_floor", "left_fist_height"} <= {p.rsplit(".", 1)[-1] for p in paths}
+    for p in paths:
+        topic, *fields = p.split(".")
+        assert topic in by_key, p
+        assert _field_exists(by_key[topic], fields), p
+    assert not _field_exists(by_key[key("g1", "safety/status")], ["no_such_field"])  # the check can fail
+    doc = json.loads(lay.shipped_path("g1").read_text())
+    assert doc["content"]["items"][0]["content"]["panelType"] == "ThreeDee"
