@@ -132,6 +132,11 @@ def cmd_report(args) -> int:
         return 2
     print_summary(summary)
     print(f"  wrote {out / 'summary.json'} and plots")
+    if not args.no_video:
+        from .evaluation.video import VIDEO, render_in_subprocess
+
+        ok, why = render_in_subprocess(args.mcap, out)
+        print(f"  wrote {out / VIDEO} and key frames" if ok else f"  {why}")
     return 0
 
 
@@ -328,6 +333,7 @@ def main(argv: list[str] | None = None) -> int:
     rp = sub.add_parser("report", help="summary and plots from an MCAP log")
     rp.add_argument("mcap")
     rp.add_argument("--out", default=None)
+    rp.add_argument("--no-video", action="store_true", help="skip the video and key frames")
     rp.set_defaults(func=cmd_report)
     rc = sub.add_parser("recover", help="rebuild a valid MCAP from a log cut by a crash")
     rc.add_argument("src")

@@ -746,3 +746,29 @@ def test_the_log_shows_the_robot_in_foxglove_schemas_at_robot_time(lockstep_squa
         first[1].transforms[0].timestamp.seconds + first[1].transforms[0].timestamp.nanos * 1e-9
     )
     assert (last[0] - first[0]) * 1e-9 == pytest.approx(span_t, abs=1e-6)
+
+
+def test_the_run_renders_into_a_video_and_key_frames(lockstep_squat, tmp_path):
+    """`safewbc report`'s video, from the log alone: one frame per 1/20 s of robot time, 640 x 480,
+    and key frames (the lowest CoM of the squat among them) that are pictures of that size."""
+    import av
+    from PIL import Image
+
+    from safewbc.evaluation.video import KEYFRAMES, VIDEO, render_in_subprocess
+
+    _, out = lockstep_squat
+    ok, why = render_in_subprocess(out / "run.mcap", tmp_path)
+    if not ok and "GL" in why:
+        pytest.skip(why)  # no GL platform on this machine: the report says so and goes on
+    assert ok, why
+    doc = json.loads((tmp_path / KEYFRAMES).read_text())
+    states = _parse(out, "state")
+    span = states[-1][1].header.t - states[0][1].header.t
+    assert doc["frames"] == pytest.approx(span * 20 + 1, abs=1)
+    with av.open(str(tmp_path / VIDEO)) as c:
+        frames = [f for f in c.decode(video=0)]
+    assert len(frames) == doc["frames"] and (frames[0].width, frames[0].height) == (640, 480)
+    assert {"start", "lowest_com", "end"} <= set(doc["keyframes"])
+    lowest = Image.open(tmp_path / doc["keyframes"]["lowest_com"]["file"])
+    dark, bright = lowest.convert("L").getextrema()
+    assert lowest.size == (640, 480) and bright - dark > 100  # a picture, not a blank frame

@@ -75,6 +75,9 @@ class Suite:
             raise ConfigError(f"--only names unknown suite parts {unknown}; known: {self.names()}")
         self.results: dict[str, dict] = {}
         self.all_ok = True
+        self._renders: list[
+            tuple[str, object]
+        ] = []  # (run, its video process): one renders while the next runs
 
     # --- used by the experiments ----------------------------------------------------------
     def say(self, text: str) -> None:
@@ -118,7 +121,10 @@ class Suite:
                 self.say(f"{name}: no log written (launch exit code {rc})")
                 summary = None
             else:
+                from .video import render_in_subprocess
+
                 summary = build_report(out / "run.mcap", out)
+                self._renders.append((name, render_in_subprocess(out / "run.mcap", out, wait=False)))
         if summary is None:
             self.all_ok = False
             self.results[name] = {"passed": False, "mode": self.mode_label(mode), "summary": None}
@@ -149,6 +155,19 @@ class Suite:
         summary = self.run(name, scenario, overrides, mode, judge=True, stack_fields=stack_fields)
         return summary is not None and self.results[name]["passed"]
 
+    def finish_videos(self) -> None:
+        """Wait for the videos still rendering; one line for each that could not be made (no GL:
+        the runs' checks do not depend on it)."""
+        from .video import finish
+
+        for name, proc in self._renders:
+            ok, why = finish(proc)
+            if name in self.results:
+                self.results[name]["video"] = ok
+            if not ok:
+                self.say(f"{name}: {why}")
+        self._renders = []
+
     # --- the whole suite ------------------------------------------------------------------
     @staticmethod
     def names() -> list[str]:
@@ -168,6 +187,7 @@ class Suite:
         name, scenario, overrides = REALTIME
         if self.realtime and not self.local and self.selected(name):
             self.run_checked(name, scenario, overrides, mode="realtime")
+        self.finish_videos()
         self.root.mkdir(parents=True, exist_ok=True)
         (self.root / "suite.json").write_text(json.dumps(self.results, indent=2))
         self.say(f"\nsuite: {'ALL PASSED' if self.all_ok else 'SOME CHECKS FAILED'} -> {self.root}/")
