@@ -118,7 +118,7 @@ def render(
 
     model.vis.headlight.ambient[:] = 0.45  # the floor and the robot lit from the camera
     model.vis.headlight.diffuse[:] = 0.6
-    model.vis.quality.offsamples = 0  # no multisampling: software GL resolves it slowly (~0.2 s a frame)
+    model.vis.quality.offsamples = 0  # no multisampling: a software GL resolves it slowly
     renderer = mujoco.Renderer(model, height, width)
     cam = mujoco.MjvCamera()
     cam.type = mujoco.mjtCamera.mjCAMERA_FREE

@@ -134,9 +134,9 @@ class RobotModel:
         self._cache.clear()
 
     def update_kinematics(self, q: np.ndarray) -> None:
-        """Frame placements and Jacobians at q only, ~5x cheaper than `update`: for a user of the
-        kinematics alone (the base-state estimator). M, h, the CoM and the drifts are not computed:
-        they are invalid until the next `update`."""
+        """Frame placements and Jacobians at q only (no dynamics pass): for a user of the kinematics
+        alone (the base-state estimator). M, h, the CoM and the drifts are not computed: they are
+        invalid until the next `update`."""
         m, d = self.model, self.data
         self.q, self.v = q, None
         pin.computeJointJacobians(m, d, q)  # forward kinematics and the joint Jacobians
