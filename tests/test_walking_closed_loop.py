@@ -136,7 +136,9 @@ def test_velocity_commands_over_zenoh_are_validated_and_the_last_valid_one_kept(
         ServiceEvent.model_validate_json(raw)
         for _, raw in messages_by_topic(tmp_path / "run.mcap")["safewbc/g1/events"]
     ]
-    stop = next(e.data for e in events if e.service == "planner" and e.event == "stop")
+    # the planner's own stop report (the monitor also logs a "planner stop" when its liveliness
+    # token goes, with no data, sometimes first on a slow machine)
+    stop = next(e.data for e in events if e.header.source == "planner" and e.event == "stop")
     assert stop.stats["cmd_vel_accepted"] == 1
     assert stop.stats["cmd_vel_in_force"] == pytest.approx([0.1, 0.0, 0.1])
     assert stop.rejected.get("out_of_range", 0) == 1
