@@ -98,6 +98,14 @@ class MeasuredBarriers:
         pb, Rb = self._pose(data, ref)
         return float(Rb[:, _AXES[axis]] @ (p - pb))
 
+    def _swing_stance(self, contacts: tuple[str, ...] | None) -> tuple[str, str, float] | None:
+        """(swing foot, stance foot, side of the swing foot: +1 left) in single support, else None."""
+        if not contacts or len(contacts) != 1 or len(self.contact_frames) < 2:
+            return None
+        stance = contacts[0]
+        swing = next(c for c in self.contact_frames[:2] if c != stance)
+        return swing, stance, 1.0 if swing == self.contact_frames[0] else -1.0
+
     def boundary_planes(
         self, data: mujoco.MjData, contacts: tuple[str, ...] | None = None
     ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -109,11 +117,9 @@ class MeasuredBarriers:
         for s in self.specs:
             t = s.type
             if t == "swing_clearance":
-                if not contacts or len(contacts) != 1 or len(self.contact_frames) < 2:
+                if (legs := self._swing_stance(contacts)) is None:
                     continue
-                stance = contacts[0]
-                swing = next(c for c in self.contact_frames[:2] if c != stance)
-                side = 1.0 if swing == self.contact_frames[0] else -1.0
+                swing, stance, side = legs
                 frame, ref, axis, bound = swing, stance, "y", side * s.min
             elif t in ("frame_position", "frame_distance"):
                 ref = s.relative_to if t == "frame_position" else s.from_frame
@@ -146,11 +152,9 @@ class MeasuredBarriers:
         for s in self.specs:
             t = s.type
             if t == "swing_clearance":
-                if not contacts or len(contacts) != 1 or len(self.contact_frames) < 2:
+                if (legs := self._swing_stance(contacts)) is None:
                     continue
-                stance = contacts[0]
-                swing = next(c for c in self.contact_frames[:2] if c != stance)
-                side = 1.0 if swing == self.contact_frames[0] else -1.0
+                swing, stance, side = legs
                 h = side * self._axis_position(data, swing, stance, "y") - s.min
             elif t == "frame_position":
                 y = self._axis_position(data, s.frame, s.relative_to, s.axis)

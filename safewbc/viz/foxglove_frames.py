@@ -220,6 +220,18 @@ GOOD, BAD, NEUTRAL = (
 )
 
 
+def _world_line(kind, points: list, thickness: float, color: fm.Color) -> fm.LinePrimitive:
+    """A line in `world` (points in world coordinates), `thickness` in metres."""
+    return fm.LinePrimitive(
+        type=kind,
+        pose=fm.Pose(position=fm.Vector3(), orientation=fm.Quaternion(w=1.0)),
+        thickness=thickness,
+        scale_invariant=False,
+        points=points,
+        color=color,
+    )
+
+
 def safety_overlay(
     robot: str,
     t: float,
@@ -243,16 +255,7 @@ def safety_overlay(
     lines, spheres, arrows = [], [], []
     if polygon is not None and len(polygon) >= 2:
         pts = [fm.Point3(x=float(x), y=float(y), z=0.002) for x, y in polygon.tolist()]
-        lines.append(
-            fm.LinePrimitive(
-                type=fm.LinePrimitiveLineType.LineLoop,
-                pose=fm.Pose(position=fm.Vector3(), orientation=fm.Quaternion(w=1.0)),
-                thickness=0.01,
-                scale_invariant=False,
-                points=pts,
-                color=GOOD if inside else BAD,
-            )
-        )
+        lines.append(_world_line(fm.LinePrimitiveLineType.LineLoop, pts, 0.01, GOOD if inside else BAD))
     ball = fm.Vector3(x=0.03, y=0.03, z=0.03)
     if zmp is not None:
         spheres.append(
@@ -266,16 +269,8 @@ def safety_overlay(
     spheres.append(
         fm.SpherePrimitive(pose=fm.Pose(position=fm.Vector3(x=cx, y=cy, z=cz)), size=ball, color=NEUTRAL)
     )
-    lines.append(
-        fm.LinePrimitive(
-            type=fm.LinePrimitiveLineType.LineStrip,
-            pose=fm.Pose(position=fm.Vector3(), orientation=fm.Quaternion(w=1.0)),
-            thickness=0.005,
-            scale_invariant=False,
-            points=[fm.Point3(x=cx, y=cy, z=cz), fm.Point3(x=cx, y=cy, z=0.0)],
-            color=NEUTRAL,
-        )
-    )
+    plumb = [fm.Point3(x=cx, y=cy, z=cz), fm.Point3(x=cx, y=cy, z=0.0)]
+    lines.append(_world_line(fm.LinePrimitiveLineType.LineStrip, plumb, 0.005, NEUTRAL))
     for origin, f in forces.values():
         n = float(np.linalg.norm(f))
         if n < 1e-6:
