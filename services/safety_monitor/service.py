@@ -101,8 +101,7 @@ class SafetyChecker:
         }
         self.last_state_wall: float | None = None
         self.checks = 0
-        self.view = (None, None, None, {})  # the last check's polygon, ZMP, its margin, forces
-        self.loaded: tuple[str, ...] = ()  # the feet that carried load at the last check
+        self.view = (None, None, None, {})  # the last check's polygon, ZMP, its margin, loaded feet
         self._polygons: dict[tuple[str, ...], tuple[np.ndarray, np.ndarray]] = {}
 
     def _margin(self, contacts: tuple[str, ...], poses, keys: list[np.ndarray], point: np.ndarray) -> float:
@@ -167,13 +166,7 @@ class SafetyChecker:
             violations.append(f"torque command beyond limits ({tr:.3f} x limit)")
         # what the Foxglove overlay draws (`safety_overlay`): the polygon, the ZMP, the forces
         polygon = self._polygons[tuple(loaded)][3] if loaded and cop is not None else None
-        self.view = (
-            polygon,
-            cop,
-            zmp_margin,
-            {c: (d.site_xpos[self.site[c]].copy(), feet[c][:3]) for c in loaded},
-        )
-        self.loaded = tuple(loaded)
+        self.view = (polygon, cop, zmp_margin, {c: feet[c] for c in loaded})
         self.status.update(
             ok=not violations,
             violations=violations,
@@ -296,12 +289,13 @@ class MonitorService:
                 self.logger.write_viz("viz/transforms", self.frames.transforms(self.checker.data, self.t))
                 self.logger.write_viz("viz/joints", self.frames.joint_states(self.checker.data, self.t))
                 ch = self.checker
-                polygon, zmp, margin, forces = ch.view
+                polygon, zmp, margin, loaded = ch.view  # of this state: its kinematics are in ch.data
+                forces = {c: (ch.data.site_xpos[ch.site[c]], w[:3]) for c, w in loaded.items()}
                 com = ch.data.subtree_com[1]  # the floating base's subtree: the whole robot
                 hs = ch.status["barriers"]
                 planes = {
                     n: (p, e, hs[n])
-                    for n, (p, e) in ch.measured.boundary_planes(ch.data, ch.loaded).items()
+                    for n, (p, e) in ch.measured.boundary_planes(ch.data, tuple(loaded)).items()
                     if n in hs
                 }
                 overlay = safety_overlay(self.stack.robot, self.t, com, polygon, zmp, margin, forces, planes)
