@@ -368,6 +368,30 @@ class ServiceEvent(_Msg):
     data: EventData | None = None
 
 
+class LogLevel(StrEnum):
+    """A service's log record level (Python's, as Foxglove's `foxglove.Log` levels name them)."""
+
+    DEBUG = "DEBUG"
+    INFO = "INFO"
+    WARNING = "WARNING"
+    ERROR = "ERROR"
+    FATAL = "FATAL"
+
+
+class LogRecord(_Msg):
+    """any service -> log: one record of the service's Python log (the text its log file gets),
+    so the MCAP holds every service's log in time order (as `foxglove.Log` on `viz/log`)."""
+
+    header: Header
+    service: Name
+    level: LogLevel
+    logger: str = Field(max_length=200, description="the Python logger's name")
+    message: Text
+    file: str = Field("", max_length=200)
+    line: int = Field(0, ge=0)
+    dropped_before: int = Field(0, ge=0, description="records not sent before this one (rate cap)")
+
+
 class RunConfigMsg(_Msg):
     """launcher -> log: the run configuration (scenario config as JSON)."""
 
@@ -390,6 +414,8 @@ __all__ = [
     "SCHEMA_VERSION",
     "RunMode",
     "ActuationMode",
+    "LogLevel",
+    "LogRecord",
     "Header",
     "RobotState",
     "TaskRef",

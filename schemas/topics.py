@@ -46,6 +46,7 @@ TOPICS: dict[str, Topic] = {
         ),
         Topic("gateway/rearm", m.Rearm, "operator", "on demand"),
         Topic("events", m.ServiceEvent, "any", "on lifecycle change"),
+        Topic("log", m.LogRecord, "any", "per log record (capped per service)"),
         Topic("config", m.RunConfigMsg, "safety_monitor", "once per run, first in the log"),
         Topic("cmd_vel", m.VelocityCommand, "operator", "on demand"),
     ]

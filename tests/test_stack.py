@@ -748,6 +748,23 @@ def test_the_log_shows_the_robot_in_foxglove_schemas_at_robot_time(lockstep_squa
     assert (last[0] - first[0]) * 1e-9 == pytest.approx(span_t, abs=1e-6)
 
 
+def test_the_services_logs_are_in_the_log_as_foxglove_log(lockstep_squat):
+    """Each service's Python log records cross the wire (`log`) and the monitor writes them as
+    `foxglove.Log` (decoded with Foxglove's schema), one per record, named by service, at robot time."""
+    _, out = lockstep_squat
+    wire = [m for _t, m in _parse(out, "log")]
+    entries = _foxglove_decoder(out / "run.mcap", "safewbc/g1/viz/log")
+    assert len(entries) == len(wire) >= 4
+    assert entries[0][1].DESCRIPTOR.full_name == "foxglove.Log"
+    info = entries[0][1].DESCRIPTOR.fields_by_name["level"].enum_type.values_by_name["INFO"].number
+    by_service = {e.name for _t, e in entries}
+    assert {"sim", "safety_monitor"} <= by_service, by_service
+    done = next(e for _t, e in entries if e.name == "sim" and "run over" in e.message)
+    assert done.level == info and done.file.endswith("gateway.py") and done.line > 0
+    assert done.timestamp.seconds + done.timestamp.nanos * 1e-9 == pytest.approx(2.0, abs=0.01)
+    assert all(r.dropped_before == 0 for r in wire)
+
+
 def test_the_run_renders_into_a_video_and_key_frames(lockstep_squat, tmp_path):
     """`safewbc report`'s video, from the log alone: one frame per 1/20 s of robot time, 640 x 480,
     and key frames (the lowest CoM of the squat among them) that are pictures of that size."""

@@ -12,7 +12,7 @@ certificate (CN = its identity), so clients never talk to each other directly. T
                    safety/status, safety/estop,   safety_monitor
                    config
                    gateway/rearm, cmd_vel         operator
-                   events                         every service
+                   events, log                    every service
     liveliness     alive/<name>                   <name> only
     subscribe, liveliness subscribe/query, and delivery (egress) of everything: every identity
 
@@ -37,10 +37,11 @@ from pathlib import Path
 from .transport import MAX_SAMPLE_BYTES
 
 SERVICE_KEYS = {
-    "sim": ("state", "gateway/status", "events"),
-    "planner": ("references", "events"),
-    "wbc": ("command", "diagnostics", "events"),
-    "safety_monitor": ("safety/status", "safety/estop", "config", "events"),
+    "sim": ("state", "gateway/status", "events", "log"),
+    "planner": ("references", "events", "log"),
+    "wbc": ("command", "diagnostics", "events", "log"),
+    "safety_monitor": ("safety/status", "safety/estop", "config", "events", "log"),
+    "dashboard": ("events", "log"),
     "operator": ("gateway/rearm", "cmd_vel"),
     "launcher": (),  # watches the run: subscribe only
 }

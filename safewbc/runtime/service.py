@@ -24,6 +24,7 @@ from schemas import RunMode, ServiceStart, ServiceStop
 from .realtime import release_free_heap, request_fifo, settle_heap, thread_policies
 from .stack import StackConfig, load_stack
 from .transport import Node, zenoh_config
+from .wire_log import WireLogHandler
 
 
 class Service(Protocol):
@@ -114,6 +115,8 @@ def service_main(
         log.error("cannot open the Zenoh session: %s", e)
         return 3
     events = node.publisher("events")
+    wire_log = WireLogHandler(name, node.publisher("log"), clock=lambda: node.last_t)
+    logging.getLogger().addHandler(wire_log)
     rc = 1
     try:
         events.put(
@@ -131,6 +134,8 @@ def service_main(
             pass
         rc = 1
     finally:
+        logging.getLogger().removeHandler(wire_log)  # the stop event carries its account
+        node.stats.update(log_records_sent=wire_log.sent, log_records_dropped=wire_log.dropped)
         try:
             events.put(
                 0.0,

@@ -67,6 +67,7 @@ class Node:
         self.stats: dict = {}  # service-specific counters reported in the stop event
         self.rss0_kb: int | None = None  # resident memory after start-up (set by service_main)
         self._seq: dict[str, int] = {}
+        self.last_t = 0.0  # the newest robot time this node published about (its log records')
         self._streams = StreamGuard()  # per-sender sequence and robot-time continuity
         self._lock = threading.Lock()
         self._undeclare: list = []
@@ -77,6 +78,7 @@ class Node:
     def header(self, topic: str, t: float) -> Header:
         seq = self._seq.get(topic, 0)
         self._seq[topic] = seq + 1
+        self.last_t = max(self.last_t, float(t))
         return Header(seq=seq, stamp_ns=time.time_ns(), t=max(0.0, float(t)), source=self.name)
 
     def publisher(self, topic: str) -> "Pub":

@@ -29,6 +29,29 @@ def timestamp(t: float) -> fm.Timestamp:
     return fm.Timestamp(sec=ns // 1_000_000_000, nsec=ns % 1_000_000_000)
 
 
+FOXGLOVE_LEVELS = {
+    "DEBUG": fm.LogLevel.Debug,
+    "INFO": fm.LogLevel.Info,
+    "WARNING": fm.LogLevel.Warning,
+    "ERROR": fm.LogLevel.Error,
+    "FATAL": fm.LogLevel.Fatal,
+}
+
+
+def log_entry(record) -> fm.Log:
+    """A service's log record (`schemas.LogRecord`) as a `foxglove.Log` at its robot time; the
+    name is the service (the Python logger's name leads the message)."""
+    return fm.Log(
+        timestamp=timestamp(record.header.t),
+        level=FOXGLOVE_LEVELS.get(str(record.level), fm.LogLevel.Unknown),
+        message=f"[{record.logger}] {record.message}"
+        + (f" ({record.dropped_before} records not sent before this one)" if record.dropped_before else ""),
+        name=record.service,
+        file=record.file,
+        line=record.line,
+    )
+
+
 def _quat_conj_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a* ⊗ b row by row for unit quaternions (n × 4, w x y z)."""
     aw, ax, ay, az = a.T
