@@ -4,7 +4,8 @@ Runs `safewbc launch squat --mode realtime` for 20 s per run, repeated (this VM'
 noise varies from minute to minute): at 500 Hz with the default SCHED_FIFO priorities for sim and
 wbc, the wbc spinning and blocking in turn (`wbc_wait`); for comparison at 500 Hz with every
 service on the default scheduler; and at 1 kHz control (spinning); all on the default wire (the
-mTLS mesh; `--tls-ab` interleaves it with the plain one). Records the
+mTLS mesh; `--tls-ab` interleaves it with the plain one; `--dashboard-ab` runs without and with
+the live dashboard and a viewer subscribed to all of it). Records the
 state-to-command latency at the sim (median, p99, max over the wall-clock ticks), the share of
 late commands (the command answering state k not there when state k+1 is due), whether the
 watchdog tripped and when, the controller tick, the wbc side of the latency (state stamp -> command
@@ -21,6 +22,7 @@ import argparse
 import json
 import platform
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -84,11 +86,21 @@ def run(
     duration: float,
     priorities: dict | None = None,
     secure: bool = True,
+    dashboard: bool = False,
     **stack_fields,
 ) -> dict:
     cfg = make_config("squat", duration=duration, control_hz=control_hz)
     extra = dict(stack_fields) if priorities is None else {"realtime_priority": priorities, **stack_fields}
     stack = StackConfig.for_run(cfg, "realtime", **extra)
+    viewer = None
+    if dashboard:  # the dashboard with a viewer subscribed to every channel (what it costs in use)
+        from safewbc.runtime.launch import free_ports
+        from safewbc.runtime.stack import DashboardConfig
+        from safewbc.viz.ws_client import FoxgloveClient
+
+        stack.dashboard = DashboardConfig(enabled=True, port=free_ports(1)[0])
+        viewer = FoxgloveClient(stack.dashboard.port, deadline_s=duration * 4 + 90)
+        threading.Thread(target=viewer.run, daemon=True).start()
     with tempfile.TemporaryDirectory() as d:
         before = cpu_times()
         rc = Launch(stack, Path(d), progress=False, wall_timeout_s=duration * 4 + 60, secure=secure).run()
@@ -107,6 +119,8 @@ def run(
     return {
         "control_hz": control_hz,
         "secure": secure,
+        "dashboard": dashboard,
+        "viewer_received": None if viewer is None else {k: len(v) for k, v in viewer.received.items()},
         "scheduling": loop.get("scheduling"),
         "launch_rc": rc,
         "end": loop.get("end"),
@@ -151,6 +165,12 @@ def main() -> None:
         help="500 Hz SCHED_FIFO, wbc_wait=block: the plain wire (--insecure) and the default "
         "(an mTLS mesh with access control) interleaved; saved as loop_benchmark_tls.json",
     )
+    p.add_argument(
+        "--dashboard-ab",
+        action="store_true",
+        help="500 Hz SCHED_FIFO, wbc_wait=block: without and with the live dashboard (a viewer "
+        "subscribed to every channel) interleaved; saved as loop_benchmark_dashboard.json",
+    )
     args = p.parse_args()
     out = {
         "date": time.strftime("%Y-%m-%d %H:%M"),
@@ -163,20 +183,25 @@ def main() -> None:
     plan = [(500.0, None, w) for _ in range(args.repeat) for w in ("spin", "block")]
     if args.tls_ab:
         plan = [(500.0, None, "block", sec) for _ in range(args.repeat) for sec in (False, True)]
+    elif args.dashboard_ab:
+        plan = [(500.0, None, "block", True, live) for _ in range(args.repeat) for live in (False, True)]
     elif not args.fifo_500_only:
         plan += [(500.0, {}, "block")] * max(1, args.repeat - 1) + [(1000.0, None, "spin")] * max(
             1, args.repeat - 1
         )
-    for hz, prio, wait, *sec in plan:
-        secure = bool(sec[0]) if sec else True  # the default wire, unless the A/B says otherwise
-        r = run(hz, args.duration, prio, secure=secure, wbc_wait=wait)
+    for hz, prio, wait, *ab in plan:
+        secure = bool(ab[0]) if ab else True  # the default wire, unless the A/B says otherwise
+        live = bool(ab[1]) if len(ab) > 1 else False
+        r = run(hz, args.duration, prio, secure=secure, dashboard=live, wbc_wait=wait)
         r["wbc_wait"] = wait
         out["runs"].append(r)
         nan = float("nan")
         lat = r["state_to_command_us"] or {}
         share = 100 * r["late_share"] if r["late_share"] is not None else nan
-        sched = ("FIFO sim/wbc" if prio is None else "default scheduler") + (
-            ", secure" if secure else ", plain"
+        sched = (
+            ("FIFO sim/wbc" if prio is None else "default scheduler")
+            + (", secure" if secure else ", plain")
+            + (", dashboard + viewer" if live else "")
         )
         damping = r["damping"][0].split("WARNING ")[-1] if r["damping"] else "no damping"
         print(
@@ -188,7 +213,13 @@ def main() -> None:
             f"largest gaps {r['wbc_side_us'].get('largest_gap_ms')} ms; {damping}",
             flush=True,
         )
-    name = "loop_benchmark_tls.json" if args.tls_ab else "loop_benchmark.json"
+    name = (
+        "loop_benchmark_tls.json"
+        if args.tls_ab
+        else "loop_benchmark_dashboard.json"
+        if args.dashboard_ab
+        else "loop_benchmark.json"
+    )
     path = Path(__file__).parent / "results" / name
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(out, indent=2))

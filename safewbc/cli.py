@@ -46,7 +46,13 @@ def cmd_suite(args) -> int:
     from .evaluation.suite import Suite
 
     suite = Suite(
-        Path(args.out), local=args.local, only=args.only, realtime=args.realtime, secure=not args.insecure
+        Path(args.out),
+        local=args.local,
+        only=args.only,
+        realtime=args.realtime,
+        secure=not args.insecure,
+        video=not args.no_video,
+        viz=not args.no_viz,
     )
     try:
         return 0 if suite.run_all() else 1
@@ -69,6 +75,10 @@ def cmd_launch(args) -> int:
         return 2
     if args.insecure:
         print("safewbc: the plain wire (--insecure): any process reaching its ports may command the robot")
+    if stack.dashboard.enabled:
+        print(
+            f"safewbc: live at ws://{stack.dashboard.host}:{stack.dashboard.port} (Foxglove: open connection)"
+        )
     rc = Launch(stack, out, router=args.router, progress=not args.quiet, secure=not args.insecure).run()
     mcap = out / "run.mcap"
     if not mcap.exists():
@@ -106,6 +116,14 @@ def _stack_from_args(args):
         domain = stack.unitree.domain or random.randint(1, 232)
         stack.unitree = stack.unitree.model_copy(
             update={"robot_sim": True, "loopback": True, "domain": domain}
+        )
+    live = getattr(args, "live", None)
+    if live is not None:
+        host, _, port = live.rpartition(":")
+        if not port.isdigit() or not 1 <= int(port) <= 65535:
+            raise ConfigError(f"--live {live!r}: expected [HOST:]PORT with a port 1-65535")
+        stack.dashboard = stack.dashboard.model_copy(
+            update={"enabled": True, "host": host or "127.0.0.1", "port": int(port)}
         )
     return stack
 
@@ -247,6 +265,8 @@ def main(argv: list[str] | None = None) -> int:
         "--insecure", action="store_true", help="the plain wire instead of mTLS with per-key access control"
     )
     wire.add_argument("--secure", action="store_true", help="the default wire, said explicitly")
+    s.add_argument("--no-video", action="store_true", help="do not render run.mp4 and key frames")
+    s.add_argument("--no-viz", action="store_true", help="the log without the Foxglove 3D channels (viz/*)")
     s.set_defaults(func=cmd_suite)
     sub.add_parser("scenarios", help="list scenarios and parameters").set_defaults(func=cmd_scenarios)
     rs = sub.add_parser("robot-sim", help="the stand-in robot on DDS (rt/lowstate, rt/lowcmd), wall clock")
@@ -313,6 +333,15 @@ def main(argv: list[str] | None = None) -> int:
         "--robot-sim",
         action="store_true",
         help="with --gateway unitree-g1: also start the stand-in G1 (`safewbc robot-sim`) on loopback DDS",
+    )
+    la.add_argument(
+        "--live",
+        nargs="?",
+        const="127.0.0.1:8765",
+        default=None,
+        metavar="[HOST:]PORT",
+        help="also serve the run live to Foxglove over its WebSocket protocol (the dashboard service; "
+        "default 127.0.0.1:8765; 0.0.0.0:PORT for other machines: read-only, unauthenticated)",
     )
     la.set_defaults(func=cmd_launch)
     st = sub.add_parser("stack", help="write the run configuration (run.json) for services started by hand")

@@ -68,9 +68,14 @@ class Suite:
         only: list[str] | None = None,
         realtime: bool = False,
         secure: bool = True,
+        video: bool = True,
+        viz: bool = True,
     ):
+        """`video`: render each launched run (run.mp4, key frames) while the next one runs; `viz`:
+        the monitor logs what Foxglove draws (`viz/*`). Both on by default; off, they measure
+        what they cost (`benchmarks/results/render-cost.md`)."""
         self.root, self.local, self.only, self.realtime = Path(root), local, list(only or []), realtime
-        self.secure = secure
+        self.secure, self.video, self.viz = secure, video, viz
         if unknown := sorted(set(self.only) - set(self.names())):
             raise ConfigError(f"--only names unknown suite parts {unknown}; known: {self.names()}")
         self.results: dict[str, dict] = {}
@@ -113,6 +118,8 @@ class Suite:
             from .report import build_report
 
             stack = StackConfig.for_run(cfg, mode, **(stack_fields or {}))
+            if not self.viz:
+                stack.monitor = stack.monitor.model_copy(update={"viz_hz": 0.0})
             launch = Launch(stack, out, progress=True, secure=self.secure)
             rc = launch.run()
             if launch.interrupted:  # Ctrl-C / SIGTERM: the services are stopped; so is the suite
@@ -124,7 +131,8 @@ class Suite:
                 from .video import render_in_subprocess
 
                 summary = build_report(out / "run.mcap", out)
-                self._renders.append((name, render_in_subprocess(out / "run.mcap", out, wait=False)))
+                if self.video:
+                    self._renders.append((name, render_in_subprocess(out / "run.mcap", out, wait=False)))
         if summary is None:
             self.all_ok = False
             self.results[name] = {"passed": False, "mode": self.mode_label(mode), "summary": None}

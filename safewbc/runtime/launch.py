@@ -33,7 +33,7 @@ from .progress import progress
 from .stack import SERVICES, StackConfig, write_stack
 from .transport import Node, zenoh_config
 
-IDENTITIES = ("router", *SERVICES, "operator", "launcher")
+IDENTITIES = ("router", *SERVICES, "dashboard", "operator", "launcher")
 
 
 def free_ports(n: int) -> list[int]:
@@ -146,13 +146,18 @@ class Launch:
         access control (`security.peer_config`): no router, so no extra hop on the loop's path."""
         zdir = self.out / "zenoh"
         self.pki = security.make_pki(zdir / "pki", IDENTITIES)
-        self.ports = dict(zip(SERVICES, free_ports(len(SERVICES))))
+        served = self.participants()
+        self.ports = dict(zip(served, free_ports(len(served))))
         return {
             n: security.write_config(
                 zdir / f"{n}.json5", security.peer_config(self.pki, n, self.stack.robot, self.ports)
             )
-            for n in (*SERVICES, "launcher")
+            for n in (*served, "launcher")
         }
+
+    def participants(self) -> list[str]:
+        """The services of this run: the four, and the dashboard when it is on (a peer like them)."""
+        return [*SERVICES, *(["dashboard"] if self.stack.dashboard.enabled else [])]
 
     def start(self, name: str, cfg_path: Path) -> None:
         log = open(self.out / "logs" / f"{name}.log", "wb")
@@ -223,7 +228,7 @@ class Launch:
         (out / "logs").mkdir(parents=True, exist_ok=True)
         self.stack.mcap_path = str((out / "run.mcap").resolve())
         write_stack(self.stack, out / "run.json")
-        names = [*SERVICES, "launcher"]
+        names = [*self.participants(), "launcher"]
         if self.secure:
             cfgs = self._secure_configs()
         else:
@@ -246,6 +251,10 @@ class Launch:
             self.start("safety_monitor", cfgs["safety_monitor"])
             if not self._wait_alive(["safety_monitor"], self.stack.start_timeout_s):
                 raise RuntimeError("the safety monitor did not come up (see logs/safety_monitor.log)")
+            if self.stack.dashboard.enabled:  # serving before the first tick
+                self.start("dashboard", cfgs["dashboard"])
+                if not self._wait_alive(["dashboard"], self.stack.start_timeout_s):
+                    raise RuntimeError("the dashboard did not come up (see logs/dashboard.log)")
             if self.stack.unitree.robot_sim:
                 self.start_robot_sim()
             for n in ("sim", "planner", "wbc"):
@@ -288,7 +297,7 @@ class Launch:
 
     def shutdown(self, timeout: float = 15.0) -> int:
         """SIGTERM every service (the monitor last, so it logs the others' stop events), then wait."""
-        order = [n for n in ("wbc", "planner", "sim", "robot_sim") if n in self.procs] + (
+        order = [n for n in ("wbc", "planner", "sim", "robot_sim", "dashboard") if n in self.procs] + (
             ["safety_monitor"] if "safety_monitor" in self.procs else []
         )
         rc = 0

@@ -12,6 +12,7 @@ certificate (CN = its identity), so clients never talk to each other directly. T
                    safety/status, safety/estop,   safety_monitor
                    config
                    gateway/rearm, cmd_vel         operator
+                   (events, log only)             dashboard
                    events, log                    every service
     liveliness     alive/<name>                   <name> only
     subscribe, liveliness subscribe/query, and delivery (egress) of everything: every identity

@@ -135,8 +135,8 @@ def service_main(
         rc = 1
     finally:
         logging.getLogger().removeHandler(wire_log)  # the stop event carries its account
-        node.stats.update(log_records_sent=wire_log.sent, log_records_dropped=wire_log.dropped)
         try:
+            node.stats.update(log_records_sent=wire_log.sent, log_records_dropped=wire_log.dropped)
             events.put(
                 0.0,
                 service=name,

@@ -109,6 +109,19 @@ class MonitorConfig(BaseModel):
     )
 
 
+class DashboardConfig(BaseModel):
+    """The live dashboard (`services.dashboard`, `safewbc launch --live`): a Foxglove WebSocket
+    server (read-only: clients cannot publish) fed from Zenoh like any other service."""
+
+    model_config = ConfigDict(extra="forbid")
+    enabled: bool = False
+    host: str = Field("127.0.0.1", description="interface the server binds (0.0.0.0: every one)")
+    port: int = Field(8765, ge=1, le=65535)
+    viz_hz: float = Field(30.0, gt=0, le=200, description="3D view (transforms, joints, overlay), robot time")
+    plot_hz: float = Field(50.0, gt=0, le=1000, description="the controller's diagnostics, robot time")
+    drain_hz: float = Field(50.0, gt=0, le=1000, description="how often the dashboard reads what arrived")
+
+
 class StackConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
     scenario: str
@@ -168,6 +181,7 @@ class StackConfig(BaseModel):
     )
     mcap_path: str = "run.mcap"
     monitor: MonitorConfig = MonitorConfig()
+    dashboard: DashboardConfig = DashboardConfig()
     wbc_disabled_barriers: list[str] = Field(
         default_factory=list, description="fault injection: barriers the wbc leaves out"
     )

@@ -1,9 +1,10 @@
 """The safety monitor: judges safety from what the robot measures, and logs the wire to MCAP.
 
-Independent of the controller's beliefs and code (`safewbc.safety.state_checks`): barrier values h come from the measured state
-through MuJoCo's kinematics (`safewbc.safety.measured_barriers`, not the controller's Pinocchio
-barriers); the ZMP, per-foot CoP and friction from the measured contact wrenches against the
-support polygon of the loaded feet; torque limits from the commands actually sent. It publishes
+Independent of the controller's beliefs and code (`safewbc.safety.state_checks`): barrier
+values h come from the measured state through MuJoCo's kinematics (`safety.measured_barriers`,
+not the controller's Pinocchio barriers); the ZMP, per-foot CoP and friction from the measured
+contact wrenches against the support polygon of the loaded feet; torque limits from the commands
+actually sent. It publishes
 `safety/status` at a steady rate and `safety/estop` when a violation persists longer than
 `estop_after_ms` of robot time. Every sample under `safewbc/<robot>/**` is written to the MCAP log
 (raw bytes), invalid ones to the `_rejected` channel, liveliness changes as `events`; every

@@ -1,0 +1,55 @@
+"""The live dashboard: a Foxglove WebSocket client connected during a lockstep run receives the
+3D view, the barrier values and the gateway's mode at the rates the channels advertise."""
+
+import json
+import threading
+
+import pytest
+
+from safewbc.experiments import make_config
+from safewbc.runtime.launch import Launch, free_ports
+from safewbc.runtime.stack import DashboardConfig, StackConfig
+
+pytest.importorskip("websockets")
+from safewbc.viz.ws_client import FoxgloveClient  # noqa: E402
+
+
+def _rate(stamps: list[int]) -> float:
+    return (len(stamps) - 1) / ((stamps[-1] - stamps[0]) * 1e-9)
+
+
+def test_a_websocket_client_receives_the_run_live_at_the_advertised_rates(tmp_path):
+    (port,) = free_ports(1)
+    stack = StackConfig.for_run(make_config("arms", duration=4.0), "lockstep")
+    stack.dashboard = DashboardConfig(enabled=True, port=port)
+    client = FoxgloveClient(port, deadline_s=150.0)
+    thread = threading.Thread(target=client.run, daemon=True)
+    thread.start()
+    launch = Launch(stack, tmp_path, progress=False, wall_timeout_s=120.0)
+    rc = launch.run()
+    thread.join(20.0)
+    assert not thread.is_alive() and client.error is None, client.error
+    assert rc == 0 and all(p.poll() is not None for p in launch.procs.values())
+    assert client.server_info["capabilities"] == ["time"]  # no client publishing: it cannot command
+    meta = {c["topic"]: c for c in client.channels.values()}
+    g = "safewbc/g1/"
+    assert meta[g + "viz/transforms"]["schemaName"] == "foxglove.FrameTransforms"
+    assert meta[g + "viz/transforms"]["metadata"]["rate"] == "30 Hz of robot time"
+    got = client.received
+    # the 3D view at 30 Hz of robot time (the log time is robot time in lockstep)
+    tfs = [s for s, _ in got[g + "viz/transforms"]]
+    assert len(tfs) >= 60 and _rate(tfs) == pytest.approx(30.0, rel=0.05)
+    assert len(got[g + "viz/safety"]) == len(tfs) and len(got[g + "viz/scene"]) >= 1
+    # barrier values as the monitor measures them, and the gateway's mode (10 Hz of robot time)
+    statuses = [json.loads(raw) for _, raw in got[g + "safety/status"]]
+    assert len(statuses) >= 20 and all(s["ok"] for s in statuses)
+    barriers = [s["barriers"] for s in statuses if s["barriers"]]
+    assert len(barriers) >= 20 and all(b["left_fist_height"] > -0.002 for b in barriers)  # enforced
+    assert min(b["right_fist_height"] for b in barriers) < -0.01  # observed only: it crosses
+    gateway = [(s, json.loads(raw)) for s, raw in got[g + "gateway/status"]]
+    assert {m["mode"] for _, m in gateway} >= {"torque"}
+    robot_time = [m["header"]["t"] for _, m in gateway if m["mode"] == "torque"]
+    assert len(robot_time) >= 20 and _rate([int(t * 1e9) for t in robot_time]) == pytest.approx(10.0, rel=0.1)
+    diag = [s for s, _ in got[g + "diagnostics"]]
+    assert _rate(diag) == pytest.approx(50.0, rel=0.05)
+    assert any(json.loads(raw)["service"] == "sim" for _, raw in got[g + "log"])
