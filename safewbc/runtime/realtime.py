@@ -32,6 +32,19 @@ def request_fifo(priority: int) -> str:
     return f"SCHED_FIFO {priority}"
 
 
+def request_idle() -> str:
+    """Put the calling thread (and the threads it creates from now on) in SCHED_IDLE: it runs only
+    on a CPU nothing else wants (any process may lower its own class). For a service that must
+    never take CPU from the loop (the dashboard). Returns what was obtained, as `request_fifo`."""
+    if not hasattr(os, "SCHED_IDLE"):
+        return "SCHED_OTHER (SCHED_IDLE unavailable on this OS)"
+    try:
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+    except OSError as e:
+        return f"SCHED_OTHER (SCHED_IDLE refused: {e})"
+    return "SCHED_IDLE"
+
+
 def thread_policies() -> dict[str, int]:
     """How many of this process's threads run under each scheduling class (Linux /proc)."""
     names = {

@@ -21,7 +21,7 @@ from typing import Callable, Protocol
 
 from schemas import RunMode, ServiceStart, ServiceStop
 
-from .realtime import release_free_heap, request_fifo, settle_heap, thread_policies
+from .realtime import release_free_heap, request_fifo, request_idle, settle_heap, thread_policies
 from .stack import StackConfig, load_stack
 from .transport import Node, zenoh_config
 from .wire_log import WireLogHandler
@@ -100,7 +100,10 @@ def service_main(
         log.error("%s", e)
         return 2
     scheduling = "default scheduler"
-    if stack.mode == RunMode.REALTIME and name in stack.realtime_priority:
+    if name == "dashboard" and stack.dashboard.idle:
+        scheduling = request_idle()  # before the Zenoh session opens, as below
+        (log.info if scheduling == "SCHED_IDLE" else log.warning)("scheduling: %s", scheduling)
+    elif stack.mode == RunMode.REALTIME and name in stack.realtime_priority:
         # before the Zenoh session opens: its threads inherit the scheduling class
         scheduling = request_fifo(stack.realtime_priority[name])
         (log.info if scheduling.startswith("SCHED_FIFO") else log.warning)("scheduling: %s", scheduling)

@@ -120,6 +120,9 @@ class DashboardConfig(BaseModel):
     viz_hz: float = Field(30.0, gt=0, le=200, description="3D view (transforms, joints, overlay), robot time")
     plot_hz: float = Field(50.0, gt=0, le=1000, description="the controller's diagnostics, robot time")
     drain_hz: float = Field(50.0, gt=0, le=1000, description="how often the dashboard reads what arrived")
+    idle: bool = Field(
+        True, description="run under SCHED_IDLE: only on CPU time the loop's services leave unused"
+    )
 
 
 class StackConfig(BaseModel):
