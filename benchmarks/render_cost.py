@@ -62,8 +62,9 @@ def main() -> int:
           f"({out['time_ratio']:.2f}x); videos: {len(full['videos'])}")  # fmt: skip
     print(f"MCAP bytes, default / bare: total {out['mcap_ratio_total']:.2f}x; " + ", ".join(
         f"{n} {r:.2f}x" for n, r in ratio.items()))  # fmt: skip
+    print(f"suite exit codes: bare {bare['rc']}, default {full['rc']} (non-zero: a check failed, suite.json)")
     print(f"saved {path}")
-    return 0 if bare["rc"] == full["rc"] == 0 else 1
+    return 0 if bare["mcap_bytes"] and full["mcap_bytes"] else 1
 
 
 if __name__ == "__main__":

@@ -233,6 +233,11 @@ class SafetyStatus(_Msg):
         max_length=16,
         description="checks that ran on estimates (the newest state's `estimated` field groups)",
     )
+    limits: dict[Name, float] = Field(
+        default_factory=dict,
+        description="the thresholds the checks use: a barrier h, zmp_margin or friction_margin below "
+        "its entry (barrier, zmp_margin, friction_margin) is a violation (plotted beside the values)",
+    )
 
 
 class EStop(_Msg):

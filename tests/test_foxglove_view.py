@@ -111,4 +111,6 @@ def test_the_shipped_layout_is_current_and_every_path_is_in_the_log():
         assert _field_exists(by_key[topic], fields), p
     assert not _field_exists(by_key[key("g1", "safety/status")], ["no_such_field"])  # the check can fail
     doc = json.loads(lay.shipped_path("g1").read_text())
-    assert doc["content"]["items"][0]["content"]["panelType"] == "ThreeDee"
+    left = [item["content"] for item in doc["content"]["items"][0]["content"]["items"]]
+    assert [panel["panelType"] for panel in left] == ["ThreeDee", "Log"]
+    assert left[1]["config"]["topicToRender"] == key("g1", "viz/log")

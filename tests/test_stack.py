@@ -748,6 +748,24 @@ def test_the_log_shows_the_robot_in_foxglove_schemas_at_robot_time(lockstep_squa
     assert (last[0] - first[0]) * 1e-9 == pytest.approx(span_t, abs=1e-6)
 
 
+def test_without_a_gl_platform_the_report_says_so_in_one_line_and_goes_on(
+    lockstep_squat, tmp_path, monkeypatch, capsys
+):
+    """`safewbc report` where MuJoCo finds no GL (a backend this machine does not have): the
+    summary and plots are written, one line says why there is no video, the exit code is 0."""
+    from safewbc.cli import main
+
+    _, out = lockstep_squat
+    monkeypatch.setenv("MUJOCO_GL", "osmesa")  # not installed here (the issue's note; checked below)
+    assert main(["report", str(out / "run.mcap"), "--out", str(tmp_path)]) == 0
+    printed = capsys.readouterr().out.splitlines()
+    why = [ln for ln in printed if "video" in ln]
+    if any("wrote" in ln for ln in why):
+        pytest.skip("OSMesa renders on this machine: no GL-less case to check")
+    assert len(why) == 1 and why[0].strip().startswith("video: not rendered ("), printed
+    assert (tmp_path / "summary.json").exists() and not (tmp_path / "run.mp4").exists()
+
+
 def test_the_services_logs_are_in_the_log_as_foxglove_log(lockstep_squat):
     """Each service's Python log records cross the wire (`log`) and the monitor writes them as
     `foxglove.Log` (decoded with Foxglove's schema), one per record, named by service, at robot time."""

@@ -1,9 +1,10 @@
 """The Foxglove layout shipped for a robot (`deploy/foxglove/<robot>-layout.json`), built with
 foxglove-sdk's layout classes so that Foxglove reads it as its own.
 
-Left: the 3D panel (the logged geometry, transforms and the monitor's overlay, `viz/*`). Right,
-stacked: every barrier h of the robot's experiments as the monitor measures it (h >= 0 is safe),
-the ZMP and friction margins, the controller's tick time, the gateway's mode and the monitor's
+Left: the 3D panel (the logged geometry, transforms and the monitor's overlay, `viz/*`) over the
+services' logs (`viz/log`). Right, stacked: every barrier h of the robot's experiments as the
+monitor measures it (h >= 0 is safe) with the monitor's violation limit, the ZMP and friction
+margins with theirs, the controller's tick time, the gateway's mode and the monitor's
 verdict (state transitions), and the e-stops. Regenerate with
 `python -m safewbc.viz.layout [robot]` (a test checks that the shipped file is current and that
 every path names a channel and a field the log carries).
@@ -41,8 +42,16 @@ def message_paths(robot: str, barriers: list[str]) -> dict[str, list[str]]:
         key(robot, "gateway/status"),
     )
     return {
-        "barrier h (measured; >= 0 is safe)": [f"{status}.barriers.{b}" for b in barriers],
-        "ZMP and friction margins": [f"{status}.zmp_margin", f"{status}.friction_margin"],
+        "barrier h (measured; >= 0 is safe; below the limit: a violation)": [
+            *(f"{status}.barriers.{b}" for b in barriers),
+            f"{status}.limits.barrier",
+        ],
+        "ZMP and friction margins, their limits": [
+            f"{status}.zmp_margin",
+            f"{status}.friction_margin",
+            f"{status}.limits.zmp_margin",
+            f"{status}.limits.friction_margin",
+        ],
         "controller tick, us": [f"{diag}.timings_us.total", f"{diag}.timings_us.solve"],
         "gateway mode, monitor verdict": [f"{gateway}.mode", f"{status}.ok"],
         "e-stops": [f"{key(robot, 'safety/estop')}.reason"],
@@ -80,11 +89,19 @@ def layout(robot: str, barriers: list[str]) -> fl.Layout:
                 ),
             )
         plots.append(fl.StackItem(panel=panel, size=1.0))
+    logs = fl.LogPanel(
+        title="service logs",
+        config=fl.LogConfig(topic_to_render=key(robot, "viz/log"), show_name=True, show_source_location=True),
+    )
+    left = fl.SplitContainer(
+        direction="column",
+        items=[fl.SplitItem(proportion=0.75, content=three_d), fl.SplitItem(proportion=0.25, content=logs)],
+    )
     return fl.Layout(
         content=fl.SplitContainer(
             direction="row",
             items=[
-                fl.SplitItem(proportion=0.55, content=three_d),
+                fl.SplitItem(proportion=0.55, content=left),
                 fl.SplitItem(proportion=0.45, content=fl.StackContainer(panels=plots)),
             ],
         )

@@ -85,6 +85,12 @@ class MonitorService:
         self.p_estop = node.publisher("safety/estop")
         self.p_events = node.publisher("events")
         self.estopped = False
+        mon = stack.monitor
+        self.limits = {
+            "barrier": -mon.barrier_tolerance,
+            "zmp_margin": -mon.zmp_tolerance,
+            "friction_margin": -mon.friction_tolerance,
+        }
         self.last_logged_seq: dict[tuple[str, str], int] = {}
         self.missing = 0
         self.trim_max_ms = 0.0  # the longest release_free_heap() call, reported at the stop
@@ -221,6 +227,7 @@ class MonitorService:
             log_error=None if self.logger.error is None else self.logger.error[:1000],
             peers_alive=sorted(self.peers),
             on_estimates=st.get("on_estimates", []),
+            limits=self.limits,
         )
 
     def _drain(self, publish_status: bool = False) -> None:
