@@ -5,7 +5,8 @@ noise varies from minute to minute): at 500 Hz with the default SCHED_FIFO prior
 wbc, the wbc spinning and blocking in turn (`wbc_wait`); for comparison at 500 Hz with every
 service on the default scheduler; and at 1 kHz control (spinning); all on the default wire (the
 mTLS mesh; `--tls-ab` interleaves it with the plain one; `--dashboard-ab` runs without and with
-the live dashboard and a viewer subscribed to all of it). Records the
+the live dashboard and a viewer subscribed to all of it). Before each run, `loop_floor.py`'s echo
+runs for `--floor-seconds` in the same window, and its late share is printed beside ours. Records the
 state-to-command latency at the sim (median, p99, max over the wall-clock ticks), the share of
 late commands (the command answering state k not there when state k+1 is due), whether the
 watchdog tripped and when, the controller tick, the wbc side of the latency (state stamp -> command
@@ -21,6 +22,8 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+import subprocess
+import sys
 import tempfile
 import threading
 import time
@@ -79,6 +82,41 @@ def wbc_side_us(rows, stack: StackConfig, late_ticks: list[int]) -> dict:
             round(float(np.max(np.diff(stamps))) / 1e6, 1) if len(stamps) > 1 else None
         )
     return out
+
+
+def floor_probe(seconds: float) -> dict:
+    """`loop_floor.py` in the same window, just before a run: the machine's own late share for a
+    Zenoh echo with 600 us of work (the `channel` path, SCHED_FIFO as the stack) and the share of
+    1 kHz timer wake-ups more than 1 ms late. A noisy window shows in the floor as in our runs."""
+    with tempfile.TemporaryDirectory() as d:
+        out = Path(d) / "floor.json"
+        cmd = [sys.executable, str(Path(__file__).with_name("loop_floor.py")), "--rounds", "1"]
+        cmd += [
+            "--seconds",
+            str(seconds),
+            "--paths",
+            "channel",
+            "--compute-us-list",
+            "600",
+            "--out",
+            str(out),
+        ]
+        done = subprocess.run(cmd, capture_output=True, text=True, timeout=seconds * 4 + 60)
+        if done.returncode != 0 or not out.exists():
+            return {"error": (done.stderr.strip().splitlines() or ["no output"])[-1][:300]}
+        rows = json.loads(out.read_text())["rows"]
+    echo = next(r for r in rows if r["probe"] == "echo")
+    timer = next(r for r in rows if r["probe"] == "timer")
+    return {"echo_late_share": echo["late_share"], "timer_over_1ms": timer["over_1ms"]}
+
+
+def floor_text(floor: dict | None) -> str:
+    if floor is None:
+        return "floor not measured"
+    if "error" in floor:
+        return f"floor failed: {floor['error']}"
+    echo, timer = 100 * floor["echo_late_share"], 100 * floor["timer_over_1ms"]
+    return f"floor: echo {echo:.1f} % late, timer {timer:.2f} % > 1 ms"
 
 
 def run(
@@ -171,6 +209,12 @@ def main() -> None:
         help="500 Hz SCHED_FIFO, wbc_wait=block: without and with the live dashboard (a viewer "
         "subscribed to every channel) interleaved; saved as loop_benchmark_dashboard.json",
     )
+    p.add_argument(
+        "--floor-seconds",
+        type=float,
+        default=4.0,
+        help="before each run, loop_floor.py's echo for this long (0: skip): the window's own floor",
+    )
     args = p.parse_args()
     out = {
         "date": time.strftime("%Y-%m-%d %H:%M"),
@@ -192,7 +236,9 @@ def main() -> None:
     for hz, prio, wait, *ab in plan:
         secure = bool(ab[0]) if ab else True  # the default wire, unless the A/B says otherwise
         live = bool(ab[1]) if len(ab) > 1 else False
+        floor = floor_probe(args.floor_seconds) if args.floor_seconds > 0 else None
         r = run(hz, args.duration, prio, secure=secure, dashboard=live, wbc_wait=wait)
+        r["floor"] = floor
         r["wbc_wait"] = wait
         out["runs"].append(r)
         nan = float("nan")
@@ -206,7 +252,7 @@ def main() -> None:
         damping = r["damping"][0].split("WARNING ")[-1] if r["damping"] else "no damping"
         print(
             f"control {hz:.0f} Hz, {sched}, wbc {wait}: "
-            f"late {r['late_commands']} of {r['realtime_ticks']} ({share:.1f} %), "
+            f"late {r['late_commands']} of {r['realtime_ticks']} ({share:.1f} %; {floor_text(floor)}), "
             f"state->command median {lat.get('median', nan):.0f} us p99 {lat.get('p99', nan):.0f} us "
             f"max {lat.get('max', nan):.0f} us; tick median {r['tick_us']['median']:.0f} us; "
             f"end {r['end']}; CoM RMSE {r['com_rmse_m']}; "
