@@ -53,3 +53,18 @@ def test_a_websocket_client_receives_the_run_live_at_the_advertised_rates(tmp_pa
     diag = [s for s, _ in got[g + "diagnostics"]]
     assert _rate(diag) == pytest.approx(50.0, rel=0.05)
     assert any(json.loads(raw)["service"] == "sim" for _, raw in got[g + "log"])
+
+
+def test_a_port_in_use_stops_the_launch_before_the_run_and_says_why(tmp_path, capsys):
+    import socket
+
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        stack = StackConfig.for_run(make_config("squat", duration=1.0), "lockstep")
+        stack.dashboard = DashboardConfig(enabled=True, port=busy.getsockname()[1])
+        launch = Launch(stack, tmp_path, progress=False, wall_timeout_s=60.0)
+        assert launch.run() != 0
+    assert all(p.poll() is not None for p in launch.procs.values()) and "sim" not in launch.procs
+    err = capsys.readouterr().err
+    assert "the dashboard did not come up" in err and "Address already in use" in err, err

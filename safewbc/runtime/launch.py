@@ -48,6 +48,16 @@ def free_ports(n: int) -> list[int]:
     return ports
 
 
+def last_error(log_path: Path) -> str:
+    """The last error line a service logged (its exception's message), or "no error logged"."""
+    try:
+        lines = log_path.read_text(errors="replace").splitlines()
+    except OSError:
+        return "no log"
+    errors = [ln for ln in lines if "Error" in ln or " ERROR " in ln]
+    return errors[-1].strip()[:300] if errors else "no error logged"
+
+
 def peer_configs(out: Path, names: list[str]) -> dict[str, Path]:
     """One json5 file per participant: peer mode, own loopback listener, connect to all others."""
     ports = dict(zip(names, free_ports(len(names))))
@@ -254,7 +264,8 @@ class Launch:
             if self.stack.dashboard.enabled:  # serving before the first tick
                 self.start("dashboard", cfgs["dashboard"])
                 if not self._wait_alive(["dashboard"], self.stack.start_timeout_s):
-                    raise RuntimeError("the dashboard did not come up (see logs/dashboard.log)")
+                    why = last_error(out / "logs" / "dashboard.log")
+                    raise RuntimeError(f"the dashboard did not come up: {why} (logs/dashboard.log)")
             if self.stack.unitree.robot_sim:
                 self.start_robot_sim()
             for n in ("sim", "planner", "wbc"):

@@ -90,14 +90,17 @@ class DashboardService:
         self.inboxes["diagnostics"] = node.inbox(key(stack.robot, "diagnostics"), capacity)
         self.next_viz_t = self.next_plot_t = 0.0
         self.sent: dict[str, int] = {}
-        self.server = foxglove.start_server(
-            name=f"safewbc {stack.robot}",
-            host=cfg.host,
-            port=cfg.port,
-            capabilities=[foxglove.Capability.Time] if self.lockstep else [],
-            server_listener=self.listener,
-            context=self.ctx,
-        )
+        try:
+            self.server = foxglove.start_server(
+                name=f"safewbc {stack.robot}",
+                host=cfg.host,
+                port=cfg.port,
+                capabilities=[foxglove.Capability.Time] if self.lockstep else [],
+                server_listener=self.listener,
+                context=self.ctx,
+            )
+        except Exception as e:  # a port in use, an address not on this host
+            raise RuntimeError(f"cannot serve ws://{cfg.host}:{cfg.port}: {e}") from e
         log.info("serving ws://%s:%d (Foxglove: open connection, Foxglove WebSocket)", cfg.host, cfg.port)
         node.stop_when_run_ends(stop)
         node.announce()
