@@ -455,6 +455,8 @@ def test_spinning_wbc_answers_every_warm_up_state_and_says_how_it_waited(tmp_pat
     diags = [m for _, m in _parse(tmp_path, "diagnostics")]
     assert all(set(d.pipeline_us) == {"state_transit", "hand_off", "references"} for d in diags)
     summary = build_report(tmp_path / "run.mcap", None, plots=False)
+    events = [f"{m.service}:{m.event}" for _, m in _parse(tmp_path, "events")]
+    assert "realtime_ticks" in summary.loop, f"no loop report (the sim's done event) in the log: {events}"
     assert summary.loop["realtime_ticks"] > 0, "the wall clock never started"
     stops = {m.service: m.data for _, m in _parse(tmp_path, "events") if isinstance(m.data, ServiceStop)}
     assert stops["wbc"].stats["wait"] == ("spin" if len(os.sched_getaffinity(0)) >= 2 else "block"), stops
