@@ -68,3 +68,36 @@ def test_a_port_in_use_stops_the_launch_before_the_run_and_says_why(tmp_path, ca
     assert all(p.poll() is not None for p in launch.procs.values()) and "sim" not in launch.procs
     err = capsys.readouterr().err
     assert "the dashboard did not come up" in err and "Address already in use" in err, err
+
+
+def test_with_a_certificate_it_serves_wss_only(tmp_path):
+    """`dashboard.tls_cert`/`tls_key`: a viewer trusting the certificate's CA receives the run over
+    wss://; a plain ws:// viewer gets nothing."""
+    import ssl
+
+    from safewbc.runtime.security import make_pki
+
+    pki = make_pki(tmp_path / "pki", ("dashboard",))
+    ident = pki.identities["dashboard"]
+    (port,) = free_ports(1)
+    stack = StackConfig.for_run(make_config("squat", duration=2.0), "lockstep")
+    stack.dashboard = DashboardConfig(
+        enabled=True, port=port, tls_cert=str(ident.cert), tls_key=str(ident.key)
+    )
+    context = ssl.create_default_context(cafile=str(pki.ca_cert))
+    secure, plain = FoxgloveClient(port, 120.0, ssl_context=context), FoxgloveClient(port, 120.0)
+    threads = [threading.Thread(target=c.run, daemon=True) for c in (secure, plain)]
+    for th in threads:
+        th.start()
+    launch = Launch(stack, tmp_path / "run", progress=False, wall_timeout_s=100.0)
+    assert launch.run() == 0
+    for th in threads:
+        th.join(20.0)
+    assert secure.error is None, secure.error
+    assert len(secure.received["safewbc/g1/viz/transforms"]) >= 30
+    assert plain.error is not None or not plain.received  # refused: not a TLS handshake
+
+
+def test_a_certificate_without_its_key_is_refused_naming_both():
+    with pytest.raises(ValueError, match="tls_cert and tls_key go together"):
+        DashboardConfig(tls_cert="cert.pem")

@@ -11,7 +11,7 @@ import math
 from enum import StrEnum
 from pathlib import Path
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from schemas import RunMode
 
@@ -123,6 +123,16 @@ class DashboardConfig(BaseModel):
     idle: bool = Field(
         True, description="run under SCHED_IDLE: only on CPU time the loop's services leave unused"
     )
+    tls_cert: str | None = Field(
+        None, description="PEM certificate: serve wss:// only (with tls_key; a viewer must trust it)"
+    )
+    tls_key: str | None = Field(None, description="PEM PKCS#8 private key of tls_cert")
+
+    @model_validator(mode="after")
+    def _tls_pair(self) -> "DashboardConfig":
+        if (self.tls_cert is None) != (self.tls_key is None):
+            raise ValueError("dashboard: tls_cert and tls_key go together (both or neither)")
+        return self
 
 
 class StackConfig(BaseModel):

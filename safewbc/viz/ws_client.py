@@ -18,10 +18,12 @@ import websockets
 
 class FoxgloveClient:
     """A minimal Foxglove WebSocket protocol client: subscribe to everything, keep each message's
-    channel, timestamp and payload until the server goes away (or `deadline_s`)."""
+    channel, timestamp and payload until the server goes away (or `deadline_s`); with
+    `ssl_context`, over wss://."""
 
-    def __init__(self, port: int, deadline_s: float):
+    def __init__(self, port: int, deadline_s: float, ssl_context=None):
         self.port, self.deadline = port, time.monotonic() + deadline_s
+        self.ssl = ssl_context  # an ssl.SSLContext: connect with wss://
         self.channels: dict[int, dict] = {}
         self.server_info: dict | None = None
         self.received: dict[str, list[tuple[int, bytes]]] = {}
@@ -30,7 +32,10 @@ class FoxgloveClient:
     async def _session(self):
         while True:  # the server comes up with the dashboard service
             try:
-                ws = await websockets.connect(f"ws://127.0.0.1:{self.port}", subprotocols=["foxglove.sdk.v1"])
+                scheme = "wss" if self.ssl else "ws"
+                ws = await websockets.connect(
+                    f"{scheme}://127.0.0.1:{self.port}", subprotocols=["foxglove.sdk.v1"], ssl=self.ssl
+                )
                 break
             except OSError:
                 if time.monotonic() > self.deadline:

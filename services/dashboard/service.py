@@ -11,8 +11,11 @@ It serves the channels of the MCAP log under the same names, so the shipped layo
 - the wire's JSON messages, as received and validated: `safety/status`, `safety/estop`,
   `gateway/status`, `events`, `config`, `log` (every sample), `diagnostics` (at `plot_hz`).
 Each channel's metadata states its rate. Clients cannot publish (no capability is granted): the
-dashboard can never command the robot. The log time is robot time from the start in lockstep (the
-server's time follows it) and the wall clock in realtime.
+dashboard can never command the robot. With `tls_cert` and `tls_key` it serves `wss://` only
+(confidentiality and the server's identity; a viewer is not authenticated); a viewer slower than
+the stream loses its oldest messages (foxglove-sdk's per-client backlog), never the dashboard's
+loop. The log time is robot time from the start in lockstep (the server's time follows it) and the
+wall clock in realtime.
 
 It never slows the control loop: samples wait in Zenoh ring buffers (a full ring drops its oldest)
 drained `drain_hz` times a second, the gateway does not watch its liveliness (its death stops
@@ -26,6 +29,7 @@ import logging
 import math
 import threading
 import time
+from pathlib import Path
 
 import foxglove
 from foxglove.messages import FrameTransforms, JointStates, Log, SceneUpdate
@@ -90,6 +94,13 @@ class DashboardService:
         self.inboxes["diagnostics"] = node.inbox(key(stack.robot, "diagnostics"), capacity)
         self.next_viz_t = self.next_plot_t = 0.0
         self.sent: dict[str, int] = {}
+        tls = {}
+        if cfg.tls_cert is not None:
+            try:
+                tls = {"tls_cert": Path(cfg.tls_cert).read_bytes(), "tls_key": Path(cfg.tls_key).read_bytes()}
+            except OSError as e:
+                raise RuntimeError(f"dashboard TLS: cannot read {e.filename}: {e.strerror}") from e
+        url = f"{'wss' if tls else 'ws'}://{cfg.host}:{cfg.port}"
         try:
             self.server = foxglove.start_server(
                 name=f"safewbc {stack.robot}",
@@ -98,10 +109,11 @@ class DashboardService:
                 capabilities=[foxglove.Capability.Time] if self.lockstep else [],
                 server_listener=self.listener,
                 context=self.ctx,
+                **tls,
             )
-        except Exception as e:  # a port in use, an address not on this host
-            raise RuntimeError(f"cannot serve ws://{cfg.host}:{cfg.port}: {e}") from e
-        log.info("serving ws://%s:%d (Foxglove: open connection, Foxglove WebSocket)", cfg.host, cfg.port)
+        except Exception as e:  # a port in use, an address not on this host, a bad certificate
+            raise RuntimeError(f"cannot serve {url}: {e}") from e
+        log.info("serving %s (Foxglove: open connection, Foxglove WebSocket)", url)
         node.stop_when_run_ends(stop)
         node.announce()
 
