@@ -25,6 +25,9 @@ class Topic:
     # a periodic stream whose next sample supersedes the last: in realtime, a congested receiver (a
     # hung monitor) loses samples instead of blocking the sender (the loop never waits on a slow peer)
     periodic: bool = False
+    # never worth blocking its sender for, in any mode (a service's log records, sent from inside
+    # its control loop): dropped under congestion instead (counted as gaps by the logger)
+    lossy: bool = False
 
 
 TOPICS: dict[str, Topic] = {
@@ -46,7 +49,7 @@ TOPICS: dict[str, Topic] = {
         ),
         Topic("gateway/rearm", m.Rearm, "operator", "on demand"),
         Topic("events", m.ServiceEvent, "any", "on lifecycle change"),
-        Topic("log", m.LogRecord, "any", "per log record (capped per service)"),
+        Topic("log", m.LogRecord, "any", "per log record (capped per service)", lossy=True),
         Topic("config", m.RunConfigMsg, "safety_monitor", "once per run, first in the log"),
         Topic("cmd_vel", m.VelocityCommand, "operator", "on demand"),
     ]

@@ -67,3 +67,22 @@ def test_poller_validates_counts_and_returns_the_newest_good_message():
     finally:
         tx.close()
         rx.close()
+
+
+def test_log_records_never_block_their_sender_in_any_mode():
+    """`log` (a service's log records, sent from inside its loop) is DROP under congestion even in
+    lockstep, where everything else blocks; in realtime the periodic streams drop too."""
+    import zenoh
+
+    ep = f"tcp/127.0.0.1:{free_ports(1)[0]}"
+    lockstep = Node("a", "g1", zenoh_config("peer", listen=[ep]))
+    realtime = Node("b", "g1", zenoh_config("peer", connect=[ep]), drop_when_congested=True)
+    try:
+        cc = lambda node, topic: node.publisher(topic).pub.congestion_control  # noqa: E731
+        assert cc(lockstep, "log") == cc(realtime, "log") == zenoh.CongestionControl.DROP
+        assert cc(lockstep, "state") == cc(lockstep, "events") == zenoh.CongestionControl.BLOCK
+        assert cc(realtime, "state") == zenoh.CongestionControl.DROP
+        assert cc(realtime, "events") == zenoh.CongestionControl.BLOCK
+    finally:
+        lockstep.close()
+        realtime.close()

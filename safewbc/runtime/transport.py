@@ -84,7 +84,7 @@ class Node:
     def publisher(self, topic: str) -> "Pub":
         if topic not in TOPICS:
             raise KeyError(f"unknown topic {topic!r}; registry: {sorted(TOPICS)}")
-        drop = self.drop_when_congested and TOPICS[topic].periodic
+        drop = TOPICS[topic].lossy or (self.drop_when_congested and TOPICS[topic].periodic)
         congestion = zenoh.CongestionControl.DROP if drop else zenoh.CongestionControl.BLOCK
         pub = self.session.declare_publisher(
             key(self.robot, topic), congestion_control=congestion, express=True

@@ -1,7 +1,9 @@
 """A service's Python log on the wire: every record also goes out as a `log` message (LogRecord),
 so the monitor writes it into the MCAP (`foxglove.Log` on `viz/log`) and the dashboard shows it.
 
-The handler never blocks or fails its caller: records beyond `rate_hz` (a token bucket holding
+The handler never blocks or fails its caller: the `log` topic is published with congestion
+control DROP in every mode (`Topic.lossy`: a hung receiver must not stall a control loop that
+logs), records beyond `rate_hz` (a token bucket holding
 `burst`) are counted and not sent, and the next record that is sent says how many went missing
 (`dropped_before`); a record logged while publishing one (a Zenoh error) is not re-published. The
 service's log file keeps every record either way.
