@@ -259,13 +259,8 @@ def main() -> None:
             f"largest gaps {r['wbc_side_us'].get('largest_gap_ms')} ms; {damping}",
             flush=True,
         )
-    name = (
-        "loop_benchmark_tls.json"
-        if args.tls_ab
-        else "loop_benchmark_dashboard.json"
-        if args.dashboard_ab
-        else "loop_benchmark.json"
-    )
+    ab_files = {"tls_ab": "loop_benchmark_tls.json", "dashboard_ab": "loop_benchmark_dashboard.json"}
+    name = next((f for flag, f in ab_files.items() if getattr(args, flag)), "loop_benchmark.json")
     path = Path(__file__).parent / "results" / name
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(out, indent=2))

@@ -156,7 +156,7 @@ class Launch:
         access control (`security.peer_config`): no router, so no extra hop on the loop's path."""
         zdir = self.out / "zenoh"
         self.pki = security.make_pki(zdir / "pki", IDENTITIES)
-        served = self.participants()
+        served = self.stack.services()
         self.ports = dict(zip(served, free_ports(len(served))))
         return {
             n: security.write_config(
@@ -164,10 +164,6 @@ class Launch:
             )
             for n in (*served, "launcher")
         }
-
-    def participants(self) -> list[str]:
-        """The services of this run: the four, and the dashboard when it is on (a peer like them)."""
-        return [*SERVICES, *(["dashboard"] if self.stack.dashboard.enabled else [])]
 
     def start(self, name: str, cfg_path: Path) -> None:
         log = open(self.out / "logs" / f"{name}.log", "wb")
@@ -238,7 +234,7 @@ class Launch:
         (out / "logs").mkdir(parents=True, exist_ok=True)
         self.stack.mcap_path = str((out / "run.mcap").resolve())
         write_stack(self.stack, out / "run.json")
-        names = [*self.participants(), "launcher"]
+        names = [*self.stack.services(), "launcher"]
         if self.secure:
             cfgs = self._secure_configs()
         else:

@@ -199,6 +199,10 @@ class StackConfig(BaseModel):
         default_factory=list, description="fault injection: barriers the wbc leaves out"
     )
 
+    def services(self) -> list[str]:
+        """The services of this run, in start order: the four, and the dashboard when it is on."""
+        return [*SERVICES, *(["dashboard"] if self.dashboard.enabled else [])]
+
     def monitor_inbox(self) -> int:
         """The monitor's ring buffer, in samples: `monitor.inbox_capacity`, or what arrives in
         `monitor_max_lag_s` of robot time (four messages per control tick: state, references,

@@ -3,7 +3,7 @@ measured state through MuJoCo's kinematics (`measured_barriers`, not the control
 barriers), the ZMP, per-foot CoP and friction from the measured contact wrenches against the
 support polygon of the loaded feet, torque limits from the commands actually sent, and the
 persistence that turns a violation into an e-stop (robot time). The monitor runs them on every
-state; the dashboard runs them on the states it draws (`overlay_of`)."""
+state; the dashboard runs them on the states it draws (`viz.foxglove_frames.overlay_of`)."""
 
 from __future__ import annotations
 
@@ -22,7 +22,6 @@ from ..robot.loader import build_mujoco
 from ..runtime.stack import StackConfig
 from ..runtime.wire import StateChecker
 from ..sim.mujoco_sim import load_state
-from ..viz.foxglove_frames import safety_overlay
 from .measured_barriers import MeasuredBarriers
 
 # which checks read which field groups of the state: a gateway that estimates a group (a hardware
@@ -156,19 +155,3 @@ class SafetyChecker:
             return (t - self.violation_since) * 1e3 >= self.mon.estop_after_ms
         self.violation_since = None
         return False
-
-
-def overlay_of(checker: SafetyChecker, robot: str, t: float):
-    """The `foxglove.SceneUpdate` of the checker's last state (`safety_overlay`): its support
-    polygon, measured ZMP, CoM, loaded feet's forces and barrier boundaries coloured by h."""
-    polygon, zmp, margin, loaded = checker.view  # of that state: its kinematics are in checker.data
-    d = checker.data
-    forces = {c: (d.site_xpos[checker.site[c]], w[:3]) for c, w in loaded.items()}
-    com = d.subtree_com[1]  # the floating base's subtree: the whole robot
-    hs = checker.status["barriers"]
-    planes = {
-        n: (p, e, hs[n])
-        for n, (p, e) in checker.measured.boundary_planes(d, tuple(loaded)).items()
-        if n in hs
-    }
-    return safety_overlay(robot, t, com, polygon, zmp, margin, forces, planes)

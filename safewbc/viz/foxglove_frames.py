@@ -340,3 +340,19 @@ def safety_overlay(
         texts=texts,
     )
     return fm.SceneUpdate(entities=[entity])
+
+
+def overlay_of(checker, robot: str, t: float) -> fm.SceneUpdate:
+    """`safety_overlay` of a `safety.state_checks.SafetyChecker`'s last state: its support polygon,
+    measured ZMP, CoM, loaded feet's forces and barrier boundaries coloured by h."""
+    polygon, zmp, margin, loaded = checker.view  # of that state: its kinematics are in checker.data
+    d = checker.data
+    forces = {c: (d.site_xpos[checker.site[c]], w[:3]) for c, w in loaded.items()}
+    com = d.subtree_com[1]  # the floating base's subtree: the whole robot
+    hs = checker.status["barriers"]
+    planes = {
+        n: (p, e, hs[n])
+        for n, (p, e) in checker.measured.boundary_planes(d, tuple(loaded)).items()
+        if n in hs
+    }
+    return safety_overlay(robot, t, com, polygon, zmp, margin, forces, planes)

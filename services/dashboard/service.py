@@ -37,15 +37,21 @@ from foxglove.messages import FrameTransforms, JointStates, Log, SceneUpdate
 from safewbc.runtime.stack import StackConfig
 from safewbc.runtime.transport import Node
 from safewbc.runtime.wire import WireError
-from safewbc.safety.state_checks import SafetyChecker, overlay_of
-from safewbc.viz.foxglove_frames import RobotFrames, log_entry
+from safewbc.safety.state_checks import SafetyChecker
+from safewbc.viz.foxglove_frames import RobotFrames, log_entry, overlay_of
 from schemas import TOPICS, RunMode
 from schemas.topics import key
 
 log = logging.getLogger("safewbc.dashboard")
 
 RELAYED = ("safety/status", "safety/estop", "gateway/status", "events", "config", "log")
-VIZ = {"viz/transforms": FrameTransforms, "viz/joints": JointStates, "viz/safety": SceneUpdate}
+VIZ = {
+    "viz/transforms": FrameTransforms,
+    "viz/joints": JointStates,
+    "viz/safety": SceneUpdate,
+    "viz/scene": SceneUpdate,
+    "viz/log": Log,
+}
 
 
 class _Listener(foxglove.ServerListener):
@@ -80,7 +86,7 @@ class DashboardService:
             "diagnostics": f"{min(cfg.plot_hz, control_hz):g} Hz of robot time",
         } | {name: TOPICS[name].rate for name in RELAYED}
         self.channels: dict[str, foxglove.Channel] = {}
-        for name, cls in {**VIZ, "viz/scene": SceneUpdate, "viz/log": Log}.items():
+        for name, cls in VIZ.items():
             s = cls.get_schema()
             self._channel(name, foxglove.Schema(name=s.name, encoding=s.encoding, data=bytes(s.data)), rates)
         for name in (*RELAYED, "diagnostics"):
@@ -90,8 +96,9 @@ class DashboardService:
                 name, foxglove.Schema(name=model.__name__, encoding="jsonschema", data=schema), rates
             )
         capacity = max(256, 4 * math.ceil(control_hz / cfg.drain_hz))  # a few drains of 500 Hz
-        self.inboxes = {name: node.inbox(key(stack.robot, name), capacity) for name in (*RELAYED, "state")}
-        self.inboxes["diagnostics"] = node.inbox(key(stack.robot, "diagnostics"), capacity)
+        self.inboxes = {
+            name: node.inbox(key(stack.robot, name), capacity) for name in ("state", "diagnostics", *RELAYED)
+        }
         self.next_viz_t = self.next_plot_t = 0.0
         self.sent: dict[str, int] = {}
         tls = {}

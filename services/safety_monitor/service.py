@@ -36,8 +36,8 @@ from safewbc.runtime.stack import StackConfig
 from safewbc.runtime.transport import Node
 from safewbc.runtime.wire import WireError
 from safewbc.safety.check_shedding import CheckShedding
-from safewbc.safety.state_checks import SafetyChecker, overlay_of
-from safewbc.viz.foxglove_frames import RobotFrames, log_entry
+from safewbc.safety.state_checks import SafetyChecker
+from safewbc.viz.foxglove_frames import RobotFrames, log_entry, overlay_of
 from schemas import MonitorAccount, RunMode
 from schemas.topics import key, topic_of_key
 
