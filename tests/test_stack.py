@@ -150,8 +150,9 @@ def test_killing_the_wbc_makes_the_gateway_stop(tmp_path):
     seqs = [m.header.seq for _, m in cmds]
     assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))
     assert cmds[-1][1].header.t >= 0.99
-    # never back to torque mode without a re-arm
-    after = [m.mode for t, m in status if t >= stopped[0][0]]
+    # never back to torque mode without a re-arm; in log order (a torque status of the stop's own
+    # tick has the same log time: robot time in lockstep)
+    after = [m.mode for _, m in status[status.index(stopped[0]) :]]
     assert set(after) == {"hold"}
 
 
