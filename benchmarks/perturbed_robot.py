@@ -1,12 +1,14 @@
 """The main job's experiments against a simulated robot that is not its model (one process).
 
 Each seed perturbs only the simulator (`safewbc.sim.perturbation`: masses and inertias, link CoM
-offsets, joint friction; defaults ±10 %, 1 cm, up to 0.2 N m); the controller keeps the nominal
+offsets, joint friction, the drives' rotor inertia the model lacks; defaults ±10 %, 1 cm, up to
+0.2 N m, G1's armature ±20 %); the controller keeps the nominal
 description. Every run is judged by its experiment's acceptance checks, measured in MuJoCo on the
 perturbed robot.
 
     .venv/bin/python benchmarks/perturbed_robot.py [--seeds 0 1 2 3 4] [--experiments squat walk ...]
-        [--mass-scale 0.1] [--com-offset 0.01] [--friction 0.2]
+        [--mass-scale 0.1] [--com-offset 0.01] [--friction 0.2] [--armature-scale 0.2]
+        [--no-unmodeled-armature]
 
 Prints one line per run and writes results/perturbed_robot.json.
 """
@@ -44,6 +46,13 @@ def main() -> int:
     p.add_argument("--mass-scale", type=float, default=0.1)
     p.add_argument("--com-offset", type=float, default=0.01)
     p.add_argument("--friction", type=float, default=0.2)
+    p.add_argument("--armature-scale", type=float, default=0.2, help="relative, per drive")
+    p.add_argument(
+        "--no-unmodeled-armature",
+        dest="unmodeled_armature",
+        action="store_false",
+        help="leave out the rotor inertia the controller's model lacks (G1: all of it)",
+    )
     p.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "perturbed_robot.json")
     args = p.parse_args()
     runs = []
@@ -53,6 +62,8 @@ def main() -> int:
             mass_scale=args.mass_scale,
             com_offset_m=args.com_offset,
             joint_friction_nm=args.friction,
+            armature_scale=args.armature_scale,
+            unmodeled_armature=args.unmodeled_armature,
         )
         for name in args.experiments:
             cfg = make_config(SCENARIO.get(name, name), [], **RUNS[name], sim_perturbation=pert)
@@ -73,7 +84,8 @@ def main() -> int:
             }
             runs.append(r)
             print(json.dumps(r), flush=True)
-    what = f"mass ±{args.mass_scale:g}, CoM {args.com_offset:g} m, friction {args.friction:g} N m"
+    what = f"mass ±{args.mass_scale:g}, CoM {args.com_offset:g} m, friction {args.friction:g} N m, armature "
+    what += ("unmodeled " if args.unmodeled_armature else "") + f"±{args.armature_scale:g}"
     print(f"\nperturbed robot ({what}):")
     for name in args.experiments:
         rs = [r for r in runs if r["experiment"] == name]

@@ -240,3 +240,37 @@ def test_full_and_reduced_formulations_give_the_same_solution(g1_desc):
         assert np.allclose(qa, qb, atol=1e-5)
         assert np.allclose(ua, ub, atol=1e-4)
         assert np.allclose(la, lb, atol=1e-4)
+
+
+def test_the_centre_of_pressure_stays_a_margin_inside_the_sole(g1_desc):
+    """A forward CoM acceleration larger than the feet can give drives the CoP to the heels: to
+    the cop_margin inside the sole, not to its edge (where the foot starts to roll)."""
+    ctrl = WholeBodyController(g1_desc)
+    r = ctrl.robot
+    q = r.standing_configuration()
+    v = np.zeros(r.nv)
+    r.update(q, v)
+    refs = References(
+        contacts=("left_sole", "right_sole"),
+        com=TaskReference(r.com().copy(), acc=np.array([3.0, 0.0, 0.0])),  # the CoP far behind the CoM
+        torso=TaskReference(np.zeros(3)),
+    )
+    out = ctrl.compute(q, v, refs)
+    assert out.ok
+    cops = []
+    for k, c in enumerate(g1_desc.contacts):
+        fx, fy, fz, mx, my, mz = out.wrenches[6 * k : 6 * k + 6]
+        region = c.cop_region
+        assert c.cop_margin > 0 and region.x_max == pytest.approx(c.sole.x_max - c.cop_margin)
+        cop = np.array([-my / fz, mx / fz])
+        assert region.x_min - 1e-6 <= cop[0] <= region.x_max + 1e-6
+        assert region.y_min - 1e-6 <= cop[1] <= region.y_max + 1e-6
+        cops.append(cop)
+    assert min(c[0] for c in cops) == pytest.approx(g1_desc.contacts[0].cop_region.x_min, abs=1e-4)
+
+
+def test_a_cop_margin_that_leaves_no_sole_is_refused(g1_desc):
+    data = g1_desc.model_dump()
+    data["contacts"][0]["cop_margin"] = 0.03  # the sole's half-width is 0.025
+    with pytest.raises(Exception, match="cop_margin"):
+        type(g1_desc).model_validate(data)

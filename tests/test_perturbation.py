@@ -59,3 +59,25 @@ def test_torque_constants_change_only_when_asked_and_leave_the_other_draws(g1_de
     assert np.all((gear >= 0.95 - 1e-12) & (gear <= 1.05 + 1e-12)) and np.ptp(gear) > 0.02
     np.testing.assert_array_equal(plain.body_mass, kt.body_mass)  # the same robot otherwise
     np.testing.assert_array_equal(plain.dof_frictionloss, kt.dof_frictionloss)
+
+
+def test_the_unmodeled_armature_reaches_the_simulator_only(g1_desc):
+    """G1's rotor inertia (the description's unmodeled_drive_armature) is in a perturbed simulator,
+    scaled per drive, and in neither the nominal simulator nor the controller's model."""
+    robot = RobotModel(g1_desc)
+    extra = g1_desc.unmodeled_armature()
+    assert extra and all(0.003 <= a <= 0.03 for a in extra.values())
+    knee_v = robot.joint_v_indices(["left_knee_joint"])[0]
+    nominal = MujocoSimulator(g1_desc, robot.model).model
+    p = SimPerturbation(seed=1, armature_scale=0.2)
+    perturbed = MujocoSimulator(g1_desc, robot.model, perturbation=p).model
+    without = MujocoSimulator(
+        g1_desc, robot.model, perturbation=p.model_copy(update={"unmodeled_armature": False})
+    )
+    assert nominal.dof_armature[knee_v] == 0.0 and robot.model.armature[knee_v] == 0.0
+    ratio = perturbed.dof_armature[knee_v] / extra["left_knee_joint"]
+    assert 0.8 - 1e-12 <= ratio <= 1.2 + 1e-12 and ratio != 1.0
+    assert np.count_nonzero(perturbed.dof_armature) == len(extra)
+    assert np.count_nonzero(without.model.dof_armature) == 0
+    # the same seed draws the same masses with and without it
+    np.testing.assert_array_equal(perturbed.body_mass, without.model.body_mass)

@@ -171,7 +171,9 @@ def test_a_fall_is_reported_in_one_line_without_placeholders(tmp_path, capsys):
     out = capsys.readouterr().out
     assert rc == 1
     (line,) = [ln for ln in out.splitlines() if "FAILED:" in ln]
-    assert re.search(r"FAILED: fell at 0\.\d\d s: \d+ floor contact\(s\) on non-foot bodies", line), line
+    why = r"(\d+ floor contact\(s\) on non-foot bodies"
+    why += r"|base at 0\.\d+ m, below 0\.5 x its standing height 0\.\d+ m)"
+    assert re.search(r"FAILED: fell at 0\.\d\d s: " + why + "$", line), line
     assert "CoM RMSE <= 5 mm per axis        not measured" in out
     assert "1000" not in out and "-1 " not in out
     written = Summary.read(tmp_path / "summary.json")  # what other tools read: the same verdict

@@ -51,14 +51,15 @@ def test_alip_prediction_is_the_closed_form(planner):
 
 def test_ankle_assist_puts_the_cop_at_the_outer_edge_of_the_sole(g1_desc):
     """The ankle strategy's CoM reference: c̈_y = ℓ² (c_y − p_y) with p_y on the stance sole's
-    edge away from the swing side (90 % of its half-width), c̈_x = ℓ² x_c (CoP at the pivot)."""
+    edge away from the swing side (90 % of the half-width the controller's CoP may use),
+    c̈_x = ℓ² x_c (CoP at the pivot)."""
     robot = RobotModel(g1_desc)
     p = WalkPlanner(make_config("walk"), robot)
     robot.update(p.q0, np.zeros(robot.model.nv))
     for stance, outer in ((p.right, -1.0), (p.left, +1.0)):  # swing left: outer edge is -y
         p.stance = stance
         p.stance_pos = p.pivot(stance)
-        sole = g1_desc.contact(stance).sole
+        sole = g1_desc.contact(stance).cop_region  # where the controller lets the CoP go
         half = 0.9 * min(-sole.y_min, sole.y_max)
         ref = p._ankle_assist_com(0.7)
         rel = robot.com() - p.stance_pos

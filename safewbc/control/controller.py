@@ -38,6 +38,7 @@ from .barriers import (
     ecbf_gains,
 )
 from .contacts import contact_wrench_rows, support_polygon, world_wrench_map, zmp_from_wrench, zmp_rows
+from .joint_feedback import SwingJointFeedback
 from .prediction import CommandDelayPredictor
 from .qp import INF, QPSolution, make_qp
 from .references import References
@@ -97,7 +98,7 @@ class _Domain:
         self.lower = np.zeros(nb)
         self._barrier_arrays(barriers)
         self.frame_ids = [robot.frame_id(c) for c in contacts]
-        self.soles = [desc.contact(c).sole for c in contacts]
+        self.soles = [desc.contact(c).cop_region for c in contacts]  # the sole less its CoP margin
         nc = len(contacts)
         self.loops = robot.loops
         self.n_contact = 6 * nc  # contact wrenches first, then 3 per loop closure
@@ -301,6 +302,11 @@ class WholeBodyController:
             c.name: FramePoseTask(r.frame_id(c.name), g.swing_foot.kp, g.swing_foot.kd, g.swing_foot.weight)
             for c in desc.contacts
         }
+        self.swing_joint_feedback = (
+            SwingJointFeedback(r, g.swing_joints, control_dt)
+            if g.swing_joints is not None and control_dt is not None
+            else None
+        )
         self._domains: dict[tuple[str, ...], _Domain] = {}
         self.damping = desc.damping_gain
         self.failures = 0  # ticks that fell back to damping
@@ -335,6 +341,8 @@ class WholeBodyController:
 
     def _fallback(self, v: np.ndarray, status: str, t0: float) -> ControlOutput:
         self.failures += 1
+        if self.swing_joint_feedback is not None:
+            self.swing_joint_feedback.reset()
         vv = np.where(np.isfinite(v), v, 0.0)
         nan = np.full(2, np.nan)
         return ControlOutput(
@@ -421,12 +429,20 @@ class WholeBodyController:
         if not ok:
             degraded = "damping"
         if ok:
-            torque = np.minimum(np.maximum(sol.u, self._neg_torque_limit), r.torque_limit)  # clip
+            u = sol.u
+            if self.swing_joint_feedback is not None:
+                # joint loops around the QP's accelerations on the swing legs (joint_feedback.py)
+                correction = self.swing_joint_feedback.torque(refs.swing_foot, q, v, sol.qdd)
+                if correction is not None:
+                    u = u + correction
+            torque = np.minimum(np.maximum(u, self._neg_torque_limit), r.torque_limit)  # clip
             w = dom.wrench_map @ sol.lam
             zmp = zmp_from_wrench(w, dom.origin) if w[2] > 1e-6 else np.full(2, np.nan)
         else:
             self.failures += 1
             torque = self.safe_command(v)
+            if self.swing_joint_feedback is not None:
+                self.swing_joint_feedback.reset()  # targets start again from the measurement
             zmp = np.full(2, np.nan)
         timings = {
             "model": (t1 - t0) * 1e6,

@@ -94,10 +94,14 @@ class Recorder:
             self._site = {
                 c.name: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, c.name) for c in self.desc.contacts
             }
+        # the support: the planner's contacts and any foot that carries load before the planner
+        # has declared it (a touchdown is seen one tick after the touch)
+        body_weight = weight(np.sum(model.body_mass))
+        support = list(contacts) + [c for c in loaded_feet(wrenches, body_weight) if c not in contacts]
         poses = [
-            (data.site_xmat[self._site[c]].reshape(3, 3), data.site_xpos[self._site[c]]) for c in contacts
+            (data.site_xmat[self._site[c]].reshape(3, 3), data.site_xpos[self._site[c]]) for c in support
         ]
-        polygon = support_polygon(poses, [self.desc.contact(c).sole for c in contacts])
+        polygon = support_polygon(poses, [self.desc.contact(c).sole for c in support])
         cop = measured_cop(wrenches, {c: data.site_xpos[self._site[c]] for c in wrenches})
         if cop is not None:
             margin = signed_distance_inside(polygon, cop)
@@ -105,7 +109,7 @@ class Recorder:
             cop, margin = np.full(2, np.nan), -np.inf
         mu = self.desc.friction.mu
         fric = np.inf
-        for c in loaded_feet({c: wrenches[c] for c in contacts}, weight(np.sum(model.body_mass))):
+        for c in loaded_feet({c: wrenches[c] for c in contacts}, body_weight):
             w = wrenches[c]
             fric = min(fric, mu - float(np.hypot(w[0], w[1])) / w[2])
         arms = data.qpos[self._arm_qpos].copy()

@@ -149,7 +149,7 @@ def build_report(
     desc, robot, specs = setup.desc, setup.robot, setup.specs
     mj = build_mujoco(desc, cfg.sim_dt)
     if cfg.sim_perturbation is not None:  # measured on the robot that ran, not on its model
-        perturb(mj, desc.actuated_joints, cfg.sim_perturbation)
+        perturb(mj, desc, cfg.sim_perturbation)
     data = mujoco.MjData(mj)
     smap = StateMap(robot.model, mj, desc.actuated_joints)
     rec = Recorder(

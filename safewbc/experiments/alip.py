@@ -535,7 +535,7 @@ class WalkPlanner(ScenarioPlanner):
         R = _rz(self.yaw)
         c, cd = r.com(), r.com_velocity()
         rel = R.T @ (c - self.stance_pos)
-        sole = r.desc.contact(self.stance).sole
+        sole = r.desc.contact(self.stance).cop_region
         p_y = -self.side(self.swing()) * 0.9 * min(-sole.y_min, sole.y_max)
         acc = R @ np.array([self.ell**2 * rel[0], self.ell**2 * (rel[1] - p_y), 0.0])
         return TaskReference(np.array([c[0], c[1], com_z]), np.array([cd[0], cd[1], 0.0]), acc)

@@ -64,6 +64,26 @@ class ContactFrame(_Strict):
     parent_link: str
     offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
     sole: Sole
+    cop_margin: float = Field(
+        0.0,
+        ge=0,
+        description="m: the controller keeps the centre of pressure this far inside the sole (at the "
+        "edge the foot starts to roll about it; the monitor judges the whole sole)",
+    )
+
+    @model_validator(mode="after")
+    def _margin_fits(self) -> "ContactFrame":
+        s = self.sole
+        if self.cop_margin >= min(-s.x_min, s.x_max, -s.y_min, s.y_max):
+            raise ValueError(f"cop_margin {self.cop_margin} m leaves no sole around the contact frame origin")
+        return self
+
+    @property
+    def cop_region(self) -> Sole:
+        """The sole rectangle the controller lets the centre of pressure use (eqs. 9-10): the sole
+        inset by `cop_margin`."""
+        m, s = self.cop_margin, self.sole
+        return Sole(x_min=s.x_min + m, x_max=s.x_max - m, y_min=s.y_min + m, y_max=s.y_max - m)
 
 
 class LoopClosureSpec(_Strict):
@@ -87,6 +107,17 @@ class TaskGains(_Strict):
     integral_limit: float = Field(0.01, gt=0, description="anti-windup bound of the error integral")
 
 
+class JointFeedbackGains(_Strict):
+    """Joint PD around the QP's integrated accelerations on the swing legs
+    (`safewbc.control.joint_feedback`): what overcomes the drives' dry friction the model lacks."""
+
+    kp: float = Field(gt=0, description="N m/rad")
+    kd: float = Field(ge=0, description="N m s/rad")
+    torque_limit: float = Field(gt=0, description="bound of the correction per joint, N m")
+    tau_q: float = Field(0.1, gt=0, description="s: the position target relaxes to the measurement")
+    tau_v: float = Field(0.02, gt=0, description="s: the velocity target relaxes to the measurement")
+
+
 class Gains(_Strict):
     com: TaskGains = TaskGains(kp=100.0, kd=20.0, weight=10.0)
     torso: TaskGains = TaskGains(kp=100.0, kd=20.0, weight=5.0)
@@ -94,6 +125,9 @@ class Gains(_Strict):
     swing_foot: TaskGains = TaskGains(kp=400.0, kd=40.0, weight=10.0)
     posture: TaskGains = TaskGains(kp=25.0, kd=10.0, weight=0.001)
     waist: TaskGains = TaskGains(kp=100.0, kd=20.0, weight=1.0)
+    swing_joints: JointFeedbackGains | None = Field(
+        None, description="joint feedback on the swing legs (needs the control period); None: off"
+    )
 
 
 class Regularization(_Strict):
@@ -174,6 +208,11 @@ class RobotDescription(_Strict):
         description="drives' reflected inertia per joint (both the simulator and the controller's model "
         "carry it); joints not listed: 0",
     )
+    unmodeled_drive_armature: list[JointArmature] = Field(
+        default_factory=list,
+        description="drives' reflected inertia the robot has and its model leaves out (G1: the URDF "
+        "has none); only a perturbed simulator adds it (`SimPerturbation.unmodeled_armature`)",
+    )
     loop_closures: list[LoopClosureSpec] = Field(
         default_factory=list, description="closed kinematic chains (rows of J, eq. 2)"
     )
@@ -220,6 +259,11 @@ class RobotDescription(_Strict):
             raise ValueError(f"drive_armature lists joints more than once: {twice}")
         if unknown := sorted(set(arm) - act):
             raise ValueError(f"drive_armature names joints not in actuated_joints: {unknown}")
+        arm = [j for g in self.unmodeled_drive_armature for j in g.joints]
+        if twice := sorted({j for j in arm if arm.count(j) > 1}):
+            raise ValueError(f"unmodeled_drive_armature lists joints more than once: {twice}")
+        if unknown := sorted(set(arm) - act):
+            raise ValueError(f"unmodeled_drive_armature names joints not in actuated_joints: {unknown}")
         if self.motors is not None:
             m = self.motors
             if unknown := sorted(set(m.index) - act):
@@ -253,6 +297,10 @@ class RobotDescription(_Strict):
     def armature(self) -> dict[str, float]:
         """joint -> drive armature (kg m^2), the joints the description lists."""
         return {j: g.armature for g in self.drive_armature for j in g.joints}
+
+    def unmodeled_armature(self) -> dict[str, float]:
+        """joint -> unmodeled drive armature (kg m^2), the joints the description lists."""
+        return {j: g.armature for g in self.unmodeled_drive_armature for j in g.joints}
 
     def safe_stop_arrays(self):
         """(kp, kd, crouch posture) per actuated joint, in description order; None without safe_stop."""

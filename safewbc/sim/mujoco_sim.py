@@ -54,7 +54,7 @@ class MujocoSimulator:
         self._steps = 0  # physics steps taken since reset
         self.desc = desc
         self.model = build_mujoco(desc, timestep, floor_friction)
-        self.perturbation = perturb(self.model, desc.actuated_joints, perturbation) if perturbation else None
+        self.perturbation = perturb(self.model, desc, perturbation) if perturbation else None
         self.data = mujoco.MjData(self.model)
         self.map = StateMap(pin_model, self.model, desc.actuated_joints)
         self.timestep = timestep

@@ -3,11 +3,14 @@
 The controller keeps the nominal description; the simulator's model is changed after it is built:
 every body's mass and inertia scaled by (1 + e), e ~ U(−mass_scale, mass_scale); every body's
 centre of mass moved by U(−com_offset_m, com_offset_m) per axis; every actuated joint given dry
-friction U(0, joint_friction_nm) N m; the drives' armature scaled by U(1 − armature_scale,
-1 + armature_scale); optionally every drive's torque constant scaled by U(1 − torque_constant_scale,
-1 + torque_constant_scale) (its actuator gear: the torque it makes for the one commanded, which
-is what a robot's `tau_est` reports). The same seed gives the same robot. Measurements that judge the run (the
-summary's CoM, contact wrenches) come from this perturbed model: it is the robot.
+friction U(0, joint_friction_nm) N m; the drives' armature (the description's `drive_armature`,
+which the controller knows, plus, with `unmodeled_armature`, its `unmodeled_drive_armature`:
+G1's rotor inertia, which its URDF and so the controller's model lack) scaled by
+U(1 − armature_scale, 1 + armature_scale); optionally every drive's torque constant scaled by
+U(1 − torque_constant_scale, 1 + torque_constant_scale) (its actuator gear: the torque it makes
+for the one commanded, which is what a robot's `tau_est` reports). The same seed gives the same
+robot. Measurements that judge the run (the summary's CoM, contact wrenches) come from this
+perturbed model: it is the robot.
 """
 
 from __future__ import annotations
@@ -22,15 +25,21 @@ class SimPerturbation(BaseModel):
     mass_scale: float = Field(0.1, ge=0, le=0.5, description="relative, per body")
     com_offset_m: float = Field(0.01, ge=0, le=0.05, description="per body and axis, m")
     joint_friction_nm: float = Field(0.2, ge=0, le=5.0, description="dry friction per actuated joint, N m")
+    unmodeled_armature: bool = Field(
+        True, description="add the description's unmodeled_drive_armature (G1: its drives' rotor inertia)"
+    )
     armature_scale: float = Field(0.2, ge=0, le=1.0, description="relative, per drive")
     torque_constant_scale: float = Field(
         0.0, ge=0, le=0.3, description="relative, per drive: the torque it makes for the one commanded"
     )
 
 
-def perturb(model, actuated_joints: list[str], p: SimPerturbation) -> dict:
-    """Apply `p` to a MuJoCo model in place; returns what was applied (for the log)."""
+def perturb(model, desc, p: SimPerturbation) -> dict:
+    """Apply `p` to a MuJoCo model built from the description `desc`, in place; returns what was
+    applied (for the log)."""
     import mujoco
+
+    actuated_joints = desc.actuated_joints
 
     rng = np.random.default_rng(p.seed)
     bodies = np.arange(1, model.nbody)  # not the world
@@ -42,6 +51,9 @@ def perturb(model, actuated_joints: list[str], p: SimPerturbation) -> dict:
         [model.jnt_dofadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j)] for j in actuated_joints]
     )
     model.dof_frictionloss[dofs] = rng.uniform(0.0, p.joint_friction_nm, len(dofs))
+    if p.unmodeled_armature:  # no draw: the seeds give the same robot with and without it
+        for j, a in desc.unmodeled_armature().items():
+            model.dof_armature[model.jnt_dofadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j)]] += a
     model.dof_armature[dofs] *= rng.uniform(1.0 - p.armature_scale, 1.0 + p.armature_scale, len(dofs))
     if p.torque_constant_scale:  # drawn last: the draws above stay those of the same seed without it
         kt = rng.uniform(1.0 - p.torque_constant_scale, 1.0 + p.torque_constant_scale, model.nu)

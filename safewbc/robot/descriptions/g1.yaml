@@ -73,15 +73,19 @@ motors:
     right_wrist_yaw_joint: 28
 # Sole frames sit under the ankle-roll links at the height of the four collision spheres'
 # bottoms (z = -0.03 - 0.005); the rectangle spans the spheres (x -0.05..0.12, |y| <= 0.025).
+# The controller keeps the CoP 5 mm inside it (cop_margin): a CoP on the spheres' line is the
+# tipping point, where a small model error rolls the foot onto that edge (robustness-history.md).
 contacts:
   - name: left_sole
     parent_link: left_ankle_roll_link
     offset: [0.035, 0.0, -0.035]
     sole: {x_min: -0.085, x_max: 0.085, y_min: -0.025, y_max: 0.025}
+    cop_margin: 0.005
   - name: right_sole
     parent_link: right_ankle_roll_link
     offset: [0.035, 0.0, -0.035]
     sole: {x_min: -0.085, x_max: 0.085, y_min: -0.025, y_max: 0.025}
+    cop_margin: 0.005
 torso_frame: torso_link
 hand_frames:
   left: left_rubber_hand
@@ -133,6 +137,11 @@ gains:
   arms: {kp: 100.0, kd: 20.0, weight: 1.0}
   swing_foot: {kp: 400.0, kd: 40.0, weight: 10.0}
   posture: {kp: 25.0, kd: 10.0, weight: 0.001}
+  # Joint loops around the QP's accelerations on the swing legs (control/joint_feedback.py): the
+  # torque a swing ankle's task asks for is tenths of a N m, the size of a drive's dry friction;
+  # kp 25 N m/rad gives 0.2 N m when a joint is 8 mrad behind its integrated target. kd is bounded
+  # by the lightest joint: kd dt / M_jj = 0.5 at the ankle roll of the URDF (M_jj 4e-4 kg m^2).
+  swing_joints: {kp: 25.0, kd: 0.1, torque_limit: 1.0}
 damping_gain: 2.0
 # The gateway's controlled stop (docs/gateway-contract.md): joint PD holding the posture at the
 # fault, then a minimum-jerk move to a crouch (hip -Δ, knee ≈ 2Δ, ankle -Δ keeps the feet flat
@@ -167,6 +176,24 @@ safe_stop:
     right_ankle_pitch_joint: -0.45
   hold_s: 0.5
   crouch_s: 2.0
+# G1's drives have rotor inertia; its URDF (so the controller's model) has none. The values of
+# MuJoCo Menagerie's unitree_g1 model, added only by a perturbed simulator (sim_perturbation:
+# unmodeled_armature) as a model error the controller must be robust to: at the ankles it is 19x
+# the link's own inertia about the joint.
+unmodeled_drive_armature:
+  - joints: [left_hip_pitch_joint, left_hip_yaw_joint, right_hip_pitch_joint, right_hip_yaw_joint, waist_yaw_joint]
+    armature: 0.0102
+  - joints: [left_hip_roll_joint, left_knee_joint, right_hip_roll_joint, right_knee_joint]
+    armature: 0.0251
+  - joints: [left_ankle_pitch_joint, left_ankle_roll_joint, right_ankle_pitch_joint, right_ankle_roll_joint,
+             waist_roll_joint, waist_pitch_joint]
+    armature: 0.0072
+  - joints: [left_shoulder_pitch_joint, left_shoulder_roll_joint, left_shoulder_yaw_joint, left_elbow_joint,
+             left_wrist_roll_joint, right_shoulder_pitch_joint, right_shoulder_roll_joint,
+             right_shoulder_yaw_joint, right_elbow_joint, right_wrist_roll_joint]
+    armature: 0.0036
+  - joints: [left_wrist_pitch_joint, left_wrist_yaw_joint, right_wrist_pitch_joint, right_wrist_yaw_joint]
+    armature: 0.0043
 # MuJoCo collision geoms between the two legs are enabled (and counted): paper IV-D.
 collision_groups:
   - [left_hip_roll_link, left_hip_yaw_link, left_knee_link, left_ankle_pitch_link, left_ankle_roll_link]

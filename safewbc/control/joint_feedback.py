@@ -1,0 +1,88 @@
+"""Joint-level feedback on the swing legs: the QP's accelerations, integrated, as a PD target.
+
+The QP (eq. 16) turns task accelerations into torques through the model's dynamics (eq. 1). A
+swing foot is light: what its orientation task asks of the ankle is a few tenths of a N m, the
+size of a real drive's dry friction, and far less than its rotor inertia needs when the model
+has none (G1's URDF). Such an ankle barely moves, and the sole lands tilted, on an edge. So, as
+controllers on hardware do, a joint loop closes around the accelerations the QP commands: per
+swing leg,
+
+    q_d <- q + e^(-dt/tau_q) (q_d - q),   v_d <- v + e^(-dt/tau_v) (v_d - v)   (this tick's)
+    u   <- u + clip(kp (q_d - q) + kd (v_d - v), ±torque_limit)
+    v_d <- v_d + q̈* dt,   q_d <- q_d + v_d dt          (the QP's q̈*: the next tick's targets)
+
+A joint held by friction falls behind q_d and the torque grows until it moves; a joint that
+follows q̈* sees q_d = q, v_d = v and no correction. The relaxation towards the measurement
+keeps the targets from drifting where the QP's accelerations are not realized for good reasons
+(a limit, a touchdown). A leg's targets start from its measured state when its foot becomes a
+swing foot and are dropped at touchdown: stance legs get no joint feedback (their motion is the
+contact's). The correction is added after the QP, bounded by `torque_limit`, and the command is
+clipped to the motor limits as before."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..robot.description import JointFeedbackGains
+from ..robot.model import RobotModel
+
+
+class SwingJointFeedback:
+    """PD on the integrated QP accelerations of the joints that carry each swing foot."""
+
+    def __init__(self, robot: RobotModel, gains: JointFeedbackGains, dt: float):
+        if dt <= 0:
+            raise ValueError(f"joint feedback needs the control period dt > 0, got {dt}")
+        self.robot, self.gains, self.dt = robot, gains, float(dt)
+        self.keep_q = math.exp(-dt / gains.tau_q)
+        self.keep_v = math.exp(-dt / gains.tau_v)
+        self._chains: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._targets: dict[str, tuple[np.ndarray, np.ndarray]] = {}  # frame -> (q_d, v_d)
+
+    def chain(self, frame: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(q indices, v indices, actuator indices) of the actuated joints from the base to `frame`."""
+        if frame not in self._chains:
+            r = self.robot
+            model = r.model
+            joint = model.frames[r.frame_id(frame)].parentJoint
+            actuated = {int(v): k for k, v in enumerate(r.actuated_v_index)}
+            js = [
+                j
+                for j in model.supports[joint]
+                if model.joints[j].nv == 1 and model.joints[j].idx_v in actuated
+            ]
+            self._chains[frame] = (
+                np.array([model.joints[j].idx_q for j in js], dtype=int),
+                np.array([model.joints[j].idx_v for j in js], dtype=int),
+                np.array([actuated[model.joints[j].idx_v] for j in js], dtype=int),
+            )
+        return self._chains[frame]
+
+    def torque(self, frames, q: np.ndarray, v: np.ndarray, qdd: np.ndarray) -> np.ndarray | None:
+        """The correction (one entry per actuated joint) for this tick's swing `frames`, given the
+        measured state and the QP's q̈*; None when no foot swings."""
+        if not frames:
+            self._targets.clear()
+            return None
+        g, dt = self.gains, self.dt
+        out = np.zeros(self.robot.nu)
+        targets = {}
+        for frame in frames:
+            qi, vi, ui = self.chain(frame)
+            q_m, v_m = q[qi], v[vi]
+            if frame in self._targets:  # this tick's targets, relaxed towards this tick's measurement
+                q_d, v_d = self._targets[frame]
+                q_d = q_m + self.keep_q * (q_d - q_m)
+                v_d = v_m + self.keep_v * (v_d - v_m)
+            else:  # a new swing starts from the measured state
+                q_d, v_d = q_m.copy(), v_m.copy()
+            out[ui] += np.clip(g.kp * (q_d - q_m) + g.kd * (v_d - v_m), -g.torque_limit, g.torque_limit)
+            v_next = v_d + qdd[vi] * dt  # where q̈* takes them by the next tick
+            targets[frame] = (q_d + v_next * dt, v_next)
+        self._targets = targets  # a foot that landed drops out
+        return out
+
+    def reset(self) -> None:
+        self._targets.clear()

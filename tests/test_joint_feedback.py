@@ -1,0 +1,79 @@
+"""Joint feedback on the swing legs around the QP's integrated accelerations (joint_feedback.py)."""
+
+import numpy as np
+import pytest
+
+from safewbc.control.joint_feedback import SwingJointFeedback
+from safewbc.robot.description import JointFeedbackGains
+from safewbc.robot.model import RobotModel
+
+DT = 0.002
+GAINS = JointFeedbackGains(kp=25.0, kd=0.1, torque_limit=1.0)
+
+
+@pytest.fixture(scope="module")
+def robot(g1_desc):
+    return RobotModel(g1_desc)
+
+
+def test_the_chain_of_a_foot_is_its_leg_root_to_sole(robot):
+    fb = SwingJointFeedback(robot, GAINS, DT)
+    _, _, u = fb.chain("left_sole")
+    names = [robot.desc.actuated_joints[i] for i in u]
+    assert names == [
+        "left_hip_pitch_joint",
+        "left_hip_roll_joint",
+        "left_hip_yaw_joint",
+        "left_knee_joint",
+        "left_ankle_pitch_joint",
+        "left_ankle_roll_joint",
+    ]
+
+
+def test_a_joint_that_follows_the_qp_gets_no_correction(robot):
+    """When the measured motion is the integrated q̈*, both errors stay zero."""
+    fb = SwingJointFeedback(robot, GAINS, DT)
+    q, v = robot.standing_configuration(), np.zeros(robot.nv)
+    qdd = np.zeros(robot.nv)
+    qdd[6:12] = [3.0, -2.0, 1.0, 4.0, -5.0, 2.0]
+    for _ in range(50):
+        out = fb.torque(["left_sole"], q, v, qdd)
+        assert np.max(np.abs(out)) < 1e-9
+        v = v + qdd * DT  # the plant realizes q̈* exactly (semi-implicit Euler, as integrated)
+        q = q.copy()
+        q[7:] = q[7:] + v[6:] * DT
+
+
+def test_a_stuck_joint_gets_a_growing_bounded_push_and_stance_legs_none(robot):
+    """A swing joint held by friction (no motion while q̈* > 0) gets a correction that grows in the
+    direction asked for up to the bound; the other leg and the upper body get nothing."""
+    fb = SwingJointFeedback(robot, GAINS, DT)
+    q, v = robot.standing_configuration(), np.zeros(robot.nv)
+    qdd = np.zeros(robot.nv)
+    qdd[11] = 50.0  # left ankle roll (v index 11)
+    _, _, u = fb.chain("left_sole")
+    roll = u[-1]
+    history = [fb.torque(["left_sole"], q, v, qdd)[roll] for _ in range(200)]
+    assert all(b >= a - 1e-12 for a, b in zip(history, history[1:]))
+    assert history[5] > 0 and history[-1] == pytest.approx(GAINS.torque_limit)
+    out = fb.torque(["left_sole"], q, v, qdd)
+    assert np.count_nonzero(out) == 1
+
+
+def test_a_landed_foot_drops_its_targets(robot):
+    fb = SwingJointFeedback(robot, GAINS, DT)
+    q, v = robot.standing_configuration(), np.zeros(robot.nv)
+    qdd = np.zeros(robot.nv)
+    qdd[6:12] = 40.0
+    for _ in range(20):
+        fb.torque(["left_sole"], q, v, qdd)
+    assert fb.torque([], q, v, qdd) is None  # touchdown: no swing foot
+    again = fb.torque(["left_sole"], q, v, np.zeros(robot.nv))
+    assert np.max(np.abs(again)) == 0.0  # a new swing starts from the measurement
+
+
+def test_the_gains_are_checked():
+    with pytest.raises(Exception, match="kp"):
+        JointFeedbackGains(kp=0.0, kd=0.1, torque_limit=1.0)
+    with pytest.raises(ValueError, match="dt"):
+        SwingJointFeedback(None, GAINS, 0.0)
