@@ -142,7 +142,8 @@ def cmd_stack(args) -> int:
 def cmd_report(args) -> int:
     from .evaluation.report import ReportError, build_report
 
-    out = Path(args.out or Path(args.mcap).parent)
+    log = Path(args.mcap)
+    out = Path(args.out) if args.out else log if log.is_dir() else log.parent  # beside the log
     try:
         summary = build_report(args.mcap, out)
     except ReportError as e:

@@ -769,6 +769,21 @@ def test_without_a_gl_platform_the_report_says_so_in_one_line_and_goes_on(
     assert (tmp_path / "summary.json").exists() and not (tmp_path / "run.mp4").exists()
 
 
+def test_a_report_of_a_run_directory_is_written_into_it(lockstep_squat, tmp_path, capsys):
+    """`safewbc report DIR` (a run's directory): the summary and plots land in DIR, not beside it."""
+    import shutil
+
+    from safewbc.cli import main
+
+    _, out = lockstep_squat
+    run = tmp_path / "run"
+    run.mkdir()
+    shutil.copy(out / "run.mcap", run / "run.mcap")
+    assert main(["report", str(run), "--no-video"]) == 0
+    assert (run / "summary.json").exists() and not (tmp_path / "summary.json").exists()
+    assert f"wrote {run / 'summary.json'}" in capsys.readouterr().out
+
+
 def test_the_services_logs_are_in_the_log_as_foxglove_log(lockstep_squat):
     """Each service's Python log records cross the wire (`log`) and the monitor writes them as
     `foxglove.Log` (decoded with Foxglove's schema), one per record, named by service, at robot time."""
