@@ -204,24 +204,7 @@ def test_forward_invariance_chain_of_integrators(r):
         runs += 1
 
 
-def _stand(g1_desc, specs):
-    from safewbc.control.controller import WholeBodyController
-    from safewbc.control.references import References, TaskReference
-
-    ctrl = WholeBodyController(g1_desc, barriers=specs)
-    r = ctrl.robot
-    q = r.standing_configuration()
-    v = np.zeros(r.nv)
-    r.update(q, v)
-    refs = References(
-        contacts=("left_sole", "right_sole"),
-        com=TaskReference(r.com() - [0, 0, 0.05]),
-        torso=TaskReference(np.zeros(3)),
-    )
-    return ctrl, q, v, refs
-
-
-def test_conflicting_hard_barriers_are_named_and_the_command_is_safe(g1_desc):
+def test_conflicting_hard_barriers_are_named_and_the_command_is_safe(standing_problem):
     """The CoM rises at 0.5 m/s 1 mm below a hard ceiling: the barrier demands a downward
     acceleration far beyond gravity, which unilateral contacts (fz >= fz_min) cannot produce. The
     QP is infeasible; the command degrades by the barriers' slack (balance rows kept), names the
@@ -231,7 +214,7 @@ def test_conflicting_hard_barriers_are_named_and_the_command_is_safe(g1_desc):
         ComHeightSpec(name="up", min=z0 - 1e-3, poles=[400.0, 400.0], auto_poles=True),
         ComHeightSpec(name="down", max=z0 + 1e-3, poles=[400.0, 400.0], auto_poles=True),
     ]
-    ctrl, q, v, refs = _stand(g1_desc, specs)
+    ctrl, q, v, refs = standing_problem(specs, com_offset=(0, 0, -0.05))
     v = v.copy()
     v[2] = 0.5  # base moving up fast: 'down' (max height) needs a large downward acceleration
     out = ctrl.compute(q, v, refs)
@@ -240,13 +223,13 @@ def test_conflicting_hard_barriers_are_named_and_the_command_is_safe(g1_desc):
     assert "barrier slack" in out.status and out.binding and set(out.binding) <= {"up", "down"}
 
 
-def test_soft_barrier_reports_slack_every_tick(g1_desc):
+def test_soft_barrier_reports_slack_every_tick(standing_problem):
     z0 = 0.690
     soft = [
         ComHeightSpec(name="up", min=z0 - 1e-3, poles=[400.0, 400.0], auto_poles=True, mode="soft"),
         ComHeightSpec(name="down", max=z0 + 1e-3, poles=[400.0, 400.0], auto_poles=True, mode="soft"),
     ]
-    ctrl, q, v, refs = _stand(g1_desc, soft)
+    ctrl, q, v, refs = standing_problem(soft, com_offset=(0, 0, -0.05))
     v = v.copy()
     v[2] = 0.5
     out = ctrl.compute(q, v, refs)

@@ -242,19 +242,10 @@ def test_full_and_reduced_formulations_give_the_same_solution(g1_desc):
         assert np.allclose(la, lb, atol=1e-4)
 
 
-def test_the_centre_of_pressure_stays_a_margin_inside_the_sole(g1_desc):
+def test_the_centre_of_pressure_stays_a_margin_inside_the_sole(g1_desc, standing_problem):
     """A forward CoM acceleration larger than the feet can give drives the CoP to the heels: to
     the cop_margin inside the sole, not to its edge (where the foot starts to roll)."""
-    ctrl = WholeBodyController(g1_desc)
-    r = ctrl.robot
-    q = r.standing_configuration()
-    v = np.zeros(r.nv)
-    r.update(q, v)
-    refs = References(
-        contacts=("left_sole", "right_sole"),
-        com=TaskReference(r.com().copy(), acc=np.array([3.0, 0.0, 0.0])),  # the CoP far behind the CoM
-        torso=TaskReference(np.zeros(3)),
-    )
+    ctrl, q, v, refs = standing_problem(com_acc=np.array([3.0, 0.0, 0.0]))  # the CoP far behind the CoM
     out = ctrl.compute(q, v, refs)
     assert out.ok
     cops = []

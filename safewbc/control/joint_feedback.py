@@ -45,19 +45,11 @@ class SwingJointFeedback:
         """(q indices, v indices, actuator indices) of the actuated joints from the base to `frame`."""
         if frame not in self._chains:
             r = self.robot
-            model = r.model
-            joint = model.frames[r.frame_id(frame)].parentJoint
-            actuated = {int(v): k for k, v in enumerate(r.actuated_v_index)}
-            js = [
-                j
-                for j in model.supports[joint]
-                if model.joints[j].nv == 1 and model.joints[j].idx_v in actuated
-            ]
-            self._chains[frame] = (
-                np.array([model.joints[j].idx_q for j in js], dtype=int),
-                np.array([model.joints[j].idx_v for j in js], dtype=int),
-                np.array([actuated[model.joints[j].idx_v] for j in js], dtype=int),
-            )
+            model, actuated = r.model, r.desc.actuated_joints
+            supports = model.supports[model.frames[r.frame_id(frame)].parentJoint]
+            names = [model.names[j] for j in supports if model.names[j] in actuated]  # base to frame
+            ui = np.array([actuated.index(n) for n in names], dtype=int)
+            self._chains[frame] = (r.joint_q_indices(names), r.joint_v_indices(names), ui)
         return self._chains[frame]
 
     def torque(self, frames, q: np.ndarray, v: np.ndarray, qdd: np.ndarray) -> np.ndarray | None:

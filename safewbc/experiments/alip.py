@@ -96,6 +96,8 @@ class WalkPlanner(ScenarioPlanner):
         # so the contact point is the ankle link's origin projected on the sole plane
         self.pivot_fid = {c.name: robot.frame_id(c.parent_link) for c in robot.desc.contacts[:2]}
         self.sole_offset = np.array(robot.desc.contacts[0].offset[:2])  # sole origin - pivot, foot frame
+        regions = {c.name: c.cop_region for c in robot.desc.contacts[:2]}  # where the QP's CoP may go
+        self.cop_half_width = {n: min(-s.y_min, s.y_max) for n, s in regions.items()}
         self.m = robot.mass
         self.H = cfg.com_height
         self.ell = math.sqrt(G / self.H)
@@ -527,16 +529,15 @@ class WalkPlanner(ScenarioPlanner):
         """Ankle strategy while the placement the ALIP asks for lies inside the inner bound (the
         capture point ξ = c + ċ/ℓ too far toward the stance side for a step the barrier allows):
         the centre of pressure goes to the stance sole's outer edge (away from the swing side s),
-        p_y = −s h (h: 90 % of the sole's half-width), so that ξ̇_y = ℓ (ξ_y − p_y) carries ξ
-        toward the swing side as fast as the sole allows, and the CoM follows the pendulum about
-        it, c̈ = ℓ² (c − p) (feed-forward only, as in double support); forward, p_x stays at the
-        pivot (the passive ALIP)."""
+        p_y = −s h (h: 90 % of the half-width of the sole's `cop_region`), so that
+        ξ̇_y = ℓ (ξ_y − p_y) carries ξ toward the swing side as fast as the sole allows, and the
+        CoM follows the pendulum about it, c̈ = ℓ² (c − p) (feed-forward only, as in double
+        support); forward, p_x stays at the pivot (the passive ALIP)."""
         r = self.robot
         R = _rz(self.yaw)
         c, cd = r.com(), r.com_velocity()
         rel = R.T @ (c - self.stance_pos)
-        sole = r.desc.contact(self.stance).cop_region
-        p_y = -self.side(self.swing()) * 0.9 * min(-sole.y_min, sole.y_max)
+        p_y = -self.side(self.swing()) * 0.9 * self.cop_half_width[self.stance]
         acc = R @ np.array([self.ell**2 * rel[0], self.ell**2 * (rel[1] - p_y), 0.0])
         return TaskReference(np.array([c[0], c[1], com_z]), np.array([cd[0], cd[1], 0.0]), acc)
 

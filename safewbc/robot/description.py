@@ -157,6 +157,10 @@ class JointArmature(_Strict):
     armature: float = Field(ge=0, description="reflected rotor inertia of the drive, kg m^2")
 
 
+def _per_joint(groups: list[JointArmature]) -> dict[str, float]:
+    return {j: g.armature for g in groups for j in g.joints}
+
+
 class SafeStopSpec(_Strict):
     """The gateway's controlled stop (`safewbc.safety.safe_stop`): joint PD holding the posture at
     the fault, then moving to `crouch_posture`."""
@@ -254,16 +258,12 @@ class RobotDescription(_Strict):
         names = [c.name for c in self.contacts]
         if len(set(names)) != len(names):
             raise ValueError("contact names must be unique")
-        arm = [j for g in self.drive_armature for j in g.joints]
-        if twice := sorted({j for j in arm if arm.count(j) > 1}):
-            raise ValueError(f"drive_armature lists joints more than once: {twice}")
-        if unknown := sorted(set(arm) - act):
-            raise ValueError(f"drive_armature names joints not in actuated_joints: {unknown}")
-        arm = [j for g in self.unmodeled_drive_armature for j in g.joints]
-        if twice := sorted({j for j in arm if arm.count(j) > 1}):
-            raise ValueError(f"unmodeled_drive_armature lists joints more than once: {twice}")
-        if unknown := sorted(set(arm) - act):
-            raise ValueError(f"unmodeled_drive_armature names joints not in actuated_joints: {unknown}")
+        for field in ("drive_armature", "unmodeled_drive_armature"):
+            arm = [j for g in getattr(self, field) for j in g.joints]
+            if twice := sorted({j for j in arm if arm.count(j) > 1}):
+                raise ValueError(f"{field} lists joints more than once: {twice}")
+            if unknown := sorted(set(arm) - act):
+                raise ValueError(f"{field} names joints not in actuated_joints: {unknown}")
         if self.motors is not None:
             m = self.motors
             if unknown := sorted(set(m.index) - act):
@@ -296,11 +296,11 @@ class RobotDescription(_Strict):
 
     def armature(self) -> dict[str, float]:
         """joint -> drive armature (kg m^2), the joints the description lists."""
-        return {j: g.armature for g in self.drive_armature for j in g.joints}
+        return _per_joint(self.drive_armature)
 
     def unmodeled_armature(self) -> dict[str, float]:
         """joint -> unmodeled drive armature (kg m^2), the joints the description lists."""
-        return {j: g.armature for g in self.unmodeled_drive_armature for j in g.joints}
+        return _per_joint(self.unmodeled_drive_armature)
 
     def safe_stop_arrays(self):
         """(kp, kd, crouch posture) per actuated joint, in description order; None without safe_stop."""

@@ -39,8 +39,6 @@ def perturb(model, desc, p: SimPerturbation) -> dict:
     applied (for the log)."""
     import mujoco
 
-    actuated_joints = desc.actuated_joints
-
     rng = np.random.default_rng(p.seed)
     bodies = np.arange(1, model.nbody)  # not the world
     scale = 1.0 + rng.uniform(-p.mass_scale, p.mass_scale, len(bodies))
@@ -48,12 +46,16 @@ def perturb(model, desc, p: SimPerturbation) -> dict:
     model.body_inertia[bodies] *= scale[:, None]
     model.body_ipos[bodies] += rng.uniform(-p.com_offset_m, p.com_offset_m, (len(bodies), 3))
     dofs = np.array(
-        [model.jnt_dofadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j)] for j in actuated_joints]
+        [
+            model.jnt_dofadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j)]
+            for j in desc.actuated_joints
+        ]
     )
     model.dof_frictionloss[dofs] = rng.uniform(0.0, p.joint_friction_nm, len(dofs))
     if p.unmodeled_armature:  # no draw: the seeds give the same robot with and without it
+        dof_of = dict(zip(desc.actuated_joints, dofs))
         for j, a in desc.unmodeled_armature().items():
-            model.dof_armature[model.jnt_dofadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j)]] += a
+            model.dof_armature[dof_of[j]] += a
     model.dof_armature[dofs] *= rng.uniform(1.0 - p.armature_scale, 1.0 + p.armature_scale, len(dofs))
     if p.torque_constant_scale:  # drawn last: the draws above stay those of the same seed without it
         kt = rng.uniform(1.0 - p.torque_constant_scale, 1.0 + p.torque_constant_scale, model.nu)

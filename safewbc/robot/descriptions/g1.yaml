@@ -178,8 +178,8 @@ safe_stop:
   crouch_s: 2.0
 # G1's drives have rotor inertia; its URDF (so the controller's model) has none. The values of
 # MuJoCo Menagerie's unitree_g1 model, added only by a perturbed simulator (sim_perturbation:
-# unmodeled_armature) as a model error the controller must be robust to: at the ankles it is 19x
-# the link's own inertia about the joint.
+# unmodeled_armature) as a model error the controller must be robust to: at the ankle roll it is
+# 18x the URDF's inertia about the joint (M_jj 4e-4 kg m^2 standing), at the ankle pitch 2.6x.
 unmodeled_drive_armature:
   - joints: [left_hip_pitch_joint, left_hip_yaw_joint, right_hip_pitch_joint, right_hip_yaw_joint, waist_yaw_joint]
     armature: 0.0102
