@@ -29,6 +29,12 @@ strategy (`ankle_assist`, `_ankle_assist_com`): the passive stance ankle may use
 which carries the capture point toward the swing side (ξ̇_y = ℓ (ξ_y − p_y)) and the demanded
 placement back into the allowed region.
 
+A push (`push_observer`): F̂, the horizontal force the measured contact forces do not explain
+(`estimation.external_force`), once above `push_force_threshold`, is held until touchdown in the
+prediction: with F at the CoM, L̇ = m g (x_c + δ), δ = F / (m ℓ²), so (x_c + δ, L) follows the
+unforced ALIP (`_predict`). A push late in a step then widens or retimes the step it is still
+acting on instead of the one after it.
+
 Phases: `start` (double support, CoM shifts toward the first stance foot) -> alternating single
 support (`ss`) separated by short double-support `ds` windows in which the contact forces are
 blended (the new stance foot loads while the old one unloads), so the QP never sees a force jump.
@@ -49,6 +55,7 @@ import pinocchio as pin
 
 from ..control.references import GaitState
 from ..control.rotations import cross
+from ..estimation.external_force import ExternalForceObserver
 from ..physics import GRAVITY as G
 from ..physics import weight
 from ..robot.model import RobotModel
@@ -129,6 +136,8 @@ class WalkPlanner(ScenarioPlanner):
         self.swing_z0 = 0.0  # height of the swing foot above the ground when its swing began
         self._stand_from = (np.zeros(3), np.zeros(3))  # CoM position, velocity when STAND began
         self.crossing_demand = False  # the placement asked for now lies inside the bound (+ margin)
+        self.push_observer = ExternalForceObserver(self.m, cfg.push_observer_tau)
+        self.push_estimate = np.zeros(3)  # F̂_ext (world) this tick, 0 below `push_force_threshold`
 
     # --- commands --------------------------------------------------------------------------
     def set_velocity(self, vx: float, vy: float, yaw_rate: float) -> str | None:
@@ -235,8 +244,9 @@ class WalkPlanner(ScenarioPlanner):
         that follows, the CoM can come to rest over the middle of the two feet (`_stand_refs`)."""
         xc, yc, Ly, Lx = self._alip
         mHl = self.m * self.H * self.ell
-        x_end, Ly_end = self._predict(xc, Ly, remaining)
-        y_end, Lx_end = self._predict(yc, Lx, remaining)
+        dx, dy = self._push_shift()
+        x_end, Ly_end = self._predict(xc, Ly, remaining, dx)
+        y_end, Lx_end = self._predict(yc, Lx, remaining, dy)
         xi = np.array([x_end + Ly_end / mHl, y_end + Lx_end / mHl])
         return 2.0 * xi, self.side(self.swing())
 
@@ -319,10 +329,34 @@ class WalkPlanner(ScenarioPlanner):
         self.path_y += self.vel_cmd[1] * self._dt
         return float(np.clip(-self.cfg.drift_gain * (c[1] - self.path_y), -0.1, 0.1))
 
-    def _predict(self, x, L, remaining):
+    def _predict(self, x, L, remaining, shift: float = 0.0):
+        """ALIP state `remaining` s ahead. With a constant horizontal force F at the CoM (a push,
+        `push_estimate`) L̇ = m g (x + δ), δ = F H / (m g) = F / (m ℓ²): (x + δ, L) follows the
+        unforced ALIP (`shift` = δ)."""
         a = self.ell * remaining
         mHl = self.m * self.H * self.ell
-        return math.cosh(a) * x + math.sinh(a) / mHl * L, mHl * math.sinh(a) * x + math.cosh(a) * L
+        x = x + shift
+        return math.cosh(a) * x + math.sinh(a) / mHl * L - shift, mHl * math.sinh(a) * x + math.cosh(a) * L
+
+    def _observe_push(self, t: float, wrenches) -> None:
+        """This tick's push estimate (`ExternalForceObserver`, from the measured contact forces),
+        kept when its horizontal magnitude exceeds `push_force_threshold`: the placements then
+        predict the ALIP with it held until touchdown (`_push_shift`)."""
+        cfg = self.cfg
+        self.push_estimate = np.zeros(3)
+        if not cfg.push_observer or wrenches is None:
+            return
+        total = np.sum([np.asarray(w, dtype=float)[:3] for w in wrenches.values()], axis=0)
+        f = self.push_observer.update(t, self.robot.com_velocity(), total)
+        if float(np.linalg.norm(f[:2])) > cfg.push_force_threshold:
+            self.push_estimate = f
+
+    def _push_shift(self) -> tuple[float, float]:
+        """δ = F / (m ℓ²) of the push estimate (heading frame, x and y): the pendulum's equilibrium
+        moved by the push (`_predict`)."""
+        f = _rz(self.yaw).T @ self.push_estimate
+        k = 1.0 / (self.m * self.ell**2)
+        return float(f[0]) * k, float(f[1]) * k
 
     def lateral_bounds(self) -> tuple[float, float]:
         """The lateral distances between the feet the planner may ask for: the kinematic range,
@@ -421,8 +455,9 @@ class WalkPlanner(ScenarioPlanner):
         # moving about the old contact meanwhile): T_step = T + T_ds; the next one is nominal
         T = cfg.step_period + cfg.ds_period
         xc, yc, Ly, Lx = self._alip  # this tick's ALIP state (set in `references`)
-        x_end, Ly_end = self._predict(xc, Ly, remaining)
-        y_end, Lx_end = self._predict(yc, Lx, remaining)
+        dx, dy = self._push_shift()  # a push held until touchdown (0 without one)
+        x_end, Ly_end = self._predict(xc, Ly, remaining, dx)
+        y_end, Lx_end = self._predict(yc, Lx, remaining, dy)
         mH, mHl = self.m * self.H, self.m * self.H * self.ell
         cT, sT = math.cosh(self.ell * T), math.sinh(self.ell * T)
         vx, vy, _ = self.vel_cmd
@@ -458,6 +493,7 @@ class WalkPlanner(ScenarioPlanner):
         loads = {
             n: (float(wrenches[n][2]) if wrenches is not None and n in wrenches else None) for n in self.fid
         }
+        self._observe_push(t, wrenches)
         self._advance(t, loads)
         R_heading = _rz(self.yaw)
         torso = TaskReference(

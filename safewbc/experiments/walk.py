@@ -159,6 +159,15 @@ class WalkConfig(RunConfig):
     ankle_assist_fraction: float = Field(
         0.2, gt=0, le=1, description="ankle_assist: share of the stance ankle's motor limits it may use"
     )
+    push_observer: bool = Field(
+        True,
+        description="estimate a push from the momentum and the measured contact forces and predict the "
+        "foot placement with it held until touchdown",
+    )
+    push_observer_tau: float = Field(0.02, gt=0, le=1, description="push_observer: its time constant, s")
+    push_force_threshold: float = Field(
+        20.0, ge=0, description="push_observer: horizontal estimates up to this size are ignored, N"
+    )
     passive_ankle: bool = Field(
         True,
         description=(
