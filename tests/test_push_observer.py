@@ -82,3 +82,20 @@ def test_a_held_push_moves_the_alip_prediction_as_the_forced_pendulum(g1_desc):
         ys, Ls = ys + dt * Ls / (m * H), Ls + dt * (m * 9.81 * ys + H * F)
     assert y == pytest.approx(ys, rel=1e-3) and L == pytest.approx(Ls, rel=1e-3)
     assert y < p._predict(y0, L0, T)[0]  # pushed toward -y, the CoM ends further that way
+
+
+def test_the_planner_uses_the_estimate_shrunk_by_the_threshold(g1_desc):
+    """|F_used| = |F̂| − F_th along F̂ (0 below F_th): continuous where the push starts and ends."""
+    cfg = make_config("walk")
+    robot = RobotModel(g1_desc)
+    p = WalkPlanner(cfg, robot)
+    robot.update(p.q0, np.zeros(robot.model.nv))
+    th = cfg.push_force_threshold
+    for f in ([0.0, -0.5 * th, 0.0], [0.0, -th - 5.0, 0.0], [30.0, -40.0, 0.0]):
+        f = np.array(f)
+        p.push_observer.update = lambda t, v, total, f=f: f.copy()
+        p._observe_push(0.0, {"left_sole": np.zeros(6), "right_sole": np.zeros(6)})
+        size = np.linalg.norm(f[:2])
+        assert p.push_estimate == pytest.approx(f * max(0.0, 1 - th / size), abs=1e-12)
+    p._observe_push(0.0, None)  # no wrenches: no estimate
+    assert not p.push_estimate.any()

@@ -30,7 +30,7 @@ which carries the capture point toward the swing side (ξ̇_y = ℓ (ξ_y − p_
 placement back into the allowed region.
 
 A push (`push_observer`): F̂, the horizontal force the measured contact forces do not explain
-(`estimation.external_force`), once above `push_force_threshold`, is held until touchdown in the
+(`estimation.external_force`), shrunk by `push_force_threshold`, is held until touchdown in the
 prediction: with F at the CoM, L̇ = m g (x_c + δ), δ = F / (m ℓ²), so (x_c + δ, L) follows the
 unforced ALIP (`_predict`). A push late in a step then widens or retimes the step it is still
 acting on instead of the one after it.
@@ -339,17 +339,20 @@ class WalkPlanner(ScenarioPlanner):
         return math.cosh(a) * x + math.sinh(a) / mHl * L - shift, mHl * math.sinh(a) * x + math.cosh(a) * L
 
     def _observe_push(self, t: float, wrenches) -> None:
-        """This tick's push estimate (`ExternalForceObserver`, from the measured contact forces),
-        kept when its horizontal magnitude exceeds `push_force_threshold`: the placements then
-        predict the ALIP with it held until touchdown (`_push_shift`)."""
+        """This tick's push estimate (`ExternalForceObserver`, from the measured contact forces)
+        with its horizontal magnitude shrunk by `push_force_threshold` (F (1 − F_th/|F|), zero
+        below): the placements then predict the ALIP with it held until touchdown (`_push_shift`).
+        Shrunk rather than cut, the estimate enters and leaves continuously: a cut made the step
+        time jump back at 85 % of a step when a 30 N push ended, and the foot slipped at landing."""
         cfg = self.cfg
         self.push_estimate = np.zeros(3)
         if not cfg.push_observer or wrenches is None:
             return
         total = np.sum([np.asarray(w, dtype=float)[:3] for w in wrenches.values()], axis=0)
         f = self.push_observer.update(t, self.robot.com_velocity(), total)
-        if float(np.linalg.norm(f[:2])) > cfg.push_force_threshold:
-            self.push_estimate = f
+        size = float(np.linalg.norm(f[:2]))
+        if size > cfg.push_force_threshold:  # shrunk by the threshold: no step when it is crossed
+            self.push_estimate = f * (1.0 - cfg.push_force_threshold / size)
 
     def _push_shift(self) -> tuple[float, float]:
         """δ = F / (m ℓ²) of the push estimate (heading frame, x and y): the pendulum's equilibrium

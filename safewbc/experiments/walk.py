@@ -166,7 +166,7 @@ class WalkConfig(RunConfig):
     )
     push_observer_tau: float = Field(0.02, gt=0, le=1, description="push_observer: its time constant, s")
     push_force_threshold: float = Field(
-        20.0, ge=0, description="push_observer: horizontal estimates up to this size are ignored, N"
+        20.0, ge=0, description="push_observer: the estimate's size is reduced by this (0 below it), N"
     )
     passive_ankle: bool = Field(
         True,
