@@ -241,7 +241,7 @@ def test_soft_barrier_reports_slack_every_tick(standing_problem):
         assert d["margin"] >= -d["slack"] - 1e-6  # (30) holds up to the reported slack
 
 
-def test_mid_run_activation_outside_the_set_leaves_it_unarmed_until_certified(g1_desc):
+def test_mid_run_activation_outside_the_set_leaves_it_unarmed_until_certified(g1_desc, standing_problem):
     """A barrier that becomes active at a domain switch from outside its set: the tick is solved
     with its row open and says so (before: damping for every such tick, a fall for a walking
     robot); it arms at the first tick its state can be certified. The first tick raises, as a
@@ -250,16 +250,8 @@ def test_mid_run_activation_outside_the_set_leaves_it_unarmed_until_certified(g1
     from safewbc.control.references import References, TaskReference
 
     spec = ComHeightSpec(name="high_floor", min=0.80, domains=["single"])  # CoM is at 0.69 m
-    ctrl = WholeBodyController(g1_desc, barriers=[spec])
+    ctrl, q, v, both = standing_problem([spec])
     r = ctrl.robot
-    q = r.standing_configuration()
-    v = np.zeros(r.nv)
-    r.update(q, v)
-    both = References(
-        contacts=("left_sole", "right_sole"),
-        com=TaskReference(r.com().copy()),
-        torso=TaskReference(np.zeros(3)),
-    )
     one = References(
         contacts=("left_sole",), com=TaskReference(r.com().copy()), torso=TaskReference(np.zeros(3))
     )

@@ -70,10 +70,16 @@ def test_repeated_or_old_samples_are_ignored_and_bad_settings_refused():
 
 def test_a_held_push_moves_the_alip_prediction_as_the_forced_pendulum(g1_desc):
     """With F̂ the prediction integrates ẏ = L'/(m H), L̇' = m g y + H F: compare with the ODE."""
-    p = WalkPlanner(make_config("walk"), RobotModel(g1_desc))
+    cfg = make_config("walk")
+    robot = RobotModel(g1_desc)
+    p = WalkPlanner(cfg, robot)
+    robot.update(p.q0, np.zeros(robot.model.nv))
     m, H, ell = p.m, p.H, p.ell
     F, y0, L0, T = -60.0, 0.04, -1.5, 0.3
-    p.push_estimate = np.array([0.0, F, 0.0])
+    raw = np.array([0.0, F - cfg.push_force_threshold, 0.0])  # the planner uses it shrunk: F
+    p.push_observer.update = lambda t, v, total: raw.copy()
+    p._observe_push(0.0, {"left_sole": np.zeros(6)})
+    assert p.push_estimate == pytest.approx([0.0, F, 0.0])
     dx, dy = p._push_shift()
     assert dx == 0.0 and dy == pytest.approx(F / (m * ell**2))
     y, L = p._predict(y0, L0, T, dy)

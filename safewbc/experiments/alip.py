@@ -137,7 +137,8 @@ class WalkPlanner(ScenarioPlanner):
         self._stand_from = (np.zeros(3), np.zeros(3))  # CoM position, velocity when STAND began
         self.crossing_demand = False  # the placement asked for now lies inside the bound (+ margin)
         self.push_observer = ExternalForceObserver(self.m, cfg.push_observer_tau)
-        self.push_estimate = np.zeros(3)  # F̂_ext (world) this tick, 0 below `push_force_threshold`
+        self.push_estimate = np.zeros(3)  # F̂_ext (world) this tick, shrunk by `push_force_threshold`
+        self._push_delta = (0.0, 0.0)  # its pendulum shift δ (heading x, y), set once a tick
 
     # --- commands --------------------------------------------------------------------------
     def set_velocity(self, vx: float, vy: float, yaw_rate: float) -> str | None:
@@ -346,6 +347,7 @@ class WalkPlanner(ScenarioPlanner):
         time jump back at 85 % of a step when a 30 N push ended, and the foot slipped at landing."""
         cfg = self.cfg
         self.push_estimate = np.zeros(3)
+        self._push_delta = (0.0, 0.0)
         if not cfg.push_observer or wrenches is None:
             return
         total = np.sum([np.asarray(w, dtype=float)[:3] for w in wrenches.values()], axis=0)
@@ -353,13 +355,15 @@ class WalkPlanner(ScenarioPlanner):
         size = float(np.linalg.norm(f[:2]))
         if size > cfg.push_force_threshold:  # shrunk by the threshold: no step when it is crossed
             self.push_estimate = f * (1.0 - cfg.push_force_threshold / size)
+            heading = _rz(self.yaw).T @ self.push_estimate
+            k = 1.0 / (self.m * self.ell**2)
+            self._push_delta = (float(heading[0]) * k, float(heading[1]) * k)
 
     def _push_shift(self) -> tuple[float, float]:
         """δ = F / (m ℓ²) of the push estimate (heading frame, x and y): the pendulum's equilibrium
-        moved by the push (`_predict`)."""
-        f = _rz(self.yaw).T @ self.push_estimate
-        k = 1.0 / (self.m * self.ell**2)
-        return float(f[0]) * k, float(f[1]) * k
+        moved by the push (`_predict`). Computed once a tick in `_observe_push`: every candidate
+        step time of `_adapt_step_time` predicts with it."""
+        return self._push_delta
 
     def lateral_bounds(self) -> tuple[float, float]:
         """The lateral distances between the feet the planner may ask for: the kinematic range,
