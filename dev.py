@@ -2,8 +2,9 @@
 """Bootstrap and entry point: `python3 dev.py run` (main job) and `python3 dev.py test` (lint, tests).
 
 Creates `.venv` at the repository root and installs the project from pyproject.toml, every
-dependency at the version `constraints.txt` locks, when the environment is missing or either file
-changed since the last install. Needs only Python 3.11+.
+dependency at the version `constraints.txt` locks, when the environment is missing or one of those
+files, setup.py or a C++ source changed since the last install. Needs only Python 3.11+ (and a
+C++17 compiler for the compiled QP solve; without one the pure-Python fallback runs).
 
 `python3 dev.py lock [SPEC ...]` re-resolves the dependencies from scratch in a throwaway
 environment (the newest versions pyproject.toml allows, or those SPECs hold back, e.g.
@@ -36,7 +37,10 @@ EXTRAS = "test,unitree"  # the test tools and the DDS gateway's dependencies
 def ensure_env() -> None:
     if sys.version_info < (3, 11):
         sys.exit(f"safewbc needs Python 3.11+, this is {sys.version.split()[0]}")
-    digest = hashlib.sha256((ROOT / "pyproject.toml").read_bytes() + CONSTRAINTS.read_bytes()).hexdigest()
+    # what the install depends on: the project's metadata, the lock, the compiled sources
+    sources = [ROOT / "pyproject.toml", CONSTRAINTS, ROOT / "setup.py"]
+    sources += sorted(ROOT.glob("safewbc/**/*.cpp"))
+    digest = hashlib.sha256(b"".join(p.read_bytes() for p in sources)).hexdigest()
     if STAMP.exists() and STAMP.read_text() == digest and (BIN / "python").exists():
         return
     if not (BIN / "python").exists():

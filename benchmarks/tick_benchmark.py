@@ -7,7 +7,9 @@ torque limits; 1000 closed-loop ticks at 1 kHz integrating the controller's own 
 Prints median / p99 of model update, QP assembly, solve, the rest of `compute` (post: rebuilding
 X, residual and torque checks, ZMP), the tick as `compute` times itself (total) and the whole
 call timed from outside (call: also the task errors and barrier diagnostics it returns), for
-each formulation; `--repeat` runs
+each formulation and solver (`--solver`: the warm active set with ProxSuite behind it, the
+default, and ProxSuite alone; with the share of ticks the active set answered and which
+implementation ran, `control.active_set.BACKEND`); `--repeat` runs
 each formulation several times (fresh controller each run) and reports the median over runs of
 the per-run medians (p99: median of per-run p99). Saves a JSON under benchmarks/results/. Not a
 test: timings depend on the machine; compare within one run.
@@ -27,7 +29,9 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from safewbc.control.active_set import BACKEND as ACTIVE_SET_BACKEND
 from safewbc.control.controller import WholeBodyController
+from safewbc.control.qp import ACTIVE_SET_SOLVED
 from safewbc.control.references import References, TaskReference
 from safewbc.control.solver_backend import BACKEND, proxsuite
 from safewbc.robot.description import load_description
@@ -35,17 +39,17 @@ from safewbc.robot.description import load_description
 KEYS = ("model", "assembly", "solve", "post", "total", "call")
 
 
-def run(formulation: str, n_ticks: int, dt: float, barriers=()) -> dict:
+def run(formulation: str, n_ticks: int, dt: float, barriers=(), active_set: bool = True) -> dict:
     """The closed loop of the module doc; `barriers`: BarrierSpecs added to the problem."""
     desc = load_description("g1")
-    ctrl = WholeBodyController(desc, formulation=formulation, barriers=barriers)
+    ctrl = WholeBodyController(desc, formulation=formulation, barriers=barriers, qp_active_set=active_set)
     r = ctrl.robot
     q = r.standing_configuration()
     v = np.zeros(r.nv)
     r.update(q, v)
     c0 = r.com().copy()
     w, A = 2 * math.pi * 0.5, 0.02
-    rows, iterations = [], []
+    rows, iterations, answered = [], [], 0
     for k in range(n_ticks):
         t = k * dt
         refs = References(
@@ -67,6 +71,7 @@ def run(formulation: str, n_ticks: int, dt: float, barriers=()) -> dict:
         tm["call"] = call_us
         rows.append(tm)
         iterations.append(out.iterations)
+        answered += out.status == ACTIVE_SET_SOLVED
         v = v + dt * out.qdd
         q = pin.integrate(r.model, q, dt * v)
     r.update(q, v)
@@ -75,6 +80,7 @@ def run(formulation: str, n_ticks: int, dt: float, barriers=()) -> dict:
         a = np.array([x[key] for x in rows[10:]])
         stats[key] = {"median": float(np.median(a)), "p99": float(np.percentile(a, 99))}
     stats["iterations"] = {"median": float(np.median(iterations)), "max": int(np.max(iterations))}
+    stats["active_set_share"] = answered / n_ticks
     stats["sanity"] = {
         "com_y_final": float(r.com()[1] - c0[1]),
         "com_y_ref_final": A * math.sin(w * (n_ticks - 1) * dt),
@@ -93,6 +99,7 @@ def combine(runs: list[dict]) -> dict:
     }
     out["runs_median_total"] = [round(s["total"]["median"], 1) for s in runs]
     out["iterations"] = runs[-1]["iterations"]
+    out["active_set_share"] = round(float(np.median([s["active_set_share"] for s in runs])), 4)
     out["sanity"] = runs[-1]["sanity"]
     return out
 
@@ -100,11 +107,13 @@ def combine(runs: list[dict]) -> dict:
 def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--formulation", default="both", choices=["reduced", "full", "both"])
+    p.add_argument("--solver", default="both", choices=["active_set", "proxsuite", "both"])
     p.add_argument("--ticks", type=int, default=1000)
     p.add_argument("--repeat", type=int, default=3, help="runs per formulation (fresh controller each)")
     p.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "tick_benchmark.json")
     args = p.parse_args()
     forms = ["reduced", "full"] if args.formulation == "both" else [args.formulation]
+    solvers = ["active_set", "proxsuite"] if args.solver == "both" else [args.solver]
     backend = BACKEND
 
     result = {
@@ -114,22 +123,32 @@ def main() -> None:
         "pinocchio": pin.__version__,
         "proxsuite": getattr(proxsuite, "__version__", "?"),
         "proxsuite_build": backend or "default (widest SIMD the CPU supports)",
+        "active_set_backend": ACTIVE_SET_BACKEND,
         "date": time.strftime("%Y-%m-%d %H:%M"),
         "ticks": args.ticks,
         "repeat": args.repeat,
         "results": {},
     }
     for f in forms:
-        s = combine([run(f, args.ticks, 1e-3) for _ in range(args.repeat)])
-        result["results"][f] = s
-        print(
-            f"safewbc [{f:7s}]  "
-            + "  ".join(f"{k} {s[k]['median']:6.1f} (p99 {s[k]['p99']:6.1f})" for k in KEYS)
-            + f"  us   per-run total medians {s['runs_median_total']}"
-        )
+        for solver in solvers:
+            s = combine(
+                [run(f, args.ticks, 1e-3, active_set=solver == "active_set") for _ in range(args.repeat)]
+            )
+            result["results"][f if solver == "active_set" else f"{f}, proxsuite"] = s
+            label = f"{f}, {'active set' if solver == 'active_set' else 'proxsuite'}"
+            print(
+                f"safewbc [{label:19s}]  "
+                + "  ".join(f"{k} {s[k]['median']:6.1f} (p99 {s[k]['p99']:6.1f})" for k in KEYS)
+                + f"  us   per-run total medians {s['runs_median_total']}"
+                + (
+                    f"  active set answered {100 * s['active_set_share']:.1f} %"
+                    if solver == "active_set"
+                    else ""
+                )
+            )
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2))
-    print(f"proxsuite build: {result['proxsuite_build']}; saved {args.out}")
+    print(f"proxsuite build: {result['proxsuite_build']}; active set: {ACTIVE_SET_BACKEND}; saved {args.out}")
 
 
 if __name__ == "__main__":

@@ -14,7 +14,9 @@ ENV PYTHONUNBUFFERED=1 \
 
 # Only what the package needs (pyproject.toml packages: safewbc, services, schemas). Copying these
 # paths rather than `.` keeps a local .venv, out/ and benchmark results out of the build.
-COPY pyproject.toml constraints.txt /tmp/src/
+# setup.py builds the compiled QP solve where the image has a C++ compiler; this slim base has
+# none, so the image runs its pure-Python twin (safewbc.control.active_set.BACKEND = "python").
+COPY pyproject.toml setup.py constraints.txt /tmp/src/
 COPY safewbc /tmp/src/safewbc
 COPY services /tmp/src/services
 COPY schemas /tmp/src/schemas

@@ -304,6 +304,7 @@ def test_dockerfile_installs_the_project_and_all_its_packages():
             for s in srcs:
                 copies[s.rstrip("/")] = dest
     assert "pyproject.toml" in copies, "pyproject.toml is not copied"
+    assert copies.get("setup.py") == copies["pyproject.toml"], "setup.py (the extension) is not copied"
     project_dir = copies["pyproject.toml"].rstrip("/")
     pyproject = tomllib.loads((ROOT / "pyproject.toml").read_text())
     for pattern in pyproject["tool"]["setuptools"]["packages"]["find"]["include"]:

@@ -89,6 +89,7 @@ class _Domain:
         contacts: tuple[str, ...],
         formulation: str,
         barriers: list[BarrierInstance],
+        active_set: bool = True,
     ):
         self.contacts = contacts
         self.label = domain_of(contacts)
@@ -127,6 +128,7 @@ class _Domain:
         reg = desc.regularization
         self.gamma = (reg.qdd, reg.torque, reg.wrench)
         self.formulation = formulation
+        self.active_set = active_set
         soft = [b.spec.mode == "soft" for b in self.barriers]
         weights = [b.spec.slack_weight for b in self.barriers if b.spec.mode == "soft"]
         self.qp = make_qp(
@@ -141,6 +143,7 @@ class _Domain:
             self.gamma,
             soft=soft,
             slack_weight=max(weights, default=1e4),
+            active_set=active_set,
         )
         self._relaxed_qp = None
         self.has_hard_barriers = any(b.spec.mode == "hard" for b in self.barriers)
@@ -193,6 +196,7 @@ class _Domain:
                 self.torque_limit,
                 self.gamma,
                 soft=[True] * len(self.barriers),
+                active_set=self.active_set,
             )
         return self._relaxed_qp
 
@@ -255,11 +259,15 @@ class WholeBodyController:
         barriers=(),
         control_dt: float | None = None,
         command_delay_s: float = 0.0,
+        qp_active_set: bool = True,
     ):
         """`command_delay_s`: the time from the measured state to the command taking effect, which
-        `compute` compensates by solving at the predicted state (`CommandDelayPredictor`)."""
+        `compute` compensates by solving at the predicted state (`CommandDelayPredictor`).
+        `qp_active_set`: solve each QP on the previous tick's active set first (`active_set.py`),
+        ProxSuite only when that does not give the optimum; False: ProxSuite every tick."""
         self.desc = desc
         self.formulation = formulation
+        self.qp_active_set = bool(qp_active_set)
         self.robot = robot or RobotModel(desc)
         self.barriers = [
             BarrierInstance(spec, b, spec.default_poles(), ecbf_gains(spec.default_poles()))
@@ -321,7 +329,7 @@ class WholeBodyController:
             for c in contacts:
                 self.desc.contact(c)  # raises a clear KeyError for an unknown contact
             d = self._domains[contacts] = _Domain(
-                self.robot, self.desc, contacts, self.formulation, self.barriers
+                self.robot, self.desc, contacts, self.formulation, self.barriers, self.qp_active_set
             )
         return d
 

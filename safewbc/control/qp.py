@@ -35,12 +35,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .active_set import warm_active_set
 from .solver_backend import proxsuite  # the build selected before ProxSuite is first imported
 from .tasks import TaskTerm, as_index
 
 INF = 1e20
 _SOLVED = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
 FORMULATIONS = ("reduced", "full")
+ACTIVE_SET_SOLVED = "ACTIVE_SET_SOLVED"  # the status of a solve `WarmActiveSet` answered
 
 
 @dataclass
@@ -141,7 +143,7 @@ MAX_ITER_IN = 20  # inner iterations per outer one
 class _ProxQP:
     """A dense ProxSuite QP of fixed shape, initialized once and warm-started afterwards."""
 
-    def __init__(self, n: int, n_eq: int, n_in: int, eps_abs: float, max_iter: int):
+    def __init__(self, n: int, n_eq: int, n_in: int, eps_abs: float, max_iter: int, active_set: bool = True):
         self.H = np.zeros((n, n))
         self.g = np.zeros(n)
         self.A = np.zeros((n_eq, n))
@@ -167,8 +169,24 @@ class _ProxQP:
         self.qp.settings.eps_primal_inf = 1e-12
         self.qp.settings.eps_dual_inf = 1e-12
         self._initialized = False
+        # the exact solve on last tick's active set, ProxSuite when it does not give the optimum
+        self.active_set = warm_active_set(n, n_eq, n_in, eps_abs) if active_set else None
 
     def solve(self) -> tuple[bool, str, np.ndarray, int]:
+        """The exact solve on last tick's active set (`active_set.WarmActiveSet`) when it gives the
+        optimum (status ACTIVE_SET_SOLVED, 0 iterations); otherwise ProxSuite, whose multipliers
+        then give the active set for the next tick."""
+        qp = self.qp
+        if self.active_set is not None:
+            x = self.active_set.solve(self.H, self.g, self.A, self.b, self.C, self.l, self.u)
+            if x is not None:
+                return True, ACTIVE_SET_SOLVED, x, 0
+        ok, status, x, it = self._solve_proxsuite()
+        if ok and self.active_set is not None:
+            self.active_set.learn(qp.results.z)
+        return ok, status, x, it
+
+    def _solve_proxsuite(self) -> tuple[bool, str, np.ndarray, int]:
         """Warm-started solve; if it fails, one cold retry (fresh preconditioner, no initial guess).
 
         ProxSuite's infeasibility test can fire on a feasible problem when the warm start and the
@@ -232,8 +250,10 @@ class InverseDynamicsQPBase:
         max_iter: int = MAX_ITER,
         soft=None,
         slack_weight: float = 1e4,
+        active_set: bool = True,
     ):
         self.nv, self.nu, self.nl = nv, nu, n_lambda
+        self.active_set = bool(active_set)  # `WarmActiveSet` first, ProxSuite when it declines
         self.n_lrows, self.n_qrows = n_lambda_rows, n_qdd_rows
         self.torque_limit = np.asarray(torque_limit, dtype=float).copy()
         self._neg_torque_limit = -self.torque_limit
@@ -322,6 +342,7 @@ class FullInverseDynamicsQP(InverseDynamicsQPBase):
         max_iter=MAX_ITER,
         soft=None,
         slack_weight=1e4,
+        active_set=True,
     ):
         super().__init__(
             nv,
@@ -336,12 +357,13 @@ class FullInverseDynamicsQP(InverseDynamicsQPBase):
             max_iter,
             soft,
             slack_weight,
+            active_set,
         )
         nx = nv + nu + n_lambda
         n = nx + self.n_slack
         self.iq, self.iu, self.il = slice(0, nv), slice(nv, nv + nu), slice(nv + nu, nx)
         n_in = n_lambda_rows + nu + n_qdd_rows + self.n_slack
-        p = self._p = _ProxQP(n, nv + n_lambda, n_in, eps_abs, max_iter)
+        p = self._p = _ProxQP(n, nv + n_lambda, n_in, eps_abs, max_iter, self.active_set)
         self._setup_slack(p, nx)
         p.A[:nv, self.iu] = -B
         r0 = n_lambda_rows
@@ -422,6 +444,7 @@ class ReducedInverseDynamicsQP(InverseDynamicsQPBase):
         max_iter=MAX_ITER,
         soft=None,
         slack_weight=1e4,
+        active_set=True,
     ):
         super().__init__(
             nv,
@@ -436,6 +459,7 @@ class ReducedInverseDynamicsQP(InverseDynamicsQPBase):
             max_iter,
             soft,
             slack_weight,
+            active_set,
         )
         rows, cols = np.nonzero(B)
         if len(rows) != nu or sorted(cols) != list(range(nu)) or not np.allclose(B[rows, cols], 1.0):
@@ -451,7 +475,7 @@ class ReducedInverseDynamicsQP(InverseDynamicsQPBase):
         n = nxi + self.n_slack
         self.n_pas = len(self.pas)
         n_in = n_lambda_rows + nu + n_qdd_rows + self.n_slack
-        p = self._p = _ProxQP(n, self.n_pas + n_lambda, n_in, eps_abs, max_iter)
+        p = self._p = _ProxQP(n, self.n_pas + n_lambda, n_in, eps_abs, max_iter, self.active_set)
         self._setup_slack(p, nxi)
         self.gamma_diag = np.concatenate(
             [np.full(nv, gamma[0]), np.full(n_lambda, gamma[2]), np.full(self.n_slack, self.slack_weight)]

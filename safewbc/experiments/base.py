@@ -64,6 +64,11 @@ class RunConfig(BaseModel):
     formulation: Literal["reduced", "full"] = Field(
         "reduced", description="QP formulation (same solution; reduced is faster)"
     )
+    qp_active_set: bool = Field(
+        True,
+        description="solve each QP exactly on the last tick's active set first, ProxSuite only when "
+        "that is not the optimum (control/active_set.py); false: ProxSuite every tick",
+    )
     barriers: list[BarrierSpec] | None = Field(None, description="safe sets; None = the scenario's defaults")
     disabled_barriers: list[str] = Field(default_factory=list, description="names of barriers to leave out")
     pushes: list[PushSpec] = Field(
@@ -97,6 +102,7 @@ class RunConfig(BaseModel):
             "formulation": self.formulation,
             "control_dt": 1.0 / self.control_hz,
             "command_delay_s": self.compensated_delay_s,
+            "qp_active_set": self.qp_active_set,
         }
 
     def default_barriers(self, standing_com_z: float) -> list:
