@@ -77,3 +77,48 @@ def test_the_gains_are_checked():
         JointFeedbackGains(kp=0.0, kd=0.1, torque_limit=1.0)
     with pytest.raises(ValueError, match="dt"):
         SwingJointFeedback(None, GAINS, 0.0)
+
+
+def _settle_amplitude(m: float, kp: float, kd: float, latency: float, limit: float) -> float:
+    """A joint of inertia m under the correction's PD, the torque acting `latency` s after the
+    state it was computed from (held over 2 ms ticks, 0.1 ms integration), bounded by `limit`:
+    its largest |q| over the last 0.2 s of 1 s after a 10 mrad offset."""
+    h, n_tick = 1e-4, 20
+    delay = int(round((latency - 0.5 * DT) / h))
+    q, v, pending, u, peak = 0.01, 0.0, [], 0.0, 0.0
+    for k in range(10000):
+        if k % n_tick == 0:
+            pending.append((k + delay, float(np.clip(-kp * q - kd * v, -limit, limit))))
+        while pending and pending[0][0] <= k:
+            u = pending.pop(0)[1]
+        v += h * u / m
+        q += h * v
+        if k >= 8000:
+            peak = max(peak, abs(q))
+    return peak
+
+
+@pytest.mark.parametrize("delay_s", [0.004, 0.006])
+def test_a_command_delay_slows_the_light_joints_so_their_loop_stays_stable(robot, delay_s):
+    """G1's ankle roll (M_jj 4e-4 kg m²) with the nominal gains: a limit cycle at the bound once
+    the command comes 4-6 ms late; with the gains the latency leaves (`latency_scale`) it settles.
+    Without a delay nothing is scaled."""
+    q = robot.standing_configuration()
+    robot.update(q, np.zeros(robot.nv))
+    _, vi, ui = SwingJointFeedback(robot, GAINS, DT).chain("left_sole")
+    assert (SwingJointFeedback(robot, GAINS, DT).latency_scale(vi) == 1.0).all()
+    fb = SwingJointFeedback(robot, GAINS, DT, delay_s)
+    s = fb.latency_scale(vi)
+    ankle = robot.desc.actuated_joints.index("left_ankle_roll_joint")
+    j = int(np.flatnonzero(ui == ankle)[0])
+    m = float(robot.M[vi[j], vi[j]])
+    assert s[j] < 0.5
+    nominal = _settle_amplitude(m, GAINS.kp, GAINS.kd, fb.latency, GAINS.torque_limit)
+    scaled = _settle_amplitude(m, GAINS.kp * s[j] ** 2, GAINS.kd * s[j], fb.latency, GAINS.torque_limit)
+    assert nominal > 1e-3  # oscillates: at least 1 mrad after 0.8 s
+    assert scaled < 1e-4  # settled
+
+
+def test_a_negative_delay_is_refused(robot):
+    with pytest.raises(ValueError, match="delay"):
+        SwingJointFeedback(robot, GAINS, DT, -0.001)

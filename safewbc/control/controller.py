@@ -311,7 +311,7 @@ class WholeBodyController:
             for c in desc.contacts
         }
         self.swing_joint_feedback = (
-            SwingJointFeedback(r, g.swing_joints, control_dt)
+            SwingJointFeedback(r, g.swing_joints, control_dt, command_delay_s)
             if g.swing_joints is not None and control_dt is not None
             else None
         )

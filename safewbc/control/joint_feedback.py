@@ -17,7 +17,19 @@ keeps the targets from drifting where the QP's accelerations are not realized fo
 (a limit, a touchdown). A leg's targets start from its measured state when its foot becomes a
 swing foot and are dropped at touchdown: stance legs get no joint feedback (their motion is the
 contact's). The correction is added after the QP, bounded by `torque_limit`, and the command is
-clipped to the motor limits as before."""
+clipped to the motor limits as before.
+
+The loop's latency. A joint loop closes through the time from the measured state to the torque
+acting: half a control period (the command is held over it) plus the command delay the
+controller compensates (`command_delay_s`), τ = dt / 2 + δ. On the model's joint inertia M_jj
+(diagonal of M, this tick) the PD has its crossover at ω_c = ω_n √(2ζ² + √(4ζ⁴ + 1)),
+ω_n = √(kp / M_jj), ζ = kd / (2 √(kp M_jj)), where the latency costs the phase ω_c τ. The lightest
+joints (G1's ankle roll, M_jj 4e-4 kg m²: ω_c ≈ 320 rad/s) lose their margin to a few ms of it
+and oscillate in a limit cycle at the correction's bound (q̈ ~ 10³ rad/s²), which can throw a
+landing. So per joint the loop is slowed, its shape kept (kp s², kd s: the same ζ), until the
+latency takes at most `MAX_LATENCY_PHASE`: s = min(1, MAX_LATENCY_PHASE / (ω_c τ)). The heavy
+joints' loops are slow (ω_c of a few rad/s at the hips) and keep their gains; without a command
+delay nothing binds on G1 (ω_c τ = 0.32 rad at the ankle roll)"""
 
 from __future__ import annotations
 
@@ -28,14 +40,20 @@ import numpy as np
 from ..robot.description import JointFeedbackGains
 from ..robot.model import RobotModel
 
+MAX_LATENCY_PHASE = 0.4  # rad: the phase the loop latency may cost a joint loop at its crossover
+
 
 class SwingJointFeedback:
-    """PD on the integrated QP accelerations of the joints that carry each swing foot."""
+    """PD on the integrated QP accelerations of the joints that carry each swing foot.
+    `delay_s`: the command delay beyond the control period's hold (module doc: the loop latency)."""
 
-    def __init__(self, robot: RobotModel, gains: JointFeedbackGains, dt: float):
+    def __init__(self, robot: RobotModel, gains: JointFeedbackGains, dt: float, delay_s: float = 0.0):
         if dt <= 0:
             raise ValueError(f"joint feedback needs the control period dt > 0, got {dt}")
+        if delay_s < 0:
+            raise ValueError(f"joint feedback: the command delay must be >= 0 s, got {delay_s}")
         self.robot, self.gains, self.dt = robot, gains, float(dt)
+        self.latency = 0.5 * self.dt + float(delay_s)
         self.keep_q = math.exp(-dt / gains.tau_q)
         self.keep_v = math.exp(-dt / gains.tau_v)
         self._chains: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
@@ -70,11 +88,22 @@ class SwingJointFeedback:
                 v_d = v_m + self.keep_v * (v_d - v_m)
             else:  # a new swing starts from the measured state
                 q_d, v_d = q_m.copy(), v_m.copy()
-            out[ui] += np.clip(g.kp * (q_d - q_m) + g.kd * (v_d - v_m), -g.torque_limit, g.torque_limit)
+            s = self.latency_scale(vi)
+            kp, kd = g.kp * s * s, g.kd * s
+            out[ui] += np.clip(kp * (q_d - q_m) + kd * (v_d - v_m), -g.torque_limit, g.torque_limit)
             v_next = v_d + qdd[vi] * dt  # where q̈* takes them by the next tick
             targets[frame] = (q_d + v_next * dt, v_next)
         self._targets = targets  # a foot that landed drops out
         return out
+
+    def latency_scale(self, vi: np.ndarray) -> np.ndarray:
+        """Per joint (v indices `vi`) the bandwidth scale s in (0, 1] that keeps the latency's
+        phase at the crossover within `MAX_LATENCY_PHASE` (module doc), from this tick's M_jj."""
+        g = self.gains
+        m = self.robot.M[vi, vi]
+        zeta = g.kd / (2.0 * np.sqrt(g.kp * m))
+        w_c = np.sqrt(g.kp / m) * np.sqrt(2 * zeta**2 + np.sqrt(4 * zeta**4 + 1))
+        return np.minimum(1.0, MAX_LATENCY_PHASE / (w_c * self.latency))
 
     def reset(self) -> None:
         self._targets.clear()

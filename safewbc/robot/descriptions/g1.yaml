@@ -141,6 +141,7 @@ gains:
   # torque a swing ankle's task asks for is tenths of a N m, the size of a drive's dry friction;
   # kp 25 N m/rad gives 0.2 N m when a joint is 8 mrad behind its integrated target. kd is bounded
   # by the lightest joint: kd dt / M_jj = 0.5 at the ankle roll of the URDF (M_jj 4e-4 kg m^2).
+  # With a command delay each joint's loop is slowed to what the latency leaves it (latency_scale).
   swing_joints: {kp: 25.0, kd: 0.1, torque_limit: 1.0}
 damping_gain: 2.0
 # The gateway's controlled stop (docs/gateway-contract.md): joint PD holding the posture at the
