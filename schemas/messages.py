@@ -86,6 +86,13 @@ class RobotState(_Msg):
         max_length=3,
         description="field groups that are estimates (a hardware gateway) rather than measurements",
     )
+    command_delay_s: float | None = Field(
+        None,
+        ge=0.0,
+        le=1.0,
+        description="the gateway's measured command delay: median over its last commands of the time "
+        "from the state a command answered to the command acting (None until a command acted)",
+    )
 
     @field_validator("wrenches")
     @classmethod
@@ -338,6 +345,10 @@ class LoopReport(_Msg):
     rejected: dict[Name, int] = Field(default_factory=dict)
     state_to_command_us: Latency | None = None
     command_transit_us: Latency | None = None
+    command_delay_us: Latency | None = Field(
+        None,
+        description="from the state a command answered to the command acting (RobotState.command_delay_s)",
+    )
     late_ticks: list[int] = Field(
         default_factory=list, max_length=2000, description="late ticks, the first 2000"
     )

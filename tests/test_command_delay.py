@@ -47,6 +47,32 @@ def test_the_predictor_integrates_the_last_commanded_acceleration(g1_desc):
         make_config("squat", [], command_delay_steps=-2)
 
 
+def test_a_delay_learnt_at_run_time_is_compensated_as_a_configured_one(g1_desc):
+    """`set_command_delay` (the wbc follows the gateway's measurement): from then on the same
+    commands as a controller built with that delay; back to 0, nothing predicted."""
+    from safewbc.control.controller import WholeBodyController
+    from safewbc.control.references import References, TaskReference
+
+    built = WholeBodyController(g1_desc, control_dt=0.002, command_delay_s=0.004)
+    learnt = WholeBodyController(g1_desc, control_dt=0.002)
+    plain = WholeBodyController(g1_desc, control_dt=0.002)
+    r = built.robot
+    q, v = r.standing_configuration(), np.linspace(-0.05, 0.05, r.nv)
+    r.update(q, v)
+    refs = References(("left_sole", "right_sole"), TaskReference(r.com() + 0.01), TaskReference(np.zeros(3)))
+    learnt.set_command_delay(0.004)
+    for _ in range(3):
+        a, b = built.compute(q, v, refs), learnt.compute(q, v, refs)
+        assert np.array_equal(a.torque, b.torque)
+    assert learnt.swing_joint_feedback.latency == built.swing_joint_feedback.latency == 0.001 + 0.004
+    learnt.set_command_delay(0.0)  # the state passes unpredicted, the joint loops at dt/2
+    assert learnt.predictor.predict(q, v) == (q, v)
+    assert learnt.swing_joint_feedback.latency == plain.swing_joint_feedback.latency == 0.001
+    for bad in (-0.001, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="command delay"):
+            learnt.set_command_delay(bad)
+
+
 def test_control_periods_of_delay_are_survived_with_the_prediction():
     """The tuned 30 N push, commands 4 and 6 physics steps (2 and 3 control periods) late:
     solving at the predicted state keeps G1 up with no QP failure and no leg contact at both;

@@ -73,11 +73,19 @@ def test_lockstep_reproduces_the_single_process_run(lockstep_squat, tmp_path):
 
 
 def test_a_late_applying_gateway_in_lockstep_matches_the_single_process_run(tmp_path):
-    """The gateway applies each command 3 physics steps late and the wbc compensates (predicts):
-    the stack's trajectory is the single-process one, bit for bit."""
+    """The gateway applies each command 3 physics steps late and the wbc compensates (predicts)
+    the delay the gateway measures, which is exactly the configured one in lockstep: the stack's
+    trajectory is the single-process one, bit for bit."""
     cfg = make_config("squat", duration=1.0, command_delay_steps=3)
     rc, _ = _launch(StackConfig.for_run(cfg, "lockstep"), tmp_path / "stack")
     assert rc == 0
+    with open(tmp_path / "stack" / "run.mcap", "rb") as f:
+        states = [
+            json.loads(m.data) for _, ch, m in make_reader(f).iter_messages() if ch.topic.endswith("/state")
+        ]
+    measured = [st["command_delay_s"] for st in states]
+    assert measured[0] is None  # no command has acted yet
+    assert measured[1:] == [3 * cfg.sim_dt] * (len(states) - 1)
     _, rec = build_report(tmp_path / "stack" / "run.mcap", tmp_path / "stack", with_recorder=True)
     local = run_scenario(cfg, tmp_path / "local", plots=False)
     a, b = local.recorder.samples, rec.samples

@@ -20,6 +20,7 @@ armed); only at the first tick is that a configuration error. NaN never leaves t
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -321,7 +322,24 @@ class WholeBodyController:
         self.degraded_ticks = 0  # ticks solved only with the hard barriers relaxed
         self._neg_torque_limit = -r.torque_limit
         self._torque_tolerance = r.torque_limit * (1 + 1e-6) + 1e-6  # accepted |u| of a solution
+        self.command_delay_s = float(command_delay_s)
         self.predictor = CommandDelayPredictor(r.model, command_delay_s) if command_delay_s > 0 else None
+
+    def set_command_delay(self, delay_s: float) -> None:
+        """Compensate `delay_s` from now on (e.g. the delay the gateway measures): the state the
+        prediction solves at (`CommandDelayPredictor`) and the swing joint loops' latency."""
+        if not math.isfinite(delay_s) or delay_s < 0:
+            raise ValueError(f"command delay must be a finite number of seconds >= 0, got {delay_s!r}")
+        if delay_s == self.command_delay_s:
+            return
+        self.command_delay_s = float(delay_s)
+        if self.predictor is None:
+            if delay_s > 0:  # from the next tick's solution on (no q̈⁻ yet: this tick passes as is)
+                self.predictor = CommandDelayPredictor(self.robot.model, delay_s)
+        else:
+            self.predictor.delay_s = self.command_delay_s
+        if self.swing_joint_feedback is not None:
+            self.swing_joint_feedback.set_delay(self.command_delay_s)
 
     def domain(self, contacts: tuple[str, ...]) -> _Domain:
         d = self._domains.get(contacts)

@@ -50,14 +50,18 @@ class SwingJointFeedback:
     def __init__(self, robot: RobotModel, gains: JointFeedbackGains, dt: float, delay_s: float = 0.0):
         if dt <= 0:
             raise ValueError(f"joint feedback needs the control period dt > 0, got {dt}")
-        if delay_s < 0:
-            raise ValueError(f"joint feedback: the command delay must be >= 0 s, got {delay_s}")
         self.robot, self.gains, self.dt = robot, gains, float(dt)
-        self.latency = 0.5 * self.dt + float(delay_s)
+        self.set_delay(delay_s)
         self.keep_q = math.exp(-dt / gains.tau_q)
         self.keep_v = math.exp(-dt / gains.tau_v)
         self._chains: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._targets: dict[str, tuple[np.ndarray, np.ndarray]] = {}  # frame -> (q_d, v_d)
+
+    def set_delay(self, delay_s: float) -> None:
+        """The command delay beyond the control period's hold from now on (module doc)."""
+        if not math.isfinite(delay_s) or delay_s < 0:
+            raise ValueError(f"joint feedback: the command delay must be >= 0 s, got {delay_s}")
+        self.latency = 0.5 * self.dt + float(delay_s)
 
     def chain(self, frame: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(q indices, v indices, actuator indices) of the actuated joints from the base to `frame`."""

@@ -47,6 +47,10 @@ def print_loop(loop: dict | None) -> None:
         share = 100 * loop["late_share"]
         line += f"; late commands {loop.get('late_commands')} of {loop.get('realtime_ticks')} ({share:.2f} %)"
     print(line)
+    if (delay := loop.get("command_delay_us")) is not None and delay["p99"] > 0:
+        print(
+            f"  command delay (state -> acting): median {delay['median']:.0f} us, p99 {delay['p99']:.0f} us"
+        )
     if loop.get("scheduling") and loop.get("mode") == "realtime":
         classes = ", ".join(f"{k} {v}" for k, v in sorted(loop["scheduling"].items()))
         wait = f"; wbc waits by {loop['wbc_wait']}" if loop.get("wbc_wait") else ""

@@ -87,7 +87,8 @@ class RunConfig(BaseModel):
     delay_compensation: bool = Field(
         True,
         description="the controllers solve at the state their command will meet, command_delay_steps "
-        "physics steps after the measurement (safewbc/control/prediction.py)",
+        "physics steps after the measurement (safewbc/control/prediction.py); in the stack the wbc "
+        "follows the delay the gateway measures (RobotState.command_delay_s) instead",
     )
 
     @property

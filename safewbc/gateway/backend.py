@@ -30,6 +30,9 @@ class GatewayBackend(ABC):
     step_s: float  # the period of one `step` (s); the control period is a whole number of them
     paced_by_robot = False  # True: `step` lasts until the robot's next state (the gateway never sleeps)
     estimated: tuple[str, ...] = ()  # `RobotState.estimated`: the field groups that are estimates
+    # s from a torque handed to `step` to it acting that the gateway cannot see (a simulated
+    # command delay; a robot's own bus and driver latency where it is known)
+    added_command_delay_s: float = 0.0
 
     @property
     @abstractmethod

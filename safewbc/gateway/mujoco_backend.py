@@ -16,6 +16,7 @@ class MujocoBackend(GatewayBackend):
     def __init__(self, sim: MujocoSimulator, pushes: PushInjector):
         self.sim, self.pushes = sim, pushes
         self.step_s = sim.timestep
+        self.added_command_delay_s = sim.command_delay_steps * sim.timestep
         self._leg_contacts = 0
 
     @classmethod

@@ -4,7 +4,8 @@ Gateway contract (docs/gateway-contract.md has the full text):
 
 - publishes `state` (RobotState) once per control period: q, v (Pinocchio convention), measured
   contact wrenches per foot (world frame, about the sole site), floor contacts on other bodies,
-  tick and time, and the actuation mode;
+  tick and time, the actuation mode, and the command delay it measures (the median, over its
+  last 250 commands, of the robot time from the state a command answered to the command acting);
 - applies the latest valid `command` (TorqueCommand) whose tick answers the latest state,
   clipped to the torque limits; holds it between control ticks;
 - watchdog: a command older than `stale_command_periods` control periods (realtime), no command
@@ -26,6 +27,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from collections import deque
 
 import numpy as np
 
@@ -46,6 +48,7 @@ from schemas import ActuationMode, LoopReport, RunMode
 log = logging.getLogger("safewbc.sim")
 PEERS = ("wbc", "planner", "safety_monitor")
 MAX_LATE_TICKS_LISTED = 2000  # the `done` event names the late ticks, up to this many
+DELAY_WINDOW = 250  # commands the published command delay is the median of (0.5 s at 500 Hz)
 
 
 class Gateway:
@@ -104,6 +107,13 @@ class Gateway:
         self.command_transit_s = LogHistogram()  # command stamp (wbc) -> here; one host's clock
         self.late_ticks: list[int] = []
         self.state_sent_at: dict[int, float] = {}
+        # the command delay: robot time of each state sent, the delays of the last commands when
+        # they first acted, their median (published with every state), all of them (the report)
+        self._state_time: dict[int, float] = {}
+        self._acted = -1  # tick of the newest command that acted
+        self._delays: deque[float] = deque(maxlen=DELAY_WINDOW)
+        self.command_delay_s: float | None = None
+        self.delay_s = LogHistogram()
         self.p_state = node.publisher("state")
         self.p_status = node.publisher("gateway/status")
         self.p_events = node.publisher("events")
@@ -333,6 +343,7 @@ class Gateway:
         wrenches, others = self.backend.foot_contacts()
         with self.cond:
             self.state_sent_at[tick] = time.perf_counter()
+        self._state_time[tick] = self.backend.time
         self.p_state.put(
             self.backend.time,
             tick=tick,
@@ -343,8 +354,25 @@ class Gateway:
             leg_contacts=self.leg_contacts,
             mode=self.mode,
             estimated=list(self.backend.estimated),
+            command_delay_s=self.command_delay_s,
         )
         return others, q
+
+    def _acts(self, tick: int) -> None:
+        """The command answering the state of `tick` acts from this physics step on: its delay
+        is the robot time since that state, plus what the backend adds after `step`."""
+        if tick <= self._acted:
+            return
+        self._acted = tick
+        sent = self._state_time.pop(tick, None)
+        for old in [k for k in self._state_time if k < tick]:
+            del self._state_time[old]
+        if sent is None:
+            return
+        delay = max(0.0, self.backend.time - sent) + self.backend.added_command_delay_s
+        self._delays.append(delay)
+        self.delay_s.add(delay)
+        self.command_delay_s = float(np.median(self._delays))
 
     def _wait_command_lockstep(self, tick: int) -> np.ndarray | None:
         deadline = time.monotonic() + self.stack.command_timeout_s
@@ -398,6 +426,7 @@ class Gateway:
                 if cmd is not None:
                     self.torque = cmd
                     self.applied += 1
+                    self._acts(tick)
             if realtime and not warmup and self.backend.paced_by_robot:
                 self._await_command(tick)
             for sub in range(self.steps_per_tick):
@@ -482,6 +511,7 @@ class Gateway:
                 return
             else:
                 self.torque = latest[1]
+                self._acts(latest[0])
             if sub == self.steps_per_tick - 1:
                 self.realtime_ticks += 1
                 if tick not in self.commands:
@@ -511,6 +541,13 @@ class Gateway:
             out["command_transit_us"] = {
                 "median": transit.quantile(0.5) * 1e6,
                 "p99": transit.quantile(0.99) * 1e6,
+            }
+        if self.delay_s.count:
+            d = self.delay_s
+            out["command_delay_us"] = {
+                "median": d.quantile(0.5) * 1e6,
+                "p99": d.quantile(0.99) * 1e6,
+                "max": d.max * 1e6,
             }
         out["late_ticks"] = self.late_ticks
         return out

@@ -40,6 +40,10 @@ class WbcService:
         if stack.wbc_disabled_barriers:
             log.warning("fault injection: barriers left out of the QP: %s", stack.wbc_disabled_barriers)
         self.ctrl = WholeBodyController(desc, robot=robot, barriers=specs, **cfg.controller_options())
+        # compensate the command delay the gateway measures, on the physics step's grid (lockstep:
+        # exactly the configured one, so the run is the single-process run bit for bit)
+        self.follow_delay = cfg.delay_compensation
+        self.delay_quantum = cfg.sim_dt
         self.robot = robot
         self.decode = ReferencesDecoder(desc)
         self.check_state = StateChecker(desc, robot.nq, robot.nv)
@@ -173,6 +177,9 @@ class WbcService:
                     log.warning("no references for tick %d; skipping", msg.tick)
                 continue
             start_ns = time.time_ns()
+            if self.follow_delay and msg.command_delay_s is not None:
+                q = self.delay_quantum
+                self.ctrl.set_command_delay(q * round(msg.command_delay_s / q))
             out = self.ctrl.compute(np.asarray(msg.q), np.asarray(msg.v), refs)
             t = msg.header.t
             self.p_cmd.put(t, tick=msg.tick, torque=out.torque.tolist(), ok=out.ok, fallback=out.fallback)
