@@ -95,6 +95,23 @@ def test_a_late_applying_gateway_in_lockstep_matches_the_single_process_run(tmp_
     assert not np.array_equal(a[-1].com, undelayed[-1].com)  # the delay is really there
 
 
+def test_a_delay_no_one_configured_is_measured_and_compensated(tmp_path):
+    """The gateway's robot applies commands 3 physics steps late, and the run's configuration
+    (so the wbc's) says 0: the wbc learns the delay from the gateway's measurement and the stack's
+    trajectory is the single-process run configured with the delay, bit for bit."""
+    told = make_config("squat", duration=1.0, command_delay_steps=3)
+    untold = make_config("squat", duration=1.0)
+    stack = StackConfig.for_run(untold, "lockstep", sim_hidden_command_delay_steps=3)
+    rc, _ = _launch(stack, tmp_path / "stack")
+    assert rc == 0
+    _, rec = build_report(tmp_path / "stack" / "run.mcap", tmp_path / "stack", with_recorder=True)
+    local = run_scenario(told, None, plots=False).recorder.samples
+    assert len(local) == len(rec.samples) == 500
+    assert all(
+        np.array_equal(a.com, b.com) and np.array_equal(a.torso, b.torso) for a, b in zip(local, rec.samples)
+    )
+
+
 def test_log_has_every_topic_with_schemas_foxglove_reads(lockstep_squat):
     rc, out = lockstep_squat
     with open(out / "run.mcap", "rb") as f:

@@ -323,6 +323,7 @@ class WholeBodyController:
         self._neg_torque_limit = -r.torque_limit
         self._torque_tolerance = r.torque_limit * (1 + 1e-6) + 1e-6  # accepted |u| of a solution
         self.command_delay_s = float(command_delay_s)
+        self._last_qdd: np.ndarray | None = None
         self.predictor = CommandDelayPredictor(r.model, command_delay_s) if command_delay_s > 0 else None
 
     def set_command_delay(self, delay_s: float) -> None:
@@ -334,8 +335,9 @@ class WholeBodyController:
             return
         self.command_delay_s = float(delay_s)
         if self.predictor is None:
-            if delay_s > 0:  # from the next tick's solution on (no q̈⁻ yet: this tick passes as is)
+            if delay_s > 0:  # predicting from the last solution's q̈, as if it had been configured
                 self.predictor = CommandDelayPredictor(self.robot.model, delay_s)
+                self.predictor.executed(self._last_qdd)
         else:
             self.predictor.delay_s = self.command_delay_s
         if self.swing_joint_feedback is not None:
@@ -394,7 +396,9 @@ class WholeBodyController:
         """The command for the measured state (q, v): solved at the state it will take effect at
         when a command delay is configured (`prediction.py`), else at (q, v) itself."""
         if self.predictor is None:
-            return self._compute(q, v, refs)
+            out = self._compute(q, v, refs)
+            self._last_qdd = None if out.fallback else out.qdd  # a delay learnt later starts from it
+            return out
         out = self._compute(*self.predictor.predict(q, v), refs)
         self.predictor.executed(None if out.fallback else out.qdd)
         return out

@@ -28,7 +28,7 @@ class MujocoBackend(GatewayBackend):
             cfg.sim_dt,
             cfg.floor_friction,
             cfg.sim_perturbation,
-            cfg.command_delay_steps,
+            cfg.command_delay_steps + stack.sim_hidden_command_delay_steps,
         )
         sim.reset(robot.standing_configuration())
         return cls(sim, PushInjector(cfg.pushes))

@@ -198,6 +198,14 @@ class StackConfig(BaseModel):
     wbc_disabled_barriers: list[str] = Field(
         default_factory=list, description="fault injection: barriers the wbc leaves out"
     )
+    sim_hidden_command_delay_steps: int = Field(
+        0,
+        ge=0,
+        le=50,
+        description="the MuJoCo gateway applies each command this many physics steps later than the "
+        "run's command_delay_steps says: a delay no configuration tells the wbc, which it compensates "
+        "only through the delay the gateway measures (RobotState.command_delay_s)",
+    )
 
     def services(self) -> list[str]:
         """The services of this run, in start order: the four, and the dashboard when it is on."""
