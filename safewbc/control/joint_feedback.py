@@ -22,8 +22,9 @@ clipped to the motor limits as before.
 The loop's latency. A joint loop closes through the time from the measured state to the torque
 acting: half a control period (the command is held over it) plus the command delay the
 controller compensates (`command_delay_s`), τ = dt / 2 + δ. On the model's joint inertia M_jj
-(diagonal of M, this tick) the PD has its crossover at ω_c = ω_n √(2ζ² + √(4ζ⁴ + 1)),
-ω_n = √(kp / M_jj), ζ = kd / (2 √(kp M_jj)), where the latency costs the phase ω_c τ. The lightest
+(diagonal of M, taken at the start of each swing and when the latency changes) the PD has its
+crossover at ω_c = ω_n √(2ζ² + √(4ζ⁴ + 1)), ω_n = √(kp / M_jj), ζ = kd / (2 √(kp M_jj)), where
+the latency costs the phase ω_c τ. The lightest
 joints (G1's ankle roll, M_jj 4e-4 kg m²: ω_c ≈ 320 rad/s) lose their margin to a few ms of it
 and oscillate in a limit cycle at the correction's bound (q̈ ~ 10³ rad/s²), which can throw a
 landing. So per joint the loop is slowed, its shape kept (kp s², kd s: the same ζ), until the
@@ -51,6 +52,8 @@ class SwingJointFeedback:
         if dt <= 0:
             raise ValueError(f"joint feedback needs the control period dt > 0, got {dt}")
         self.robot, self.gains, self.dt = robot, gains, float(dt)
+        self.latency: float | None = None
+        self._gains: dict[str, tuple[np.ndarray, np.ndarray]] = {}  # frame -> (kp, kd) of its swing
         self.set_delay(delay_s)
         self.keep_q = math.exp(-dt / gains.tau_q)
         self.keep_v = math.exp(-dt / gains.tau_v)
@@ -61,7 +64,10 @@ class SwingJointFeedback:
         """The command delay beyond the control period's hold from now on (module doc)."""
         if not math.isfinite(delay_s) or delay_s < 0:
             raise ValueError(f"joint feedback: the command delay must be >= 0 s, got {delay_s}")
-        self.latency = 0.5 * self.dt + float(delay_s)
+        latency = 0.5 * self.dt + float(delay_s)
+        if latency != self.latency:
+            self.latency = latency
+            self._gains = {}  # each swing's gains again, for this latency (`torque`)
 
     def chain(self, frame: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(q indices, v indices, actuator indices) of the actuated joints from the base to `frame`."""
@@ -92,17 +98,21 @@ class SwingJointFeedback:
                 v_d = v_m + self.keep_v * (v_d - v_m)
             else:  # a new swing starts from the measured state
                 q_d, v_d = q_m.copy(), v_m.copy()
-            s = self.latency_scale(vi)
-            kp, kd = g.kp * s * s, g.kd * s
+            if frame not in self._gains:  # at a swing's start (or a new latency): its gains
+                s = self.latency_scale(vi)
+                self._gains[frame] = (g.kp * s * s, g.kd * s)
+            kp, kd = self._gains[frame]
             out[ui] += np.clip(kp * (q_d - q_m) + kd * (v_d - v_m), -g.torque_limit, g.torque_limit)
             v_next = v_d + qdd[vi] * dt  # where q̈* takes them by the next tick
             targets[frame] = (q_d + v_next * dt, v_next)
         self._targets = targets  # a foot that landed drops out
+        self._gains = {f: k for f, k in self._gains.items() if f in targets}
         return out
 
     def latency_scale(self, vi: np.ndarray) -> np.ndarray:
         """Per joint (v indices `vi`) the bandwidth scale s in (0, 1] that keeps the latency's
-        phase at the crossover within `MAX_LATENCY_PHASE` (module doc), from this tick's M_jj."""
+        phase at the crossover within `MAX_LATENCY_PHASE` (module doc), from this tick's M_jj
+        (`torque` takes it once per swing: a swing leg's M_jj barely changes within a step)."""
         g = self.gains
         m = self.robot.M[vi, vi]
         zeta = g.kd / (2.0 * np.sqrt(g.kp * m))
@@ -111,3 +121,4 @@ class SwingJointFeedback:
 
     def reset(self) -> None:
         self._targets.clear()
+        self._gains.clear()

@@ -21,14 +21,16 @@ class MujocoBackend(GatewayBackend):
 
     @classmethod
     def for_run(cls, stack, cfg, desc, robot) -> "MujocoBackend":
-        """The simulator of a run configuration (`RunConfig`), reset to the standing pose."""
+        """The simulator of a run configuration (`RunConfig`), reset to the standing pose; the
+        stack's (`StackConfig`, may be None) hidden delay added to the configured one."""
+        hidden = stack.sim_hidden_command_delay_steps if stack is not None else 0
         sim = MujocoSimulator(
             desc,
             robot.model,
             cfg.sim_dt,
             cfg.floor_friction,
             cfg.sim_perturbation,
-            cfg.command_delay_steps + stack.sim_hidden_command_delay_steps,
+            cfg.command_delay_steps + hidden,
         )
         sim.reset(robot.standing_configuration())
         return cls(sim, PushInjector(cfg.pushes))
