@@ -40,17 +40,21 @@ RUNS = {  # run -> (scenario, overrides), as in the main job (push: the search's
 }
 
 
+def failed_checks(name: str, s) -> list[str]:
+    """The acceptance checks run `name` (of RUNS) failed, from its summary `s`."""
+    if name == "push_unconstrained":  # the pair's other half: judged on falling only
+        return [f"fell: {s.end_reason()}"] if s.fell else []
+    checks = pair_checks(s) if name == "push" else acceptance(s)
+    return [f"{c.name}: {c.measured}" for c in checks if c.passed is False]
+
+
 def one(job: tuple[str, int, bool]) -> dict:
     name, delay, compensate = job
     scenario, overrides = RUNS[name]
     cfg = make_config(scenario, [], **overrides, command_delay_steps=delay, delay_compensation=compensate)
     with tempfile.TemporaryDirectory() as d:
         s = run_scenario(cfg, Path(d), plots=False).summary
-    if name == "push_unconstrained":  # the pair's other half: judged on falling only
-        failed = [f"fell: {s.end_reason()}"] if s.fell else []
-    else:
-        checks = pair_checks(s) if name == "push" else acceptance(s)
-        failed = [f"{c.name}: {c.measured}" for c in checks if c.passed is False]
+    failed = failed_checks(name, s)
     return {
         "experiment": name,
         "delay_steps": delay,

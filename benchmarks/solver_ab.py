@@ -26,12 +26,11 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from command_delay import RUNS  # noqa: E402 (the main job's runs, as there)
+from command_delay import RUNS, failed_checks  # noqa: E402 (the main job's runs, judged as there)
 
 from safewbc.control.active_set import BACKEND  # noqa: E402
 from safewbc.evaluation.runner import run_scenario  # noqa: E402
-from safewbc.experiments import acceptance, make_config  # noqa: E402
-from safewbc.experiments.push import pair_checks  # noqa: E402
+from safewbc.experiments import make_config  # noqa: E402
 
 
 def one(job: tuple[str, bool]) -> dict:
@@ -41,11 +40,7 @@ def one(job: tuple[str, bool]) -> dict:
     with tempfile.TemporaryDirectory() as d:
         res = run_scenario(cfg, Path(d), plots=False)
     s, samples = res.summary, res.recorder.samples
-    if name == "push_unconstrained":
-        failed = [f"fell: {s.end_reason()}"] if s.fell else []
-    else:
-        checks = pair_checks(s) if name == "push" else acceptance(s)
-        failed = [f"{c.name}: {c.measured}" for c in checks if c.passed is False]
+    failed = failed_checks(name, s)
     return {
         "experiment": name,
         "active_set": active_set,

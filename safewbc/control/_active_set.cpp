@@ -37,8 +37,6 @@ class WarmActiveSet {
     known_ = true;
   }
 
-  void forget() { known_ = false; }
-
   std::optional<Eigen::VectorXd> solve(const MatRef& H, const VecRef& g, const MatRef& A, const VecRef& b,
                                        const MatRef& C, const VecRef& l, const VecRef& u) {
     check_shape(H, n_, n_, "H");
@@ -116,7 +114,8 @@ class WarmActiveSet {
     const int nl = static_cast<int>(lower.size()), nw = nl + static_cast<int>(upper.size());
     const int m = n + ne + nw;
     CW_.resize(nw, n);
-    Eigen::VectorXd rhs(m);
+    Eigen::VectorXd& rhs = rhs_;
+    rhs.resize(m);
     rhs.head(n) = -g;
     rhs.segment(n, ne) = b;
     for (int k = 0; k < nw; ++k) {
@@ -130,8 +129,8 @@ class WarmActiveSet {
     K_.block(0, n, n, ne) = A.transpose();
     K_.block(n + ne, 0, nw, n) = CW_;
     K_.block(0, n + ne, n, nw) = CW_.transpose();
-    Eigen::PartialPivLU<Eigen::MatrixXd> lu(K_);
-    const Eigen::VectorXd s = lu.solve(rhs);
+    lu_.compute(K_);  // buffers reused from tick to tick (the same W: the same size)
+    const Eigen::VectorXd& s = s_ = lu_.solve(rhs);
     if (!s.allFinite()) return false;
     x_ = s.head(n);
     const auto y = s.segment(n, ne);
@@ -151,7 +150,8 @@ class WarmActiveSet {
   std::vector<int> lower_, upper_;
   int accepted_ = 0, declined_ = 0, updates_ = 0;
   Eigen::MatrixXd K_, CW_;
-  Eigen::VectorXd x_, z_, Cx_;
+  Eigen::PartialPivLU<Eigen::MatrixXd> lu_;
+  Eigen::VectorXd rhs_, s_, x_, z_, Cx_;
 };
 
 PYBIND11_MODULE(_active_set, m) {
@@ -160,7 +160,6 @@ PYBIND11_MODULE(_active_set, m) {
       .def(py::init<int, int, int, double, int>(), py::arg("n"), py::arg("n_eq"), py::arg("n_in"),
            py::arg("tol"), py::arg("max_updates") = 2)
       .def("learn", &WarmActiveSet::learn, py::arg("z"))
-      .def("forget", &WarmActiveSet::forget)
       .def("solve", &WarmActiveSet::solve, py::arg("H"), py::arg("g"), py::arg("A"), py::arg("b"),
            py::arg("C"), py::arg("l"), py::arg("u"))
       .def_property_readonly("accepted", &WarmActiveSet::accepted)

@@ -75,9 +75,6 @@ class WarmActiveSet:
         self._upper = np.flatnonzero(z > self.tol)
         self.known = True
 
-    def forget(self) -> None:
-        self.known = False
-
     def solve(self, H, g, A, b, C, lo, hi) -> np.ndarray | None:
         """The optimum x if it can be had from W (updated at most `max_updates` times), else None."""
         if not self.known:

@@ -322,26 +322,18 @@ class WholeBodyController:
         self.degraded_ticks = 0  # ticks solved only with the hard barriers relaxed
         self._neg_torque_limit = -r.torque_limit
         self._torque_tolerance = r.torque_limit * (1 + 1e-6) + 1e-6  # accepted |u| of a solution
-        self.command_delay_s = float(command_delay_s)
-        self._last_qdd: np.ndarray | None = None
-        self.predictor = CommandDelayPredictor(r.model, command_delay_s) if command_delay_s > 0 else None
+        # always there: with no delay it passes the state through untouched, and it keeps the last
+        # q̈ so that a delay learnt later (`set_command_delay`) predicts from the first tick on
+        self.predictor = CommandDelayPredictor(r.model, command_delay_s)
 
     def set_command_delay(self, delay_s: float) -> None:
         """Compensate `delay_s` from now on (e.g. the delay the gateway measures): the state the
         prediction solves at (`CommandDelayPredictor`) and the swing joint loops' latency."""
         if not math.isfinite(delay_s) or delay_s < 0:
             raise ValueError(f"command delay must be a finite number of seconds >= 0, got {delay_s!r}")
-        if delay_s == self.command_delay_s:
-            return
-        self.command_delay_s = float(delay_s)
-        if self.predictor is None:
-            if delay_s > 0:  # predicting from the last solution's q̈, as if it had been configured
-                self.predictor = CommandDelayPredictor(self.robot.model, delay_s)
-                self.predictor.executed(self._last_qdd)
-        else:
-            self.predictor.delay_s = self.command_delay_s
+        self.predictor.delay_s = float(delay_s)
         if self.swing_joint_feedback is not None:
-            self.swing_joint_feedback.set_delay(self.command_delay_s)
+            self.swing_joint_feedback.set_delay(float(delay_s))
 
     def domain(self, contacts: tuple[str, ...]) -> _Domain:
         d = self._domains.get(contacts)
@@ -395,10 +387,6 @@ class WholeBodyController:
     def compute(self, q: np.ndarray, v: np.ndarray, refs: References) -> ControlOutput:
         """The command for the measured state (q, v): solved at the state it will take effect at
         when a command delay is configured (`prediction.py`), else at (q, v) itself."""
-        if self.predictor is None:
-            out = self._compute(q, v, refs)
-            self._last_qdd = None if out.fallback else out.qdd  # a delay learnt later starts from it
-            return out
         out = self._compute(*self.predictor.predict(q, v), refs)
         self.predictor.executed(None if out.fallback else out.qdd)
         return out
