@@ -40,7 +40,8 @@ def ensure_env() -> None:
     # what the install depends on: the project's metadata, the lock, the compiled sources
     sources = [ROOT / "pyproject.toml", CONSTRAINTS, ROOT / "setup.py"]
     sources += sorted(ROOT.glob("safewbc/**/*.cpp"))
-    digest = hashlib.sha256(b"".join(p.read_bytes() for p in sources)).hexdigest()
+    arch = os.environ.get("SAFEWBC_CXX_ARCH", "native").encode()  # setup.py's code generation
+    digest = hashlib.sha256(b"".join(p.read_bytes() for p in sources) + arch).hexdigest()
     if STAMP.exists() and STAMP.read_text() == digest and (BIN / "python").exists():
         return
     if not (BIN / "python").exists():

@@ -1,16 +1,27 @@
 """The compiled parts of safewbc (everything else is in pyproject.toml).
 
-One optional C++ extension, `safewbc.control._active_set` (pybind11 over Eigen): the QP's
-warm active-set solve (`safewbc/control/active_set.py` documents it and is the pure-Python
-fallback). Its build needs a C++17 compiler; pybind11 and Eigen's headers (cmeel-eigen) come from
-the build requirements. Without a compiler the install still succeeds (the extension is optional)
-and `safewbc.control.active_set.BACKEND` says "python"; `python3 dev.py test` reports it.
+Two optional C++ extensions (pybind11 over Eigen), each the twin of a Python reference that
+documents it and runs where the extension is not built (`safewbc/control/compiled.py`):
+`safewbc.control._active_set` (the QP's warm active-set solve, `active_set.py`) and
+`safewbc.control._reduced_assembly` (the reduced QP's per-tick assembly, `qp.py`). Their build
+needs a C++17 compiler; pybind11 and Eigen's headers (cmeel-eigen) come from the build
+requirements. Without a compiler the install still succeeds (the extensions are optional) and
+`python3 dev.py test` reports it.
+
+Code generation: for the CPU the install runs on (`-march=native`, where the compiler takes it;
+AVX2/FMA make Eigen's small dense products ~2x faster here), since the install builds from source
+on the machine it runs on. An image built for other machines sets SAFEWBC_CXX_ARCH to a portable
+target (e.g. `x86-64-v2`), or to `none` for the compiler's default.
 """
 
+import os
 from importlib.metadata import PackageNotFoundError, distribution
 from pathlib import Path
 
 from setuptools import Extension, setup
+from setuptools.command.build_ext import build_ext
+
+ARCH = os.environ.get("SAFEWBC_CXX_ARCH", "native")
 
 
 def _eigen_include() -> str:
@@ -23,19 +34,36 @@ def _eigen_include() -> str:
     return str(root)
 
 
-def _extensions() -> list[Extension]:
+class _BuildExt(build_ext):
+    """Adds -march=$SAFEWBC_CXX_ARCH when the compiler accepts it (said on the build log)."""
+
+    def build_extensions(self):
+        if ARCH != "none":
+            from pybind11.setup_helpers import has_flag
+
+            flag = f"-march={ARCH}"
+            if has_flag(self.compiler, flag):
+                for ext in self.extensions:
+                    ext.extra_compile_args.append(flag)
+            else:
+                print(f"safewbc: the compiler rejects {flag}; building for its default target")
+        super().build_extensions()
+
+
+def _extension(name: str) -> Extension:
     import pybind11
 
-    return [
-        Extension(
-            "safewbc.control._active_set",
-            ["safewbc/control/_active_set.cpp"],
-            include_dirs=[pybind11.get_include(), _eigen_include()],
-            extra_compile_args=["-std=c++17", "-O2", "-fvisibility=hidden", "-DNDEBUG"],
-            language="c++",
-            optional=True,
-        )
-    ]
+    return Extension(
+        f"safewbc.control.{name}",
+        [f"safewbc/control/{name}.cpp"],
+        include_dirs=[pybind11.get_include(), _eigen_include()],
+        extra_compile_args=["-std=c++17", "-O2", "-fvisibility=hidden", "-DNDEBUG"],
+        language="c++",
+        optional=True,
+    )
 
 
-setup(ext_modules=_extensions())
+setup(
+    ext_modules=[_extension("_active_set"), _extension("_reduced_assembly")],
+    cmdclass={"build_ext": _BuildExt},
+)

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from safewbc.control import active_set as AS
+from safewbc.control import qp as Q
 from safewbc.control.qp import ACTIVE_SET_SOLVED
 from safewbc.control.solver_backend import proxsuite
 
@@ -184,14 +185,18 @@ def test_compiled_solve_rejects_wrong_shapes():
         AS.CompiledWarmActiveSet(4, 1, 2, 0.0, 2)
 
 
-def test_compiled_backend_is_built():
-    """No silent fallback: where a C++ compiler exists, the install builds the extension."""
+def test_compiled_backends_are_built():
+    """No silent fallback: where a C++ compiler exists, the install builds every extension."""
     if not (shutil.which("c++") or shutil.which("g++")):
-        pytest.skip("no C++ compiler here: the Python implementation runs (BACKEND = 'python')")
-    assert AS.CompiledWarmActiveSet is not None, (
-        "safewbc.control._active_set was not built although a C++ compiler exists; "
-        "reinstall (python3 dev.py test reinstalls when setup.py or a .cpp changes) and read pip's log"
-    )
+        pytest.skip("no C++ compiler here: the Python implementations run (control/compiled.py)")
+    for name, cls in (
+        ("_active_set", AS.CompiledWarmActiveSet),
+        ("_reduced_assembly", Q.CompiledReducedAssembly),
+    ):
+        assert cls is not None, (
+            f"safewbc.control.{name} was not built although a C++ compiler exists; reinstall "
+            "(python3 dev.py test reinstalls when setup.py or a .cpp changes) and read pip's log"
+        )
 
 
 def test_controller_ticks_are_answered_by_the_active_set_and_match_proxsuite(g1_desc):

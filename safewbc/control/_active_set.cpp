@@ -47,6 +47,7 @@ class WarmActiveSet {
     check_size(l.size(), n_in_, "l");
     check_size(u.size(), n_in_, "u");
     if (!known_) return std::nullopt;
+    h_factored_ = false;
     std::vector<int> lower = lower_, upper = upper_;
     for (int update = 0; update <= max_updates_; ++update) {
       if (!solve_on(H, g, A, b, C, l, u, lower, upper)) break;
@@ -107,39 +108,60 @@ class WarmActiveSet {
     return out;
   }
 
-  // The KKT solve on W = lower ∪ upper; false if singular or not accurate to tol.
+  // The KKT solve on W = lower ∪ upper; false if singular or not accurate to tol. The Python class
+  // factorizes the whole KKT matrix (LU); here H > 0 is used (the range-space method, the same
+  // solution):  H = L Lᵀ,  E = [A; C_W],  V = L⁻¹ Eᵀ,  S = E H⁻¹ Eᵀ = Vᵀ V,  w = L⁻¹ g,
+  //   S [y; z] = -[b; b_W] - Vᵀ w,   x = -L⁻ᵀ (w + V [y; z]).
+  // L is factorized once per `solve` call (its active-set updates share H); S needs E's rows
+  // linearly independent, checked on the pivots of its Cholesky factor.
   bool solve_on(const MatRef& H, const VecRef& g, const MatRef& A, const VecRef& b, const MatRef& C,
                 const VecRef& l, const VecRef& u, const std::vector<int>& lower, const std::vector<int>& upper) {
     const int n = n_, ne = n_eq_;
     const int nl = static_cast<int>(lower.size()), nw = nl + static_cast<int>(upper.size());
-    const int m = n + ne + nw;
-    CW_.resize(nw, n);
-    Eigen::VectorXd& rhs = rhs_;
-    rhs.resize(m);
-    rhs.head(n) = -g;
-    rhs.segment(n, ne) = b;
+    const int me = ne + nw;
+    if (!h_factored_) {
+      llt_H_.compute(H);
+      if (llt_H_.info() != Eigen::Success) return false;
+      w_ = llt_H_.matrixL().solve(g);
+      h_factored_ = true;
+    }
+    E_.resize(me, n);
+    rhs_.resize(me);
+    E_.topRows(ne) = A;
+    rhs_.head(ne) = b;
     for (int k = 0; k < nw; ++k) {
       const int i = k < nl ? lower[k] : upper[k - nl];
-      CW_.row(k) = C.row(i);
-      rhs[n + ne + k] = k < nl ? l[i] : u[i];
+      E_.row(ne + k) = C.row(i);
+      rhs_[ne + k] = k < nl ? l[i] : u[i];
     }
-    K_.setZero(m, m);
-    K_.topLeftCorner(n, n) = H;
-    K_.block(n, 0, ne, n) = A;
-    K_.block(0, n, n, ne) = A.transpose();
-    K_.block(n + ne, 0, nw, n) = CW_;
-    K_.block(0, n + ne, n, nw) = CW_.transpose();
-    lu_.compute(K_);  // buffers reused from tick to tick (the same W: the same size)
-    const Eigen::VectorXd& s = s_ = lu_.solve(rhs);
-    if (!s.allFinite()) return false;
-    x_ = s.head(n);
-    const auto y = s.segment(n, ne);
-    z_ = s.tail(nw);
-    // the solve's accuracy: the dual and the equality residuals within the tolerance
-    Eigen::VectorXd r = H * x_ + g + A.transpose() * y + CW_.transpose() * z_;
-    if (r.cwiseAbs().maxCoeff() > tol_) return false;
-    if (ne && (A * x_ - b).cwiseAbs().maxCoeff() > tol_) return false;
-    Cx_ = C * x_;
+    Vt_ = E_;  // Vᵀ = (L⁻¹ Eᵀ)ᵀ
+    llt_H_.matrixL().solveInPlace(Vt_.transpose());
+    mult_ = -rhs_;
+    mult_.noalias() -= Vt_ * w_;
+    S_.resize(me, me);
+    S_.noalias() = Vt_ * Vt_.transpose();
+    if (me) {
+      llt_S_.compute(S_);
+      if (llt_S_.info() != Eigen::Success) return false;
+      const double pivot = llt_S_.matrixLLT().diagonal().cwiseAbs2().minCoeff();
+      if (!(pivot > 1e-12 * S_.diagonal().maxCoeff())) return false;  // dependent rows
+      llt_S_.solveInPlace(mult_);
+    }
+    x_ = w_;
+    x_.noalias() += Vt_.transpose() * mult_;
+    llt_H_.matrixU().solveInPlace(x_);
+    x_ = -x_;
+    if (!x_.allFinite() || !mult_.allFinite()) return false;
+    z_ = mult_.tail(nw);
+    // the solve's accuracy: the dual, equality and active rows' residuals within the tolerance
+    r_ = H * x_ + g;
+    r_.noalias() += E_.transpose() * mult_;
+    if (r_.cwiseAbs().maxCoeff() > tol_) return false;
+    if (me) {
+      rhs_.noalias() -= E_ * x_;
+      if (rhs_.cwiseAbs().maxCoeff() > tol_) return false;
+    }
+    Cx_.noalias() = C * x_;
     return true;
   }
 
@@ -149,9 +171,10 @@ class WarmActiveSet {
   bool known_ = false;
   std::vector<int> lower_, upper_;
   int accepted_ = 0, declined_ = 0, updates_ = 0;
-  Eigen::MatrixXd K_, CW_;
-  Eigen::PartialPivLU<Eigen::MatrixXd> lu_;
-  Eigen::VectorXd rhs_, s_, x_, z_, Cx_;
+  bool h_factored_ = false;  // L of this `solve` call's H
+  Eigen::LLT<Eigen::MatrixXd> llt_H_, llt_S_;
+  Eigen::MatrixXd Vt_, E_, S_;
+  Eigen::VectorXd w_, rhs_, mult_, x_, z_, r_, Cx_;
 };
 
 PYBIND11_MODULE(_active_set, m) {

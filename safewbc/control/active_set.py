@@ -30,26 +30,25 @@ each accepted solve. Nothing is assumed at the first tick of a problem shape.
 Two implementations of the same algorithm: `WarmActiveSet` below (numpy and LAPACK: the reference,
 and the fallback) and its compiled twin `safewbc.control._active_set.WarmActiveSet` (C++ over
 Eigen, setup.py builds it), which `warm_active_set` uses when it is built. `BACKEND` says which;
-`SAFEWBC_ACTIVE_SET=python` selects the reference. The two agree to rounding (the factorizations
-differ in the order of their operations), tests/test_active_set.py holds them to it.
+`SAFEWBC_COMPILED=python` selects the reference (`compiled.py`). The twin solves the same KKT
+system by the range-space method (Cholesky factors of H and of E H⁻¹ Eᵀ, E the equality and
+active rows: H > 0 makes it the cheaper route) where the reference factorizes the whole KKT matrix
+(LU); the two agree to rounding, tests/test_active_set.py holds them to it.
 """
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 from scipy.linalg.lapack import dgesv
+
+from . import compiled
 
 try:
     from ._active_set import WarmActiveSet as CompiledWarmActiveSet
 except ImportError:  # not built (no C++ compiler at install time): the reference below
     CompiledWarmActiveSet = None
 
-_CHOICE = os.environ.get("SAFEWBC_ACTIVE_SET", "compiled")
-if _CHOICE not in ("compiled", "python"):
-    raise ValueError(f"SAFEWBC_ACTIVE_SET must be 'compiled' or 'python', got {_CHOICE!r}")
-BACKEND = "compiled" if CompiledWarmActiveSet is not None and _CHOICE == "compiled" else "python"
+BACKEND = compiled.backend(CompiledWarmActiveSet)
 
 
 class WarmActiveSet:

@@ -35,9 +35,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import compiled
 from .active_set import warm_active_set
 from .solver_backend import proxsuite  # the build selected before ProxSuite is first imported
 from .tasks import TaskTerm, as_index
+
+try:
+    from ._reduced_assembly import ReducedAssembly as CompiledReducedAssembly
+except ImportError:  # not built (no C++ compiler at install time): the Python assembly runs
+    CompiledReducedAssembly = None
+ASSEMBLY_BACKEND = compiled.backend(CompiledReducedAssembly)  # the reduced QP's, see `compiled.py`
 
 INF = 1e20
 _SOLVED = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
@@ -491,33 +498,43 @@ class ReducedInverseDynamicsQP(InverseDynamicsQPBase):
         npas = self.n_pas
         self._A_dyn_qdd, self._A_dyn_lam, self._b_dyn = p.A[:npas, :nv], p.A[:npas, nv:nxi], p.b[:npas]
         self._A_con_qdd, self._b_con = p.A[npas:, :nv], p.b[npas:]
+        self._no_qdd_rows, self._no_qdd_lower = np.zeros((0, nv)), np.zeros(0)
+        # the compiled twin of `_assemble_python` (the same matrices, `_reduced_assembly.cpp`)
+        cls = compiled.use(CompiledReducedAssembly)
+        self._compiled = (
+            None
+            if cls is None
+            else cls(
+                nv,
+                n_lambda,
+                n,
+                self.act.tolist(),
+                self.pas.tolist(),
+                float(gamma[1]),
+                self.gamma_diag,
+                n_lambda_rows,
+                n_qdd_rows,
+            )
+        )
+        if self._compiled is not None:
+            self._compiled.bind(p.H, p.g, p.A, p.b, p.C, p.l, p.u)
 
     def solve(
         self, M, h, J, drift, terms, lambda_rows, lambda_bounds, qdd_rows=None, qdd_lower=None
     ) -> QPSolution:
         t0 = time.perf_counter()
-        nv, nu, p, act, pas = self.nv, self.nu, self._p, self._act, self._pas
+        nv, nu, p = self.nv, self.nu, self._p
         nxi = nv + self.nl
-        b = self._blocks
-        h_a = h[act]
-        # D = [M_a, -J_aᵀ]: u = D ξ + h_a; also the torque-limit rows
-        self._D_qdd[...] = M[act]
-        np.negative(J[:, act].T, out=self._D_lam)
-        # cost: tasks on q̈, Γ on q̈ and λ, and Γ_u ||D ξ + h_a||²
-        cost = self._cost
-        np.multiply(self.D, self._root_gamma_u, out=cost.fixed_rows)
-        np.multiply(h_a, self._root_gamma_u, out=cost.fixed_offsets)
-        cost.assemble(terms)
-        # unactuated rows of (13), then (14)
-        self._A_dyn_qdd[...] = M[pas]
-        np.negative(J[:, pas].T, out=self._A_dyn_lam)
-        np.negative(h[pas], out=self._b_dyn)
-        self._A_con_qdd[...] = J
-        np.negative(drift, out=self._b_con)
-        # inequalities: wrench rows on λ, torque limits on D ξ + h_a, barrier rows on q̈
-        np.subtract(self._neg_torque_limit, h_a, out=b.l_tau)
-        np.subtract(self.torque_limit, h_a, out=b.u_tau)
-        self._write_lambda_and_barrier_rows(lambda_rows, lambda_bounds, qdd_rows, qdd_lower)
+        if self._compiled is None:
+            h_a = self._assemble_python(
+                M, h, J, drift, terms, lambda_rows, lambda_bounds, qdd_rows, qdd_lower
+            )
+        else:
+            if qdd_rows is None:
+                qdd_rows, qdd_lower = self._no_qdd_rows, self._no_qdd_lower
+            h_a = self._compiled.assemble(
+                M, h, J, drift, terms, lambda_rows, lambda_bounds, qdd_rows, qdd_lower, self.torque_limit
+            )
         t1 = time.perf_counter()
         ok, status, xi, it = p.solve()
         t2 = time.perf_counter()
@@ -538,6 +555,31 @@ class ReducedInverseDynamicsQP(InverseDynamicsQPBase):
             t2 - t1,
             self._slack_values(xi),
         )
+
+    def _assemble_python(self, M, h, J, drift, terms, lambda_rows, lambda_bounds, qdd_rows, qdd_lower):
+        """The QP's matrices for this tick, written into the solver's buffers; returns h_a. The
+        reference of `_reduced_assembly.cpp` (tests/test_reduced_assembly.py)."""
+        act, pas, b = self._act, self._pas, self._blocks
+        h_a = h[act]
+        # D = [M_a, -J_aᵀ]: u = D ξ + h_a; also the torque-limit rows
+        self._D_qdd[...] = M[act]
+        np.negative(J[:, act].T, out=self._D_lam)
+        # cost: tasks on q̈, Γ on q̈ and λ, and Γ_u ||D ξ + h_a||²
+        cost = self._cost
+        np.multiply(self.D, self._root_gamma_u, out=cost.fixed_rows)
+        np.multiply(h_a, self._root_gamma_u, out=cost.fixed_offsets)
+        cost.assemble(terms)
+        # unactuated rows of (13), then (14)
+        self._A_dyn_qdd[...] = M[pas]
+        np.negative(J[:, pas].T, out=self._A_dyn_lam)
+        np.negative(h[pas], out=self._b_dyn)
+        self._A_con_qdd[...] = J
+        np.negative(drift, out=self._b_con)
+        # inequalities: wrench rows on λ, torque limits on D ξ + h_a, barrier rows on q̈
+        np.subtract(self._neg_torque_limit, h_a, out=b.l_tau)
+        np.subtract(self.torque_limit, h_a, out=b.u_tau)
+        self._write_lambda_and_barrier_rows(lambda_rows, lambda_bounds, qdd_rows, qdd_lower)
+        return h_a
 
 
 # The paper's formulation under its plain name.
