@@ -1,9 +1,10 @@
 """The compiled parts of safewbc (everything else is in pyproject.toml).
 
-Two optional C++ extensions (pybind11 over Eigen), each the twin of a Python reference that
+Optional C++ extensions (pybind11 over Eigen), each the twin of a Python reference that
 documents it and runs where the extension is not built (`safewbc/control/compiled.py`):
-`safewbc.control._active_set` (the QP's warm active-set solve, `active_set.py`) and
-`safewbc.control._reduced_assembly` (the reduced QP's per-tick assembly, `qp.py`). Their build
+`safewbc.control._active_set` (the QP's warm active-set solve, `active_set.py`),
+`safewbc.control._reduced_assembly` (the reduced QP's per-tick assembly, `qp.py`) and
+`safewbc.control._tasks` (the task outputs' arithmetic, `tasks.py`). Their build
 needs a C++17 compiler; pybind11 and Eigen's headers (cmeel-eigen) come from the build
 requirements. Without a compiler the install still succeeds (the extensions are optional) and
 `python3 dev.py test` reports it.
@@ -64,6 +65,6 @@ def _extension(name: str) -> Extension:
 
 
 setup(
-    ext_modules=[_extension("_active_set"), _extension("_reduced_assembly")],
+    ext_modules=[_extension(name) for name in ("_active_set", "_reduced_assembly", "_tasks")],
     cmdclass={"build_ext": _BuildExt},
 )

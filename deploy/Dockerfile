@@ -14,8 +14,9 @@ ENV PYTHONUNBUFFERED=1 \
 
 # Only what the package needs (pyproject.toml packages: safewbc, services, schemas). Copying these
 # paths rather than `.` keeps a local .venv, out/ and benchmark results out of the build.
-# setup.py builds the compiled QP solve where the image has a C++ compiler; this slim base has
-# none, so the image runs its pure-Python twin (safewbc.control.active_set.BACKEND = "python").
+# setup.py builds the compiled parts where the image has a C++ compiler; this slim base has none,
+# so the image runs their pure-Python twins (safewbc/control/compiled.py). A build stage with a
+# compiler must set SAFEWBC_CXX_ARCH to a target every host of the image has (e.g. x86-64-v2).
 COPY pyproject.toml setup.py constraints.txt /tmp/src/
 COPY safewbc /tmp/src/safewbc
 COPY services /tmp/src/services

@@ -8,6 +8,7 @@ import pytest
 
 from safewbc.control import active_set as AS
 from safewbc.control import qp as Q
+from safewbc.control import tasks as T
 from safewbc.control.qp import ACTIVE_SET_SOLVED
 from safewbc.control.solver_backend import proxsuite
 
@@ -192,6 +193,7 @@ def test_compiled_backends_are_built():
     for name, cls in (
         ("_active_set", AS.CompiledWarmActiveSet),
         ("_reduced_assembly", Q.CompiledReducedAssembly),
+        ("_tasks", T._compiled_tasks),
     ):
         assert cls is not None, (
             f"safewbc.control.{name} was not built although a C++ compiler exists; reinstall "

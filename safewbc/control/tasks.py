@@ -6,6 +6,10 @@ Every task turns the current model state and its reference into one `TaskTerm`: 
 
 with y = y_a(q) - y_d(t). Joint-space tasks use a selection of q̈ (`indices`) instead of a dense
 Jacobian, which the QP assembly exploits.
+
+The arithmetic from the model's quantities to (y, ẏ, y*) has a compiled twin (`_tasks.cpp`, one
+call per task; `compiled.py` selects it, `BACKEND` says which runs); each task's `_compute_python`
+is its reference, tests/test_tasks.py holds the two to the same numbers.
 """
 
 from __future__ import annotations
@@ -16,7 +20,15 @@ import numpy as np
 import pinocchio as pin
 
 from ..robot.model import WORLD_ALIGNED, RobotModel
+from . import compiled
 from .rotations import euler_zyx_kinematics, wrap_angle_float
+
+try:
+    from . import _tasks as _compiled_tasks
+except ImportError:  # not built (no C++ compiler at install time): the Python arithmetic below
+    _compiled_tasks = None
+_fast = compiled.use(_compiled_tasks)  # the outputs' arithmetic in C++ (`_tasks.cpp`), or None
+BACKEND = compiled.backend(_compiled_tasks)
 
 
 def as_index(idx: np.ndarray) -> slice | np.ndarray:
@@ -105,9 +117,15 @@ class ComTask(Task):
     axes: tuple[bool, bool, bool] = (True, True, True)
 
     def compute(self, robot: RobotModel) -> TaskTerm:
-        y = robot.com() - self.pos_ref
-        yd = robot.com_velocity() - self.vel_ref
-        target = self._target(y, yd)
+        if _fast is None:
+            y = robot.com() - self.pos_ref
+            yd = robot.com_velocity() - self.vel_ref
+            target = self._target(y, yd)
+        else:
+            y, yd, target = _fast.pd(
+                robot.com(), robot.com_velocity(), self.pos_ref, self.vel_ref, self.acc_ref, self.kp, self.kd
+            )
+            self.error, self.error_rate = y, yd
         if self.integral is not None:
             target = target + self.integral.update(y, self.axes)
         if all(self.axes):
@@ -131,6 +149,24 @@ class EulerZYXTask(Task):
         self.frame_id = frame_id
 
     def compute(self, robot: RobotModel) -> TaskTerm:
+        if _fast is None:
+            return self._compute_python(robot)
+        J_theta, drift, target, self.error, self.error_rate = _fast.euler_zyx(
+            robot.placement(self.frame_id).rotation,
+            robot.frame_jacobian(self.frame_id, WORLD_ALIGNED),
+            robot.v,
+            robot.frame_drift(self.frame_id, WORLD_ALIGNED),
+            self.pos_ref,
+            self.vel_ref,
+            self.acc_ref,
+            self.kp,
+            self.kd,
+        )
+        if self.integral is not None:
+            target += self.integral.update(self.error)
+        return TaskTerm(J_theta, None, drift, target, self.weight)
+
+    def _compute_python(self, robot: RobotModel) -> TaskTerm:
         R = robot.placement(self.frame_id).rotation
         J_omega = robot.frame_jacobian(self.frame_id, WORLD_ALIGNED)[3:]
         omega = (J_omega @ robot.v).tolist()
@@ -165,9 +201,20 @@ class JointTask(Task):
         self._q_sel, self._v_sel = as_index(self.q_idx), as_index(self.v_idx)  # slices when contiguous
 
     def compute(self, robot: RobotModel) -> TaskTerm:
-        y = robot.q[self._q_sel] - self.pos_ref
-        yd = robot.v[self._v_sel] - self.vel_ref
-        return TaskTerm(None, self.v_idx, self._zeros, self._target(y, yd), self.weight)
+        if _fast is None:
+            y = robot.q[self._q_sel] - self.pos_ref
+            yd = robot.v[self._v_sel] - self.vel_ref
+            return TaskTerm(None, self.v_idx, self._zeros, self._target(y, yd), self.weight)
+        self.error, self.error_rate, target = _fast.pd(
+            robot.q[self._q_sel],
+            robot.v[self._v_sel],
+            self.pos_ref,
+            self.vel_ref,
+            self.acc_ref,
+            self.kp,
+            self.kd,
+        )
+        return TaskTerm(None, self.v_idx, self._zeros, target, self.weight)
 
 
 class FramePoseTask(Task):
@@ -198,8 +245,21 @@ class FramePoseTask(Task):
     def compute(self, robot: RobotModel) -> TaskTerm:
         oMf = robot.placement(self.frame_id)
         J = robot.frame_jacobian(self.frame_id, WORLD_ALIGNED)
-        y = np.concatenate([oMf.translation - self.pos_ref[:3], pin.log3(oMf.rotation @ self.rot_ref.T)])
-        yd = J @ robot.v - self.vel_ref
-        return TaskTerm(
-            J, None, robot.frame_drift(self.frame_id, WORLD_ALIGNED), self._target(y, yd), self.weight
+        drift = robot.frame_drift(self.frame_id, WORLD_ALIGNED)
+        if _fast is None:
+            y = np.concatenate([oMf.translation - self.pos_ref[:3], pin.log3(oMf.rotation @ self.rot_ref.T)])
+            yd = J @ robot.v - self.vel_ref
+            return TaskTerm(J, None, drift, self._target(y, yd), self.weight)
+        self.error, self.error_rate, target = _fast.frame_pose(
+            oMf.translation,
+            oMf.rotation,
+            J,
+            robot.v,
+            self.pos_ref,
+            self.rot_ref,
+            self.vel_ref,
+            self.acc_ref,
+            self.kp,
+            self.kd,
         )
+        return TaskTerm(J, None, drift, target, self.weight)
