@@ -3,8 +3,10 @@
 Optional C++ extensions (pybind11 over Eigen), each the twin of a Python reference that
 documents it and runs where the extension is not built (`safewbc/control/compiled.py`):
 `safewbc.control._active_set` (the QP's warm active-set solve, `active_set.py`),
-`safewbc.control._reduced_assembly` (the reduced QP's per-tick assembly, `qp.py`) and
-`safewbc.control._tasks` (the task outputs' arithmetic, `tasks.py`). Their build
+`safewbc.control._reduced_assembly` (the reduced QP's per-tick assembly, `qp.py`),
+`safewbc.control._tasks` (the task outputs' arithmetic, `tasks.py`), `safewbc.control._barriers`
+(the frame-axis barriers', `barriers.py`) and `safewbc.control._joint_feedback` (a swing leg's
+joint-loop step, `joint_feedback.py`). Their build
 needs a C++17 compiler; pybind11 and Eigen's headers (cmeel-eigen) come from the build
 requirements. Without a compiler the install still succeeds (the extensions are optional) and
 `python3 dev.py test` reports it.
@@ -23,6 +25,7 @@ from setuptools import Extension, setup
 from setuptools.command.build_ext import build_ext
 
 ARCH = os.environ.get("SAFEWBC_CXX_ARCH", "native")
+EXTENSIONS = ("_active_set", "_reduced_assembly", "_tasks", "_barriers", "_joint_feedback")
 
 
 def _eigen_include() -> str:
@@ -36,7 +39,13 @@ def _eigen_include() -> str:
 
 
 class _BuildExt(build_ext):
-    """Adds -march=$SAFEWBC_CXX_ARCH when the compiler accepts it (said on the build log)."""
+    """Adds -march=$SAFEWBC_CXX_ARCH when the compiler accepts it (said on the build log); builds
+    the extensions in parallel."""
+
+    def finalize_options(self):
+        super().finalize_options()
+        if self.parallel is None:  # the extensions are independent: compile them side by side
+            self.parallel = os.cpu_count() or 1
 
     def build_extensions(self):
         if ARCH != "none":
@@ -65,6 +74,6 @@ def _extension(name: str) -> Extension:
 
 
 setup(
-    ext_modules=[_extension(name) for name in ("_active_set", "_reduced_assembly", "_tasks")],
+    ext_modules=[_extension(name) for name in EXTENSIONS],
     cmdclass={"build_ext": _BuildExt},
 )

@@ -1,5 +1,7 @@
 """The main job's experiments solved with the warm active set (the default) and with ProxSuite
-alone (`qp_active_set=false`), in process, side by side: what the solver changes.
+alone (`qp_active_set=false`), in process, side by side: what the solver changes. With
+`--compare compiled`: the compiled parts (control/compiled.py) against their Python references
+(`SAFEWBC_COMPILED=python`, in processes of their own), both with the active set.
 
 Both solve the same QP; ProxSuite stops at its tolerance (eps_abs 1e-7 on the residuals), the
 active set returns the exact optimum of the same conditions (control/active_set.py), so the
@@ -9,6 +11,7 @@ numbers, and the median solve time of both (`tick_benchmark.py` counts the ticks
 answers).
 
     .venv/bin/python benchmarks/solver_ab.py [--experiments squat walk ...] [--jobs 2]
+    .venv/bin/python benchmarks/solver_ab.py --compare compiled   # writes results/compiled_ab.json
 
 Writes results/solver_ab.json.
 """
@@ -17,6 +20,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing
+import os
 import sys
 import tempfile
 import time
@@ -79,11 +84,26 @@ def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--experiments", nargs="+", default=list(RUNS), choices=list(RUNS))
     p.add_argument("--jobs", type=int, default=2)
-    p.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "solver_ab.json")
+    p.add_argument("--compare", choices=["solver", "compiled"], default="solver")
+    p.add_argument(
+        "--out", type=Path, default=None, help="default results/solver_ab.json or compiled_ab.json"
+    )
     args = p.parse_args()
-    plan = [(n, a) for n in args.experiments for a in (True, False)]
-    with ProcessPoolExecutor(args.jobs) as pool:
-        runs = list(pool.map(one, plan))
+    results = Path(__file__).parent / "results"
+    args.out = args.out or results / ("solver_ab.json" if args.compare == "solver" else "compiled_ab.json")
+    if args.compare == "solver":
+        plan = [(n, a) for n in args.experiments for a in (True, False)]
+        with ProcessPoolExecutor(args.jobs) as pool:
+            runs = list(pool.map(one, plan))
+    else:  # the same runs twice; the second half in fresh processes that import the Python references
+        runs = []
+        for choice, flag in (("compiled", True), ("python", False)):
+            os.environ["SAFEWBC_COMPILED"] = choice  # read at import by the spawned workers
+            spawn = multiprocessing.get_context("spawn")
+            with ProcessPoolExecutor(args.jobs, mp_context=spawn) as pool:
+                half = list(pool.map(one, [(n, True) for n in args.experiments]))
+            runs += [{**r, "active_set": flag} for r in half]  # the label: compiled (True) or not
+        os.environ.pop("SAFEWBC_COMPILED")
     print(f"active set backend: {BACKEND}")
     rows = []
     for n in args.experiments:
@@ -111,9 +131,15 @@ def main() -> int:
             f"solve {row['solve_us_median'][0]:.0f} / {row['solve_us_median'][1]:.0f} us"
         )
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    out = {"date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "backend": BACKEND, "runs": rows}
+    out = {
+        "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+        "compare": args.compare,
+        "backend": BACKEND,
+        "runs": rows,
+    }
     args.out.write_text(json.dumps(out, indent=1))
-    print(f"(active set / ProxSuite alone)  wrote {args.out}")
+    legend = "active set / ProxSuite alone" if args.compare == "solver" else "compiled / Python references"
+    print(f"({legend})  wrote {args.out}")
     return 0
 
 

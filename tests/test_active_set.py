@@ -7,6 +7,8 @@ import numpy as np
 import pytest
 
 from safewbc.control import active_set as AS
+from safewbc.control import barriers as B
+from safewbc.control import joint_feedback as JF
 from safewbc.control import qp as Q
 from safewbc.control import tasks as T
 from safewbc.control.qp import ACTIVE_SET_SOLVED
@@ -194,6 +196,8 @@ def test_compiled_backends_are_built():
         ("_active_set", AS.CompiledWarmActiveSet),
         ("_reduced_assembly", Q.CompiledReducedAssembly),
         ("_tasks", T._compiled_tasks),
+        ("_barriers", B._compiled_barriers),
+        ("_joint_feedback", JF._compiled_feedback),
     ):
         assert cls is not None, (
             f"safewbc.control.{name} was not built although a C++ compiler exists; reinstall "

@@ -17,6 +17,7 @@ from safewbc.barrier_specs import (
     SelfCollisionSpec,
     TorsoTiltSpec,
 )
+from safewbc.control import barriers as B
 from safewbc.control.barriers import (
     BarrierConfigError,
     TheoremOneError,
@@ -103,6 +104,24 @@ def test_affine_form_matches_finite_differences(trajectory, spec):
             assert abs(fd_top - pred) <= 1e-2 * max(1.0, abs(fd_top)), (barrier.name, fd_top, pred)
             checked += 1
         assert checked >= 10
+
+
+@pytest.mark.skipif(B.BACKEND != "compiled", reason="the _barriers extension is not built")
+@pytest.mark.parametrize("name", ["fist_z_torso", "fist_x_world", "feet_y"])
+def test_compiled_and_python_frame_axis_barriers_agree(trajectory, name, monkeypatch):
+    """The frame-axis barriers' η, F, G from the compiled arithmetic and the Python reference."""
+    robot, traj, _ = trajectory
+    spec = next(s for s in SPECS if s.name == name)
+    for _, barrier in build_barriers([spec], robot):
+        for q, v, _ in traj[::40]:
+            robot.update(q, v)
+            fast = barrier.evaluate(robot)
+            monkeypatch.setattr(B, "_fast", None)
+            ref = barrier.evaluate(robot)
+            monkeypatch.undo()
+            assert np.allclose(fast.eta, ref.eta, rtol=1e-12, atol=1e-12)
+            assert np.isclose(fast.F, ref.F, rtol=1e-12, atol=1e-10)
+            assert np.allclose(fast.G, ref.G, rtol=1e-12, atol=1e-12)
 
 
 def test_gains_place_the_poles():

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from safewbc.control import joint_feedback as JF
 from safewbc.control.joint_feedback import SwingJointFeedback
 from safewbc.robot.description import JointFeedbackGains
 from safewbc.robot.model import RobotModel
@@ -122,3 +123,46 @@ def test_a_command_delay_slows_the_light_joints_so_their_loop_stays_stable(robot
 def test_a_negative_delay_is_refused(robot):
     with pytest.raises(ValueError, match="delay"):
         SwingJointFeedback(robot, GAINS, DT, -0.001)
+
+
+@pytest.mark.skipif(JF.BACKEND != "compiled", reason="the _joint_feedback extension is not built")
+def test_compiled_and_python_steps_agree(robot, monkeypatch):
+    """Both legs swinging over ticks of random states and accelerations, with a command delay that
+    scales the gains: the compiled step and the Python one give the same corrections."""
+    rng = np.random.default_rng(5)
+    fbs = [SwingJointFeedback(robot, GAINS, DT, delay_s=0.004) for _ in range(2)]
+    q0 = robot.standing_configuration()
+    for k in range(30):
+        q = q0.copy()
+        q[7:] += rng.normal(0, 0.05, robot.nq - 7)
+        v, qdd = rng.normal(0, 0.5, robot.nv), rng.normal(0, 20.0, robot.nv)
+        frames = ["left_sole", "right_sole"] if k % 10 < 7 else ["left_sole"]
+        fast = fbs[0].torque(frames, q, v, qdd)
+        monkeypatch.setattr(JF, "_fast", None)
+        ref = fbs[1].torque(frames, q, v, qdd)
+        monkeypatch.undo()
+        assert np.allclose(fast, ref, rtol=1e-13, atol=1e-13), k
+        assert k == 0 or fast[fbs[0].chain("left_sole")[2]].any()  # a swing's first tick: none
+
+
+@pytest.mark.skipif(JF.BACKEND != "compiled", reason="the _joint_feedback extension is not built")
+def test_compiled_step_refuses_bad_indices(robot):
+    qi, vi, ui = SwingJointFeedback(robot, GAINS, DT).chain("left_sole")
+    q, v = robot.standing_configuration(), np.zeros(robot.nv)
+    with pytest.raises(ValueError, match="out of range"):
+        JF._compiled_feedback.step(
+            q,
+            v,
+            v,
+            qi,
+            vi + robot.nv,
+            ui,
+            None,
+            np.ones(6),
+            np.ones(6),
+            0.9,
+            0.9,
+            DT,
+            1.0,
+            np.zeros(robot.nu),
+        )

@@ -22,7 +22,15 @@ import numpy as np
 import pinocchio as pin
 
 from ..robot.model import WORLD_ALIGNED, RobotModel
+from . import compiled
 from .rotations import cross
+
+try:
+    from . import _barriers as _compiled_barriers
+except ImportError:  # not built (no C++ compiler at install time): the Python arithmetic
+    _compiled_barriers = None
+_fast = compiled.use(_compiled_barriers)  # FrameAxisBarrier's arithmetic in C++ (`_barriers.cpp`)
+BACKEND = compiled.backend(_compiled_barriers)
 
 
 class BarrierState(NamedTuple):
@@ -158,6 +166,32 @@ class FrameAxisBarrier(Barrier):
         self.sign = -1.0 if upper else 1.0
 
     def evaluate(self, robot: RobotModel) -> BarrierState:
+        """η, F, G; the arithmetic in C++ where built (`_barriers.cpp`), `_evaluate_python` else."""
+        if _fast is None:
+            return self._evaluate_python(robot)
+        JA = robot.frame_jacobian(self.fa, WORLD_ALIGNED)
+        aA = robot.frame_drift(self.fa, WORLD_ALIGNED)
+        pA = robot.placement(self.fa).translation
+        if self.fb is None:
+            eta, F, G = _fast.frame_axis_world(JA, aA, pA, robot.v, self.axis, self.sign, self.limit)
+        else:
+            oMb = robot.placement(self.fb)
+            eta, F, G = _fast.frame_axis_relative(
+                JA,
+                aA,
+                pA,
+                robot.frame_jacobian(self.fb, WORLD_ALIGNED),
+                robot.frame_drift(self.fb, WORLD_ALIGNED),
+                oMb.rotation,
+                oMb.translation,
+                robot.v,
+                self.axis,
+                self.sign,
+                self.limit,
+            )
+        return BarrierState(eta, F, G)
+
+    def _evaluate_python(self, robot: RobotModel) -> BarrierState:
         JA = robot.frame_jacobian(self.fa, WORLD_ALIGNED)
         aA = robot.frame_drift(self.fa, WORLD_ALIGNED)
         pA = robot.placement(self.fa).translation

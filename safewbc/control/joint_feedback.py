@@ -40,6 +40,14 @@ import numpy as np
 
 from ..robot.description import JointFeedbackGains
 from ..robot.model import RobotModel
+from . import compiled
+
+try:
+    from . import _joint_feedback as _compiled_feedback
+except ImportError:  # not built (no C++ compiler at install time): the Python step in `torque`
+    _compiled_feedback = None
+_fast = compiled.use(_compiled_feedback)  # one leg's step in C++ (`_joint_feedback.cpp`), or None
+BACKEND = compiled.backend(_compiled_feedback)
 
 MAX_LATENCY_PHASE = 0.4  # rad: the phase the loop latency may cost a joint loop at its crossover
 
@@ -91,6 +99,16 @@ class SwingJointFeedback:
         targets = {}
         for frame in frames:
             qi, vi, ui = self.chain(frame)
+            if frame not in self._gains:  # at a swing's start (or a new latency): its gains
+                s = self.latency_scale(vi)
+                self._gains[frame] = (g.kp * s * s, g.kd * s)
+            kp, kd = self._gains[frame]
+            if _fast is not None:  # the same step in C++
+                targets[frame] = _fast.step(
+                    q, v, qdd, qi, vi, ui, self._targets.get(frame), kp, kd,
+                    self.keep_q, self.keep_v, dt, g.torque_limit, out,
+                )  # fmt: skip
+                continue
             q_m, v_m = q[qi], v[vi]
             if frame in self._targets:  # this tick's targets, relaxed towards this tick's measurement
                 q_d, v_d = self._targets[frame]
@@ -98,10 +116,6 @@ class SwingJointFeedback:
                 v_d = v_m + self.keep_v * (v_d - v_m)
             else:  # a new swing starts from the measured state
                 q_d, v_d = q_m.copy(), v_m.copy()
-            if frame not in self._gains:  # at a swing's start (or a new latency): its gains
-                s = self.latency_scale(vi)
-                self._gains[frame] = (g.kp * s * s, g.kd * s)
-            kp, kd = self._gains[frame]
             out[ui] += np.clip(kp * (q_d - q_m) + kd * (v_d - v_m), -g.torque_limit, g.torque_limit)
             v_next = v_d + qdd[vi] * dt  # where q̈* takes them by the next tick
             targets[frame] = (q_d + v_next * dt, v_next)

@@ -60,10 +60,16 @@ class IntegralAction:
             raise ValueError(f"integral action needs ki, limit and dt > 0 (got {ki}, {limit}, {dt})")
         self.ki, self.limit, self.dt = float(ki), float(limit), float(dt)
         self.value = np.zeros(dim)
+        self._step = np.zeros(dim)
 
     def update(self, y: np.ndarray, active=None) -> np.ndarray:
         """Integrate one tick of the error `y`; returns −Ki I (the term added to y*)."""
-        np.clip(self.value + self.dt * y, -self.limit, self.limit, out=self.value)
+        v = self.value
+        np.multiply(y, self.dt, out=self._step)
+        v += self._step
+        # = np.clip(v, -limit, limit), whose call overhead is ~7 us here against ~1 us for each of these
+        np.maximum(v, -self.limit, out=v)
+        np.minimum(v, self.limit, out=v)
         if active is not None and not all(active):
             self.value[~np.asarray(active, bool)] = 0.0
         return -self.ki * self.value
@@ -130,8 +136,16 @@ class ComTask(Task):
             target = target + self.integral.update(y, self.axes)
         if all(self.axes):
             return TaskTerm(robot.com_jacobian(), None, robot.com_drift(), target, self.weight)
-        sel = np.flatnonzero(self.axes)
+        sel = self._selection()
         return TaskTerm(robot.com_jacobian()[sel], None, robot.com_drift()[sel], target[sel], self.weight)
+
+    def _selection(self) -> slice | np.ndarray:
+        """The controlled axes as an index (a slice when contiguous: views, no copies), cached per
+        value of `axes`."""
+        axes = tuple(bool(a) for a in self.axes)
+        if getattr(self, "_sel_axes", None) != axes:
+            self._sel_axes, self._sel = axes, as_index(np.flatnonzero(axes))
+        return self._sel
 
 
 class EulerZYXTask(Task):
