@@ -5,8 +5,9 @@ documents it and runs where the extension is not built (`safewbc/control/compile
 `safewbc.control._active_set` (the QP's warm active-set solve, `active_set.py`),
 `safewbc.control._reduced_assembly` (the reduced QP's per-tick assembly, `qp.py`),
 `safewbc.control._tasks` (the task outputs' arithmetic, `tasks.py`), `safewbc.control._barriers`
-(the frame-axis barriers', `barriers.py`) and `safewbc.control._joint_feedback` (a swing leg's
-joint-loop step, `joint_feedback.py`). Their build
+(the frame-axis barriers', `barriers.py`), `safewbc.control._joint_feedback` (a swing leg's
+joint-loop step, `joint_feedback.py`) and `safewbc.control._contacts` (the contact rows of the
+controller's domain update, `controller.py`). Their build
 needs a C++17 compiler; pybind11 and Eigen's headers (cmeel-eigen) come from the build
 requirements. Without a compiler the install still succeeds (the extensions are optional) and
 `python3 dev.py test` reports it.
@@ -25,7 +26,7 @@ from setuptools import Extension, setup
 from setuptools.command.build_ext import build_ext
 
 ARCH = os.environ.get("SAFEWBC_CXX_ARCH", "native")
-EXTENSIONS = ("_active_set", "_reduced_assembly", "_tasks", "_barriers", "_joint_feedback")
+EXTENSIONS = ("_active_set", "_reduced_assembly", "_tasks", "_barriers", "_joint_feedback", "_contacts")
 
 
 def _eigen_include() -> str:

@@ -8,6 +8,7 @@ import pytest
 
 from safewbc.control import active_set as AS
 from safewbc.control import barriers as B
+from safewbc.control import controller as C
 from safewbc.control import joint_feedback as JF
 from safewbc.control import qp as Q
 from safewbc.control import tasks as T
@@ -198,6 +199,7 @@ def test_compiled_backends_are_built():
         ("_tasks", T._compiled_tasks),
         ("_barriers", B._compiled_barriers),
         ("_joint_feedback", JF._compiled_feedback),
+        ("_contacts", C.CompiledContactKinematics),
     ):
         assert cls is not None, (
             f"safewbc.control.{name} was not built although a C++ compiler exists; reinstall "

@@ -3,9 +3,9 @@
 Parts of the tick have a C++ twin (pybind11 over Eigen, built by setup.py as optional
 extensions): the warm active-set solve (`active_set.py`, `_active_set.cpp`), the reduced QP's
 assembly (`qp.py`, `_reduced_assembly.cpp`), the task outputs' arithmetic (`tasks.py`,
-`_tasks.cpp`), the frame-axis barriers' (`barriers.py`, `_barriers.cpp`) and the swing legs'
-joint-loop step (`joint_feedback.py`, `_joint_feedback.cpp`). The Python code is the reference
-and the fallback
+`_tasks.cpp`), the frame-axis barriers' (`barriers.py`, `_barriers.cpp`), the swing legs'
+joint-loop step (`joint_feedback.py`, `_joint_feedback.cpp`) and the contact rows of the domain
+update (`controller.py`, `_contacts.cpp`). The Python code is the reference and the fallback
 where no compiler was found at install time; tests hold each pair to the same answers.
 
 `SAFEWBC_COMPILED=python` (environment, read at import) selects the Python references everywhere;

@@ -29,6 +29,7 @@ import numpy as np
 from ..physics import domain_of
 from ..robot.description import RobotDescription
 from ..robot.model import LOCAL, RobotModel
+from . import compiled
 from .barriers import (
     Barrier,
     BarrierState,
@@ -44,6 +45,12 @@ from .prediction import CommandDelayPredictor
 from .qp import INF, QPSolution, make_qp
 from .references import References
 from .tasks import ComTask, EulerZYXTask, FramePoseTask, IntegralAction, JointTask, Task
+
+try:
+    from ._contacts import ContactKinematics as CompiledContactKinematics
+except ImportError:  # not built (no C++ compiler at install time): `_Domain._update_python` runs
+    CompiledContactKinematics = None
+CONTACTS_BACKEND = compiled.backend(CompiledContactKinematics)
 
 
 @dataclass
@@ -126,6 +133,10 @@ class _Domain:
         self.wrench_map = np.zeros((6, self.n_lambda))  # loop-force columns stay zero (internal forces)
         self._polygon_key: list[float] | None = None
         self.polygon: np.ndarray | None = None
+        self._zmp_rows = self.rows[self.n_cone :]  # a view: the ZMP rows of `rows`, written per tick
+        # the contacts' arithmetic of `update` in C++ (`_contacts.cpp`), or None: `_update_python`
+        cls = compiled.use(CompiledContactKinematics)
+        self._contact_kinematics = None if cls is None else cls(nc, robot.nv, 1e-3)
         reg = desc.regularization
         self.gamma = (reg.qdd, reg.torque, reg.wrench)
         self.formulation = formulation
@@ -220,7 +231,40 @@ class _Domain:
             self.bounds[self.row_fz_min[k]] = -min(self.fz_min, fmax)
 
     def update(self, robot: RobotModel) -> None:
-        """Contact Jacobians/drifts (eq. 3) and the ZMP rows (eqs. 8-10) at the current state."""
+        """Contact Jacobians/drifts (eq. 3) and the ZMP rows (eqs. 8-10) at the current state; the
+        contacts' arithmetic in C++ where built (`_contacts.cpp`), `_update_python` otherwise."""
+        if self._contact_kinematics is None:
+            return self._update_python(robot)
+        placements = [robot.placement(fid) for fid in self.frame_ids]
+        Rs = [m.rotation for m in placements]
+        ps = [m.translation for m in placements]
+        moved = self._contact_kinematics.update(
+            [robot.frame_jacobian(fid, LOCAL) for fid in self.frame_ids],
+            [robot.frame_drift(fid, LOCAL) for fid in self.frame_ids],
+            Rs,
+            ps,
+            self.J,
+            self.drift,
+        )
+        if moved:  # the same rebuild as `_update_python` (a sole moved by more than 1 mm or 1 mrad)
+            self._rebuild_polygon(list(zip(Rs, ps)))
+        self._loop_rows(robot)
+        self._contact_kinematics.wrench_rows(
+            self.origin, self.zmp_world_rows, self.wrench_map, self._zmp_rows
+        )
+
+    def _rebuild_polygon(self, poses) -> None:
+        self.polygon = support_polygon(poses, self.soles)
+        self.origin = np.mean([p for _, p in poses], axis=0)
+        Z = zmp_rows(self.polygon, self.origin)
+        self.zmp_world_rows = np.vstack([Z, np.repeat(Z[-1:], self.n_zmp - len(Z), axis=0)])  # fixed shape
+
+    def _loop_rows(self, robot: RobotModel) -> None:
+        for i, loop in enumerate(self.loops):  # closed chains, eq. (2)
+            r0 = self.n_contact + 3 * i
+            self.J[r0 : r0 + 3], self.drift[r0 : r0 + 3] = loop.compute(robot.model, robot.data)
+
+    def _update_python(self, robot: RobotModel) -> None:
         poses = []
         for k, fid in enumerate(self.frame_ids):
             self.J[6 * k : 6 * k + 6] = robot.frame_jacobian(fid, LOCAL)
@@ -233,15 +277,8 @@ class _Domain:
         key = [x for R, p in poses for x in p.tolist() + R[:, 0].tolist()]
         if self._polygon_key is None or max(abs(a - b) for a, b in zip(key, self._polygon_key)) > 1e-3:
             self._polygon_key = key
-            self.polygon = support_polygon(poses, self.soles)
-            self.origin = np.mean([p for _, p in poses], axis=0)
-            Z = zmp_rows(self.polygon, self.origin)
-            self.zmp_world_rows = np.vstack(
-                [Z, np.repeat(Z[-1:], self.n_zmp - len(Z), axis=0)]
-            )  # fixed shape
-        for i, loop in enumerate(self.loops):  # closed chains, eq. (2)
-            r0 = self.n_contact + 3 * i
-            self.J[r0 : r0 + 3], self.drift[r0 : r0 + 3] = loop.compute(robot.model, robot.data)
+            self._rebuild_polygon(poses)
+        self._loop_rows(robot)
         world_wrench_map(poses, self.origin, out=self.wrench_map[:, : self.n_contact])
         np.matmul(self.zmp_world_rows, self.wrench_map, out=self.rows[self.n_cone :])
 
