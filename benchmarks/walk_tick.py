@@ -8,7 +8,7 @@ p99 in us and the ratios to the squat's (and to the walk's own plain double supp
 gait has one after the settling second: G1's has only blending ones); saves
 results/walk_tick.json. Not a test: compare within one run.
 
-    OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 taskset -c 1 .venv/bin/python benchmarks/walk_tick.py
+    OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 taskset -c 1 .venv/bin/python benchmarks/walk_tick.py --rounds 3
 """
 
 from __future__ import annotations
@@ -65,10 +65,25 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--duration", type=float, default=6.0, help="s of each run")
     p.add_argument("--solver", default="active_set", choices=["active_set", "proxsuite"])
+    p.add_argument(
+        "--rounds",
+        type=int,
+        default=1,
+        help="walk and squat alternately this many times: the medians "
+        "and each round's single-support ratio (a noisy round shows as an outlier)",
+    )
     p.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "walk_tick.json")
     args = p.parse_args()
     active = args.solver == "active_set"
-    times = timed_run("walk", args.duration, active) | timed_run("squat", args.duration, active)
+    times: dict[str, list[float]] = {}
+    ratios = []
+    for _ in range(max(1, args.rounds)):
+        this = timed_run("walk", args.duration, active) | timed_run("squat", args.duration, active)
+        ratios.append(
+            float(np.median(this["walk, single support"]) / np.median(this["squat, double support"]))
+        )
+        for k, v in this.items():
+            times.setdefault(k, []).extend(v)
     stats = {
         k: {"median": float(np.median(v)), "p99": float(np.percentile(v, 99)), "ticks": len(v)}
         for k, v in times.items()
@@ -82,11 +97,16 @@ def main() -> None:
             f"  {k:34s} median {s['median']:6.1f}  p99 {s['p99']:7.1f}  ({s['ticks']} ticks)  "
             f"x{s['median'] / squat:.2f} of the squat's{own}"
         )
+    print(
+        "  single support / the squat's double support, per round: " + ", ".join(f"{r:.2f}" for r in ratios)
+    )
     args.out.parent.mkdir(parents=True, exist_ok=True)
     meta = {
         "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
         "solver": args.solver,
         "backend": BACKEND,
+        "rounds": len(ratios),
+        "single_support_ratio_per_round": ratios,
     }
     args.out.write_text(json.dumps(meta | {"domains": stats}, indent=1))
     print(f"wrote {args.out}")
