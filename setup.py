@@ -1,12 +1,12 @@
 """The compiled parts of safewbc (everything else is in pyproject.toml).
 
-Optional C++ extensions (pybind11 over Eigen), each the twin of a Python reference that
-documents it and runs where the extension is not built (`safewbc/control/compiled.py`):
-`safewbc.control._active_set` (the QP's warm active-set solve, `active_set.py`),
-`safewbc.control._reduced_assembly` (the reduced QP's per-tick assembly, `qp.py`),
-`safewbc.control._tasks` (the task outputs' arithmetic, `tasks.py`), `safewbc.control._barriers`
-(the frame-axis barriers', `barriers.py`), `safewbc.control._joint_feedback` (a swing leg's
-joint-loop step, `joint_feedback.py`) and `safewbc.control._contacts` (the contact rows of the
+Two optional C++ extensions (pybind11 over Eigen), whose parts are each the twin of a Python
+reference that documents it and runs where the extension is not built
+(`safewbc/control/compiled.py`): `safewbc.control._active_set` (the QP's warm active-set solve,
+`active_set.py`) and `safewbc.control._kernels`, one translation unit with a submodule per twin:
+`reduced_assembly` (the reduced QP's per-tick assembly, `qp.py`), `tasks` (the task outputs'
+arithmetic, `tasks.py`), `barriers` (the frame-axis barriers', `barriers.py`), `joint_feedback`
+(a swing leg's joint-loop step, `joint_feedback.py`) and `contacts` (the contact rows of the
 controller's domain update, `controller.py`). Their build
 needs a C++17 compiler; pybind11 and Eigen's headers (cmeel-eigen) come from the build
 requirements. Without a compiler the install still succeeds (the extensions are optional) and
@@ -26,7 +26,8 @@ from setuptools import Extension, setup
 from setuptools.command.build_ext import build_ext
 
 ARCH = os.environ.get("SAFEWBC_CXX_ARCH", "native")
-EXTENSIONS = ("_active_set", "_reduced_assembly", "_tasks", "_barriers", "_joint_feedback", "_contacts")
+# _kernels.cpp includes _reduced_assembly, _tasks, _barriers, _joint_feedback and _contacts.cpp
+EXTENSIONS = ("_active_set", "_kernels")
 
 
 def _eigen_include() -> str:

@@ -195,11 +195,11 @@ def test_compiled_backends_are_built():
         pytest.skip("no C++ compiler here: the Python implementations run (control/compiled.py)")
     for name, cls in (
         ("_active_set", AS.CompiledWarmActiveSet),
-        ("_reduced_assembly", Q.CompiledReducedAssembly),
-        ("_tasks", T._compiled_tasks),
-        ("_barriers", B._compiled_barriers),
-        ("_joint_feedback", JF._compiled_feedback),
-        ("_contacts", C.CompiledContactKinematics),
+        ("_kernels.reduced_assembly", Q.CompiledReducedAssembly),
+        ("_kernels.tasks", T._compiled_tasks),
+        ("_kernels.barriers", B._compiled_barriers),
+        ("_kernels.joint_feedback", JF._compiled_feedback),
+        ("_kernels.contacts", C.CompiledContactKinematics),
     ):
         assert cls is not None, (
             f"safewbc.control.{name} was not built although a C++ compiler exists; reinstall "

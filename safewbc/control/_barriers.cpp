@@ -10,6 +10,9 @@
 #include <string>
 #include <tuple>
 
+// compiled into safewbc.control._kernels (`_kernels.cpp` includes this file: one translation unit)
+namespace safewbc_barriers {
+
 namespace py = pybind11;
 // any numpy layout without a copy (Pinocchio hands out column-major rotations)
 using MatRef = Eigen::Ref<const Eigen::MatrixXd, 0, Eigen::Stride<Eigen::Dynamic, Eigen::Dynamic>>;
@@ -61,7 +64,7 @@ State relative(const MatRef& JA, const VecRef& aA, const VecRef& pA, const MatRe
 
 }  // namespace
 
-PYBIND11_MODULE(_barriers, m) {
+void bind(py::module_& m) {
   m.doc() = "Compiled frame-axis barrier arithmetic (see safewbc/control/barriers.py)";
   m.def("frame_axis_world", &world, py::arg("JA"), py::arg("aA"), py::arg("pA"), py::arg("v"), py::arg("axis"),
         py::arg("sign"), py::arg("limit"));
@@ -69,3 +72,5 @@ PYBIND11_MODULE(_barriers, m) {
         py::arg("aB"), py::arg("RB"), py::arg("pB"), py::arg("v"), py::arg("axis"), py::arg("sign"),
         py::arg("limit"));
 }
+
+}  // namespace safewbc_barriers

@@ -13,6 +13,9 @@
 #include <string>
 #include <vector>
 
+// compiled into safewbc.control._kernels (`_kernels.cpp` includes this file: one translation unit)
+namespace safewbc_contacts {
+
 namespace py = pybind11;
 using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 // any numpy layout without a copy (Pinocchio hands out column-major rotations)
@@ -98,7 +101,7 @@ class ContactKinematics {
   bool has_key_ = false;
 };
 
-PYBIND11_MODULE(_contacts, m) {
+void bind(py::module_& m) {
   m.doc() = "Compiled contact kinematics of the controller's domain update (see safewbc/control/controller.py)";
   py::class_<ContactKinematics>(m, "ContactKinematics")
       .def(py::init<int, int, double>(), py::arg("n_contacts"), py::arg("nv"), py::arg("moved_tol"))
@@ -107,3 +110,5 @@ PYBIND11_MODULE(_contacts, m) {
       .def("wrench_rows", &ContactKinematics::wrench_rows, py::arg("origin"), py::arg("Z"),
            py::arg("wrench_map"), py::arg("zmp_out"));
 }
+
+}  // namespace safewbc_contacts

@@ -11,6 +11,9 @@
 #include <string>
 #include <tuple>
 
+// compiled into safewbc.control._kernels (`_kernels.cpp` includes this file: one translation unit)
+namespace safewbc_joint_feedback {
+
 namespace py = pybind11;
 using Array = py::array_t<double, py::array::c_style | py::array::forcecast>;
 using Indices = py::array_t<std::int64_t, py::array::c_style | py::array::forcecast>;
@@ -66,9 +69,11 @@ std::tuple<Array, Array> step(const Array& q, const Array& v, const Array& qdd, 
 
 }  // namespace
 
-PYBIND11_MODULE(_joint_feedback, m) {
+void bind(py::module_& m) {
   m.doc() = "Compiled swing-leg joint feedback step (see safewbc/control/joint_feedback.py)";
   m.def("step", &step, py::arg("q"), py::arg("v"), py::arg("qdd"), py::arg("qi"), py::arg("vi"), py::arg("ui"),
         py::arg("targets"), py::arg("kp"), py::arg("kd"), py::arg("keep_q"), py::arg("keep_v"), py::arg("dt"),
         py::arg("limit"), py::arg("out"));
 }
+
+}  // namespace safewbc_joint_feedback

@@ -22,6 +22,9 @@
 #include <string>
 #include <vector>
 
+// compiled into safewbc.control._kernels (`_kernels.cpp` includes this file: one translation unit)
+namespace safewbc_reduced_assembly {
+
 namespace py = pybind11;
 using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 using MatRef = Eigen::Ref<const RowMatrix>;
@@ -212,7 +215,7 @@ class ReducedAssembly {
   Eigen::VectorXd e_;
 };
 
-PYBIND11_MODULE(_reduced_assembly, m) {
+void bind(py::module_& m) {
   m.doc() = "Compiled assembly of the reduced inverse-dynamics QP (see safewbc/control/qp.py)";
   py::class_<ReducedAssembly>(m, "ReducedAssembly")
       .def(py::init<int, int, int, IndexVec, IndexVec, double, const VecRef&, int, int>(), py::arg("nv"),
@@ -224,3 +227,5 @@ PYBIND11_MODULE(_reduced_assembly, m) {
       .def("bind", &ReducedAssembly::bind, py::arg("H"), py::arg("g"), py::arg("A"), py::arg("b"), py::arg("C"),
            py::arg("l"), py::arg("u"));
 }
+
+}  // namespace safewbc_reduced_assembly

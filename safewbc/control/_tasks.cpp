@@ -12,6 +12,9 @@
 #include <string>
 #include <tuple>
 
+// compiled into safewbc.control._kernels (`_kernels.cpp` includes this file: one translation unit)
+namespace safewbc_tasks {
+
 namespace py = pybind11;
 using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 // any numpy layout without a copy (Pinocchio hands out column-major rotations, row-major Jacobians)
@@ -120,7 +123,7 @@ std::tuple<Vec, Vec, Vec> frame_pose(const VecRef& p, const MatRef& R, const Mat
 
 }  // namespace
 
-PYBIND11_MODULE(_tasks, m) {
+void bind(py::module_& m) {
   m.doc() = "Compiled task-output arithmetic (see safewbc/control/tasks.py)";
   m.def("pd", &pd, py::arg("actual"), py::arg("rate"), py::arg("pos_ref"), py::arg("vel_ref"), py::arg("acc_ref"),
         py::arg("kp"), py::arg("kd"));
@@ -133,3 +136,5 @@ PYBIND11_MODULE(_tasks, m) {
     return Eigen::Vector3d(log3(Mat3(R)));
   }, py::arg("R"));
 }
+
+}  // namespace safewbc_tasks

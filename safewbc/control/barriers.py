@@ -26,7 +26,7 @@ from . import compiled
 from .rotations import cross
 
 try:
-    from . import _barriers as _compiled_barriers
+    from ._kernels import barriers as _compiled_barriers
 except ImportError:  # not built (no C++ compiler at install time): the Python arithmetic
     _compiled_barriers = None
 _fast = compiled.use(_compiled_barriers)  # FrameAxisBarrier's arithmetic in C++ (`_barriers.cpp`)

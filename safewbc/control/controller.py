@@ -47,7 +47,7 @@ from .references import References
 from .tasks import ComTask, EulerZYXTask, FramePoseTask, IntegralAction, JointTask, Task
 
 try:
-    from ._contacts import ContactKinematics as CompiledContactKinematics
+    from ._kernels.contacts import ContactKinematics as CompiledContactKinematics
 except ImportError:  # not built (no C++ compiler at install time): `_Domain._update_python` runs
     CompiledContactKinematics = None
 CONTACTS_BACKEND = compiled.backend(CompiledContactKinematics)

@@ -43,7 +43,7 @@ from ..robot.model import RobotModel
 from . import compiled
 
 try:
-    from . import _joint_feedback as _compiled_feedback
+    from ._kernels import joint_feedback as _compiled_feedback
 except ImportError:  # not built (no C++ compiler at install time): the Python step in `torque`
     _compiled_feedback = None
 _fast = compiled.use(_compiled_feedback)  # one leg's step in C++ (`_joint_feedback.cpp`), or None

@@ -41,7 +41,7 @@ from .solver_backend import proxsuite  # the build selected before ProxSuite is 
 from .tasks import TaskTerm, as_index
 
 try:
-    from ._reduced_assembly import ReducedAssembly as CompiledReducedAssembly
+    from ._kernels.reduced_assembly import ReducedAssembly as CompiledReducedAssembly
 except ImportError:  # not built (no C++ compiler at install time): the Python assembly runs
     CompiledReducedAssembly = None
 ASSEMBLY_BACKEND = compiled.backend(CompiledReducedAssembly)  # the reduced QP's, see `compiled.py`

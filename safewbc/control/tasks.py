@@ -24,7 +24,7 @@ from . import compiled
 from .rotations import euler_zyx_kinematics, wrap_angle_float
 
 try:
-    from . import _tasks as _compiled_tasks
+    from ._kernels import tasks as _compiled_tasks
 except ImportError:  # not built (no C++ compiler at install time): the Python arithmetic below
     _compiled_tasks = None
 _fast = compiled.use(_compiled_tasks)  # the outputs' arithmetic in C++ (`_tasks.cpp`), or None
