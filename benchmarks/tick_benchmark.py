@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from safewbc.control import barriers, controller, joint_feedback, qp, tasks
 from safewbc.control.active_set import BACKEND as ACTIVE_SET_BACKEND
 from safewbc.control.controller import WholeBodyController
 from safewbc.control.qp import ACTIVE_SET_SOLVED
@@ -37,6 +38,14 @@ from safewbc.control.solver_backend import BACKEND, proxsuite
 from safewbc.robot.description import load_description
 
 KEYS = ("model", "assembly", "solve", "post", "total", "call")
+COMPILED_BACKENDS = {  # which implementation of each compiled part ran (compiled or python)
+    "active set": ACTIVE_SET_BACKEND,
+    "reduced assembly": qp.ASSEMBLY_BACKEND,
+    "tasks": tasks.BACKEND,
+    "barriers": barriers.BACKEND,
+    "joint feedback": joint_feedback.BACKEND,
+    "contacts": controller.CONTACTS_BACKEND,
+}
 
 
 def run(formulation: str, n_ticks: int, dt: float, barriers=(), active_set: bool = True) -> dict:
@@ -124,6 +133,7 @@ def main() -> None:
         "proxsuite": getattr(proxsuite, "__version__", "?"),
         "proxsuite_build": backend or "default (widest SIMD the CPU supports)",
         "active_set_backend": ACTIVE_SET_BACKEND,
+        "compiled_backends": COMPILED_BACKENDS,
         "date": time.strftime("%Y-%m-%d %H:%M"),
         "ticks": args.ticks,
         "repeat": args.repeat,
@@ -149,6 +159,9 @@ def main() -> None:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2))
     print(f"proxsuite build: {result['proxsuite_build']}; active set: {ACTIVE_SET_BACKEND}; saved {args.out}")
+    print(
+        "compiled parts (control/compiled.py): " + ", ".join(f"{k} {v}" for k, v in COMPILED_BACKENDS.items())
+    )
 
 
 if __name__ == "__main__":

@@ -1,7 +1,7 @@
 // One extension module, safewbc.control._kernels, for the controller's small compiled twins: each
 // file below is a translation unit's worth of code in a namespace of its own, included here so
-// that pybind11's and Eigen's headers are compiled once (the install builds it in ~half the time
-// of five modules). Each submodule mirrors its Python reference (see the files and compiled.py).
+// that pybind11's and Eigen's headers are compiled once (the editable install's build here: 52 s,
+// against 85 s as five modules). Each submodule mirrors its Python reference (see the files and compiled.py).
 #include "_barriers.cpp"
 #include "_contacts.cpp"
 #include "_joint_feedback.cpp"

@@ -131,10 +131,6 @@ void bind(py::module_& m) {
         py::arg("vel_ref"), py::arg("acc_ref"), py::arg("kp"), py::arg("kd"));
   m.def("frame_pose", &frame_pose, py::arg("p"), py::arg("R"), py::arg("J"), py::arg("v"), py::arg("pos_ref"),
         py::arg("rot_ref"), py::arg("vel_ref"), py::arg("acc_ref"), py::arg("kp"), py::arg("kd"));
-  m.def("log3", [](const MatRef& R) {
-    check(R.rows() == 3 && R.cols() == 3, "R must be 3 x 3");
-    return Eigen::Vector3d(log3(Mat3(R)));
-  }, py::arg("R"));
 }
 
 }  // namespace safewbc_tasks

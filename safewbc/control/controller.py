@@ -280,7 +280,7 @@ class _Domain:
             self._rebuild_polygon(poses)
         self._loop_rows(robot)
         world_wrench_map(poses, self.origin, out=self.wrench_map[:, : self.n_contact])
-        np.matmul(self.zmp_world_rows, self.wrench_map, out=self.rows[self.n_cone :])
+        np.matmul(self.zmp_world_rows, self.wrench_map, out=self._zmp_rows)
 
 
 class WholeBodyController:

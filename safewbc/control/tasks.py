@@ -67,7 +67,7 @@ class IntegralAction:
         v = self.value
         np.multiply(y, self.dt, out=self._step)
         v += self._step
-        # = np.clip(v, -limit, limit), whose call overhead is ~7 us here against ~1 us for each of these
+        # = np.clip(v, -limit, limit): ~3 us a call here against ~1 us for each of these two
         np.maximum(v, -self.limit, out=v)
         np.minimum(v, self.limit, out=v)
         if active is not None and not all(active):
@@ -121,6 +121,7 @@ class ComTask(Task):
 
     name, dim = "com", 3
     axes: tuple[bool, bool, bool] = (True, True, True)
+    _sel_axes: tuple[bool, ...] | None = None  # the `axes` that `_sel` was made for
 
     def compute(self, robot: RobotModel) -> TaskTerm:
         if _fast is None:
@@ -143,7 +144,7 @@ class ComTask(Task):
         """The controlled axes as an index (a slice when contiguous: views, no copies), cached per
         value of `axes`."""
         axes = tuple(bool(a) for a in self.axes)
-        if getattr(self, "_sel_axes", None) != axes:
+        if self._sel_axes != axes:
             self._sel_axes, self._sel = axes, as_index(np.flatnonzero(axes))
         return self._sel
 
