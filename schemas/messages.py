@@ -307,6 +307,9 @@ class ServiceStop(_Msg):
     rejected: dict[Name, int] = Field(default_factory=dict)
     thread_policies: dict[Name, int] = Field(default_factory=dict)
     cpu_s: float
+    loop_cpu_s: float | None = Field(
+        None, description="CPU time of the loop alone (from the end of start-up: models, solver set-up)"
+    )
     stats: dict[Name, int | float | str | list[float]] = Field(default_factory=dict)
     rss_kb: int | None = Field(None, description="resident memory at the stop (None: not on this OS)")
     rss_growth_kb: int | None = Field(
@@ -327,6 +330,7 @@ class MonitorAccount(_Msg):
     missing_from_log: int
     rejected: dict[Name, int] = Field(default_factory=dict)
     cpu_s: float
+    loop_cpu_s: float | None = None  # as ServiceStop's
     rss_kb: int | None = None
     rss_growth_kb: int | None = None
     rss_cached_kb: int | None = None

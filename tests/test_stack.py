@@ -305,6 +305,8 @@ def test_states_that_do_not_fit_the_robot_are_refused_by_every_consumer(tmp_path
         r = stops[svc].rejected
         counts = [r.get(k, 0) for k in ("wrong_size", "out_of_range", "wrong_schema", "time_backwards")]
         assert counts == [1, 1, 1, 3], (svc, r)
+        # the loop's CPU time is reported apart from start-up (benchmarks/stack_cpu.py reads it)
+        assert 0 < stops[svc].loop_cpu_s <= stops[svc].cpu_s, (svc, stops[svc])
 
 
 def test_an_estop_stays_latched_until_the_operator_clears_it(tmp_path):

@@ -6,6 +6,10 @@
 the loop and returns the exit code. Between the two the heap is settled (`realtime.settle_heap`).
 SIGTERM / SIGINT set a stop event; the service leaves its loop, publishes a `stop` event and
 closes its Zenoh session on every exit path (a session left open can hang the process).
+
+For development, `SAFEWBC_PROFILE_DIR=<dir>` (in the launcher's environment) runs each service's
+loop under cProfile and writes `<dir>/<service>.prof`: the main thread only (Zenoh's callbacks run
+on threads of their own), and slowed 2-3x, so a realtime run under it is not representative.
 """
 
 from __future__ import annotations
@@ -54,6 +58,25 @@ def memory_account(rss0: int | None) -> dict:
         "rss_growth_kb": None if now is None or rss0 is None else now - rss0,
         "rss_cached_kb": cached,
     }
+
+
+def loop_cpu_s(node: Node) -> float | None:
+    """The process's CPU time since its loop began (`node.cpu0_s`), None if it never began."""
+    return None if node.cpu0_s is None else round(time.process_time() - node.cpu0_s, 3)
+
+
+def run_loop(name: str, service: Service) -> int:
+    """`service.run()`; under cProfile when SAFEWBC_PROFILE_DIR names a directory (module doc)."""
+    out = os.environ.get("SAFEWBC_PROFILE_DIR")
+    if not out:
+        return service.run()
+    import cProfile
+
+    prof = cProfile.Profile()
+    try:
+        return prof.runcall(service.run)
+    finally:
+        prof.dump_stats(os.path.join(out, f"{name}.prof"))
 
 
 def service_main(
@@ -128,7 +151,8 @@ def service_main(
         service = build(node, stack, stop, args)
         settle_heap()  # after building the models, before the loop
         node.rss0_kb = resident_kb()  # memory growth is measured from here (the loop's)
-        rc = service.run()
+        node.cpu0_s = time.process_time()  # and the loop's CPU time
+        rc = run_loop(name, service)
     except Exception as e:  # report, then exit non-zero
         log.exception("failed")
         try:
@@ -150,6 +174,7 @@ def service_main(
                     rejected=dict(node.rejected),
                     thread_policies=thread_policies(),
                     cpu_s=round(time.process_time(), 3),
+                    loop_cpu_s=loop_cpu_s(node),
                     stats=dict(node.stats),
                     **memory_account(node.rss0_kb),
                 ),

@@ -66,6 +66,7 @@ class Node:
         self.rejected: Counter = Counter()
         self.stats: dict = {}  # service-specific counters reported in the stop event
         self.rss0_kb: int | None = None  # resident memory after start-up (set by service_main)
+        self.cpu0_s: float | None = None  # the process's CPU time after start-up (service_main)
         self._seq: dict[str, int] = {}
         self.last_t = 0.0  # the newest robot time this node published about (its log records')
         self._streams = StreamGuard()  # per-sender sequence and robot-time continuity

@@ -31,7 +31,7 @@ from foxglove.messages import FrameTransforms, JointStates, Log, SceneUpdate
 
 from safewbc.runtime.mcap_log import STICKY_TOPICS, McapLogger
 from safewbc.runtime.realtime import release_free_heap
-from safewbc.runtime.service import memory_account
+from safewbc.runtime.service import loop_cpu_s, memory_account
 from safewbc.runtime.stack import StackConfig
 from safewbc.runtime.transport import Node
 from safewbc.runtime.wire import WireError
@@ -281,6 +281,7 @@ class MonitorService:
                     missing_from_log=self.missing,
                     rejected=dict(self.node.rejected),
                     cpu_s=round(time.process_time(), 3),
+                    loop_cpu_s=loop_cpu_s(self.node),
                     **memory_account(self.node.rss0_kb),
                 ),
             )
