@@ -117,11 +117,12 @@ def _walk_until(cfg, setup, planner, ctrl, sim, fault_s):
     return torque
 
 
-@pytest.mark.parametrize("fault_s", [2.43, 3.31])
-def test_balance_stop_finishes_the_step_and_stands_where_the_hold_falls(fault_s):
-    """Mid-step (single support), the controller stops. The hold alone from that state falls;
-    the balance stop (its own planner and QP, from the planner's gait) lands the swing foot,
-    brings the CoM to rest and hands over to the hold, which keeps G1 up: measured in MuJoCo."""
+@pytest.mark.parametrize("fault_s, phase", [(0.8, "start"), (2.43, "ss"), (3.31, "ss")])
+def test_balance_stop_finishes_the_step_and_stands_where_the_hold_falls(fault_s, phase):
+    """Mid-step (single support), or in the CoM shift that starts the walk, the controller
+    stops. The hold alone from that state falls; the balance stop (its own planner and QP, from
+    the planner's gait) lands the swing foot (or none is in the air), brings the CoM to rest and
+    hands over to the hold, which keeps G1 up: measured in MuJoCo."""
     cfg = make_config("walk")
     setup = RunSetup.of(cfg)
     robot, desc = setup.robot, setup.desc
@@ -133,7 +134,7 @@ def test_balance_stop_finishes_the_step_and_stands_where_the_hold_falls(fault_s)
         sim = MujocoSimulator(desc, robot.model, cfg.sim_dt)
         sim.reset(planner.q0)
         torque = _walk_until(cfg, setup, planner, ctrl, sim, fault_s)
-        assert planner.phase == "ss", planner.phase  # the fault comes in single support
+        assert planner.phase == phase, planner.phase  # the fault comes in this phase
         stop = make_safe_stop(RobotModel(desc), StopKind.HOLD, 0.02)
         q, v = sim.state()
         balancing = law == "balance"

@@ -187,6 +187,7 @@ def test_killing_the_wbc_makes_the_gateway_stop(tmp_path):
         ("squat", "wbc", 1.7),
         ("squat", "planner", 2.9),
         ("squat", "safety_monitor", 4.3),
+        ("walk", "planner", 0.8),  # in the CoM shift that starts the walk
         ("walk", "wbc", 2.47),
         ("walk", "safety_monitor", 3.13),
     ],

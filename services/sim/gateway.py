@@ -25,6 +25,7 @@ Gateway contract (docs/gateway-contract.md has the full text):
 from __future__ import annotations
 
 import logging
+import statistics
 import threading
 import time
 from collections import deque
@@ -239,12 +240,14 @@ class Gateway:
         self._publish_status()
 
     def _stepping(self, wrenches: dict, gait) -> bool:
-        """Whether the hold stop must begin with the balance stop: the planner's step is in single
-        or double support, or (no gait known) fewer than two feet carry load."""
+        """Whether the hold stop must begin with the balance stop: the planner's last gait is a
+        walking phase (the start's CoM shift, single or double support, its own stand: a held
+        posture with the CoM moving falls, `tests/test_safe_stop.py`), or (no gait known) fewer
+        than two feet carry load."""
         if self.balance is None:
             return False
         if gait is not None:
-            return gait.phase in ("ss", "ds")
+            return gait.phase in ("start", "ss", "ds", "stand")
         return sum(float(w[2]) > self.loaded_force for w in wrenches.values()) < 2
 
     def _stop_torque(self, sub: int) -> np.ndarray:
@@ -372,7 +375,7 @@ class Gateway:
         delay = max(0.0, self.backend.time - sent) + self.backend.added_command_delay_s
         self._delays.append(delay)
         self.delay_s.add(delay)
-        self.command_delay_s = float(np.median(self._delays))
+        self.command_delay_s = float(statistics.median(self._delays))  # np.median's value, 1/5 the cost
 
     def _wait_command_lockstep(self, tick: int) -> np.ndarray | None:
         deadline = time.monotonic() + self.stack.command_timeout_s
