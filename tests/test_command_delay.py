@@ -90,3 +90,35 @@ def test_control_periods_of_delay_are_survived_with_the_prediction():
         assert out[True].leg_collisions == 0, delay
         fell_without.append(out[False].fell)
     assert any(fell_without)
+
+
+def test_references_held_over_an_age_follow_their_own_trajectory():
+    """`References.advanced(dt)` (the realtime wbc holds the planner's newest references from
+    the state they answered to its own): exact for a trajectory of constant acceleration; a
+    reference without derivatives, the swing foot's rotation, the contact schedule and the force
+    bounds are held as they are; no age, the same object."""
+    from safewbc.control.references import References, TaskReference
+
+    p0, v0, a = np.array([0.1, -0.2, 0.7]), np.array([0.3, 0.05, -0.1]), np.array([-1.0, 2.0, 0.5])
+    at = lambda t: TaskReference(p0 + v0 * t + 0.5 * a * t * t, v0 + a * t, a)  # noqa: E731
+    rot = pin.utils.rpyToMatrix(0.1, 0.2, 0.3)
+    refs = References(
+        contacts=("left_sole",),
+        com=at(0.0),
+        torso=TaskReference(np.array([0.0, 0.1, 0.0])),  # no derivatives: a set point
+        arms=TaskReference(np.ones(4), np.full(4, 0.5)),  # no acceleration: a ramp
+        swing_foot={"right_sole": (at(0.0), rot)},
+        contact_force_max={"right_sole": 40.0},
+    )
+    dt = 0.004
+    held = refs.advanced(dt)
+    for got in (held.com, held.swing_foot["right_sole"][0]):
+        want = at(dt)
+        assert np.allclose(got.pos, want.pos, atol=1e-15) and np.allclose(got.vel, want.vel, atol=1e-15)
+        assert np.array_equal(got.acc, a)
+    assert held.torso is refs.torso
+    assert np.allclose(held.arms.pos, 1.0 + 0.5 * dt) and np.array_equal(held.arms.vel, refs.arms.vel)
+    assert held.swing_foot["right_sole"][1] is rot and held.contacts == refs.contacts
+    assert held.contact_force_max == refs.contact_force_max
+    assert refs.advanced(0.0) is refs
+    assert np.array_equal(refs.com.pos, p0)  # the original is left as it was

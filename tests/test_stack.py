@@ -14,6 +14,7 @@ import time
 import numpy as np
 import pytest
 from mcap.reader import make_reader
+from pydantic import ValidationError
 
 from safewbc.evaluation.report import build_report
 from safewbc.evaluation.runner import run_scenario
@@ -482,7 +483,8 @@ def test_spinning_wbc_answers_every_warm_up_state_and_says_how_it_waited(tmp_pat
     assert ticks[:warmup] == list(range(warmup)), ticks[: warmup + 5]
     assert all(b > a for a, b in zip(ticks, ticks[1:])), "commands out of order"
     diags = [m for _, m in _parse(tmp_path, "diagnostics")]
-    assert all(set(d.pipeline_us) == {"state_transit", "hand_off", "references"} for d in diags)
+    keys = {"state_transit", "hand_off", "references", "references_age"}
+    assert all(set(d.pipeline_us) == keys for d in diags)
     summary = build_report(tmp_path / "run.mcap", None, plots=False)
     events = [f"{m.service}:{m.event}" for _, m in _parse(tmp_path, "events")]
     assert "realtime_ticks" in summary.loop, f"no loop report (the sim's done event) in the log: {events}"
@@ -490,6 +492,24 @@ def test_spinning_wbc_answers_every_warm_up_state_and_says_how_it_waited(tmp_pat
     stops = {m.service: m.data for _, m in _parse(tmp_path, "events") if isinstance(m.data, ServiceStop)}
     assert stops["wbc"].stats["wait"] == ("spin" if len(os.sched_getaffinity(0)) >= 2 else "block"), stops
     assert sum(stops["wbc"].rejected.values()) == 0
+
+
+def test_a_planner_at_its_own_rate_is_held_between_its_answers(tmp_path):
+    """`planner_hz` (realtime): after the warm-up the planner answers at most planner_hz states a
+    second of robot time; the wbc answers the states in between with the newest references held
+    to the state's time (their age in its diagnostics). No timing is asserted beyond what robot
+    time bounds (realtime-history.md: this VM's noise)."""
+    stack = _stack("squat", 2.0, "realtime", planner_hz=100.0)
+    rc, _ = _launch(stack, tmp_path)
+    warmup = stack.realtime_warmup_ticks
+    later = [m.header.t for _, m in _parse(tmp_path, "references") if m.tick >= warmup]
+    assert later and all(b - a >= 0.01 - 1e-9 for a, b in zip(later, later[1:])), later[:10]
+    ages = [m.pipeline_us["references_age"] for _, m in _parse(tmp_path, "diagnostics") if m.tick > warmup]
+    assert ages and min(ages) >= 0.0 and max(ages) > 0.0, ages[:20]
+    commands = [m for _, m in _parse(tmp_path, "command") if m.tick > warmup]
+    assert len(commands) > len(later), (len(commands), len(later))  # answered between the planner's
+    with pytest.raises(ValidationError, match="planner_hz 20 is below 50"):
+        _stack("squat", 2.0, "realtime", planner_hz=20.0)
 
 
 LATE_SHARE_TO_JUDGE = 0.1  # a realtime loop later than this before a fault cannot judge the fault

@@ -192,6 +192,15 @@ class StackConfig(BaseModel):
             "blocks, and so does a wbc allowed only one CPU (logged; its stop event names the wait used)."
         ),
     )
+    planner_hz: float | None = Field(
+        None,
+        gt=0,
+        description=(
+            "realtime: the planner answers the newest state at most this often (robot time); the wbc "
+            "holds the newest references to second order in between. None: every state it can. "
+            "Lockstep: every state, always"
+        ),
+    )
     mcap_path: str = "run.mcap"
     monitor: MonitorConfig = MonitorConfig()
     dashboard: DashboardConfig = DashboardConfig()
@@ -221,6 +230,20 @@ class StackConfig(BaseModel):
             return self.monitor.inbox_capacity
         per_s = 4 * float(self.run.get("control_hz", 500.0)) + self.monitor.status_hz + 100.0
         return max(1024, int(math.ceil(per_s * self.monitor_max_lag_s)))
+
+    @model_validator(mode="after")
+    def _planner_rate(self) -> "StackConfig":
+        """The wbc refuses references older than 2 `stale_command_periods` control periods: the
+        planner must answer at least twice within that age."""
+        if self.planner_hz is not None:
+            control_hz = float(self.run.get("control_hz", 500.0))
+            low = control_hz / self.stale_command_periods
+            if self.planner_hz < low:
+                raise ValueError(
+                    f"planner_hz {self.planner_hz:g} is below {low:g} (control_hz / stale_command_periods): "
+                    "the wbc would find its references stale between two of the planner's answers"
+                )
+        return self
 
     @field_validator("realtime_priority")
     @classmethod

@@ -1,12 +1,15 @@
 """The planner service: task references and the contact schedule, one message per state.
 
 It answers the state of tick k with the references for that state's time (and, for walking,
-from the measured state). The planners live in `safewbc.experiments`.
+from the measured state). Realtime: the newest state, at most `planner_hz` times a second of
+robot time if set (the wbc holds the newest references in between). The planners live in
+`safewbc.experiments`.
 """
 
 from __future__ import annotations
 
 import logging
+import math
 import queue
 import threading
 
@@ -30,6 +33,7 @@ class PlannerService:
         self.planner = make_planner(cfg, self.robot)
         self.check_state = StateChecker(setup.desc, self.robot.nq, self.robot.nv)
         self.states: queue.Queue = queue.Queue()
+        self.next_t = -math.inf  # realtime with `planner_hz`: robot time of the next state to answer
         self.p_refs = node.publisher("references")
         node.subscribe("state", self._on_state)
         if self.planner.accepts_velocity_commands:
@@ -65,6 +69,11 @@ class PlannerService:
             if self.stack.mode == RunMode.REALTIME:
                 while not self.states.empty():
                     msg = self.states.get_nowait()
+                if msg.header.t < self.next_t:
+                    continue  # `planner_hz`: not yet (the wbc holds the newest references)
+                # (the warm-up is lockstep: each of its states is answered, robot time waits for it)
+                if self.stack.planner_hz is not None and msg.tick >= self.stack.realtime_warmup_ticks:
+                    self.next_t = msg.header.t + 1.0 / self.stack.planner_hz - 1e-9
             n_td = len(self.planner.touchdowns)
             try:
                 refs = self.planner.references(

@@ -1,7 +1,8 @@
 """The wbc service: state + task references in, torque command and diagnostics out.
 
 Lockstep: for the state of tick k it waits for the references of tick k, so a run is
-deterministic. Realtime: it answers each new state with the newest references, waiting for the
+deterministic. Realtime: it answers each new state with the newest references (held to second
+order from the state they answered to this one's time, `References.advanced`), waiting for the
 state either in the kernel (`wbc_wait = "block"`, Zenoh callbacks) or by polling Zenoh's ring
 buffers without ever sleeping (`"spin"`: a CPU that never idles, for a dedicated core). Inputs are
 validated twice: by the transport (schema) and here (dimensions, contact names); a bad input is
@@ -51,6 +52,8 @@ class WbcService:
         self.refs: dict[int, References] = {}
         self.latest_refs: References | None = None
         self.latest_refs_at = 0.0
+        self.latest_refs_t = 0.0  # robot time of the state the newest references answered
+        self.refs_age_s = 0.0  # how far this tick's references were held (realtime)
         self.max_ref_age_s = stack.stale_command_periods * 2 / cfg.control_hz  # realtime only
         self.cond = threading.Condition()
         self.p_cmd = node.publisher("command")
@@ -118,6 +121,7 @@ class WbcService:
                 self.refs[msg.tick] = refs
             self.latest_refs = refs
             self.latest_refs_at = time.monotonic()
+            self.latest_refs_t = msg.header.t
             self.cond.notify_all()
 
     def _poll_refs(self) -> None:
@@ -130,8 +134,10 @@ class WbcService:
         except WireError as e:
             return self.node.drop("references", e.reason, e.detail)
 
-    def _fresh_refs(self, tick: int) -> References | None:
-        """Realtime: the newest references if fresh, else None (the planner is stuck or gone; no
+    def _fresh_refs(self, tick: int, t: float) -> References | None:
+        """Realtime: the newest references if fresh, held to second order from the state they
+        answered to this state's robot time `t` (`References.advanced`: the planner answers an
+        earlier state, or every `planner_hz`), else None (the planner is stuck or gone; no
         command is sent and the gateway's watchdog takes over). Waits up to one reference age for
         fresh ones (the state and its references leave the sim and the planner at about the same
         time); during the sim's lockstep warm-up, up to command_timeout_s (the planner's first
@@ -145,17 +151,18 @@ class WbcService:
                 self._poll_refs()
             with self.cond:
                 if time.monotonic() - self.latest_refs_at <= self.max_ref_age_s:
-                    return self.latest_refs
+                    self.refs_age_s = t - self.latest_refs_t
+                    return self.latest_refs.advanced(self.refs_age_s)
                 if self.stop.is_set() or time.monotonic() > deadline:
                     return None
                 if not self.spin:
                     self.cond.wait(0.001)
 
-    def _refs_for(self, tick: int) -> References | None:
+    def _refs_for(self, tick: int, t: float) -> References | None:
         """Lockstep: the references of this tick (waiting up to command_timeout_s). Realtime:
         `_fresh_refs`."""
         if self.stack.mode == RunMode.REALTIME:
-            return self._fresh_refs(tick)
+            return self._fresh_refs(tick, t)
         with self.cond:
             deadline = time.monotonic() + self.stack.command_timeout_s
             while True:
@@ -171,7 +178,8 @@ class WbcService:
         while (got := self._next_state(lockstep)) is not None:
             msg, received_ns = got
             picked_ns = time.time_ns()
-            refs = self._refs_for(msg.tick)
+            self.refs_age_s = 0.0
+            refs = self._refs_for(msg.tick, msg.header.t)
             if refs is None:
                 if not self.stop.is_set():
                     log.warning("no references for tick %d; skipping", msg.tick)
@@ -196,6 +204,7 @@ class WbcService:
                     "state_transit": (received_ns - msg.header.stamp_ns) / 1e3,
                     "hand_off": (picked_ns - received_ns) / 1e3,
                     "references": (start_ns - picked_ns) / 1e3,
+                    "references_age": self.refs_age_s * 1e6,  # robot time they were held over
                 },
                 barriers={
                     k: {kk: (vv if math.isfinite(vv) else None) for kk, vv in d.items()}
