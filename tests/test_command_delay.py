@@ -78,18 +78,18 @@ def test_control_periods_of_delay_are_survived_with_the_prediction():
     solving at the predicted state keeps G1 up with no QP failure and no leg contact at both;
     solving at the measured one, it falls at one of them at least (which one is ragged: at 4
     steps it has stood since touchdowns accept a light landing, at 6 it falls)."""
-    fell_without = []
+
+    def push(delay, compensate):
+        cfg = make_config(
+            "push", [], push_force=30.0, command_delay_steps=delay, delay_compensation=compensate
+        )
+        return run_scenario(cfg, None, plots=False).summary
+
     for delay in (4, 6):
-        out = {}
-        for compensate in (True, False):
-            cfg = make_config(
-                "push", [], push_force=30.0, command_delay_steps=delay, delay_compensation=compensate
-            )
-            out[compensate] = run_scenario(cfg, None, plots=False).summary
-        assert not out[True].fell and out[True].qp_failures == 0, delay
-        assert out[True].leg_collisions == 0, delay
-        fell_without.append(out[False].fell)
-    assert any(fell_without)
+        s = push(delay, True)
+        assert not s.fell and s.qp_failures == 0 and s.leg_collisions == 0, delay
+    # uncompensated: 6 steps first (it falls within 2 s); 4 only if it did not (a full run)
+    assert push(6, False).fell or push(4, False).fell
 
 
 def test_references_held_over_an_age_follow_their_own_trajectory():
