@@ -1,6 +1,8 @@
 """A gateway that applies commands late: the simulator's deterministic delay, the controller's
 prediction of the state its command meets, and what both do to G1 in MuJoCo."""
 
+from concurrent.futures import ProcessPoolExecutor
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -73,23 +75,24 @@ def test_a_delay_learnt_at_run_time_is_compensated_as_a_configured_one(g1_desc):
             learnt.set_command_delay(bad)
 
 
+def _delayed_push(case):
+    delay, compensate = case
+    cfg = make_config("push", [], push_force=30.0, command_delay_steps=delay, delay_compensation=compensate)
+    return run_scenario(cfg, None, plots=False).summary
+
+
 def test_control_periods_of_delay_are_survived_with_the_prediction():
     """The tuned 30 N push, commands 4 and 6 physics steps (2 and 3 control periods) late:
     solving at the predicted state keeps G1 up with no QP failure and no leg contact at both;
     solving at the measured one, it falls at one of them at least (which one is ragged: at 4
     steps it has stood since touchdowns accept a light landing, at 6 it falls)."""
 
-    def push(delay, compensate):
-        cfg = make_config(
-            "push", [], push_force=30.0, command_delay_steps=delay, delay_compensation=compensate
-        )
-        return run_scenario(cfg, None, plots=False).summary
-
-    for delay in (4, 6):
-        s = push(delay, True)
-        assert not s.fell and s.qp_failures == 0 and s.leg_collisions == 0, delay
-    # uncompensated: 6 steps first (it falls within 2 s); 4 only if it did not (a full run)
-    assert push(6, False).fell or push(4, False).fell
+    # two processes: the compensated pair, then the uncompensated 6 steps (it falls within 2 s)
+    with ProcessPoolExecutor(2) as pool:
+        runs = list(pool.map(_delayed_push, [(4, True), (6, True), (6, False)]))
+    for s in runs[:2]:
+        assert not s.fell and s.qp_failures == 0 and s.leg_collisions == 0
+    assert runs[2].fell or _delayed_push((4, False)).fell  # 4 steps only if 6 stood (a full run)
 
 
 def test_references_held_over_an_age_follow_their_own_trajectory():

@@ -166,3 +166,20 @@ def test_balance_stop_finishes_the_step_and_stands_where_the_hold_falls(fault_s,
     assert fell is None and not still_balancing
     assert all(w[2] > 50.0 for w in wrenches.values())  # on both feet
     assert np.max(np.abs(v)) < 0.05  # at rest
+
+
+def test_the_gateway_starts_the_balance_stop_in_every_walking_phase():
+    """Which stop the gateway begins (`Gateway._stepping`): the balance stop for any phase of a
+    walking gait (the start's CoM shift included: the hold alone falls there, the test above);
+    without a gait, when fewer than two feet carry load; never for a run without walking."""
+    from types import SimpleNamespace
+
+    from services.sim.gateway import Gateway
+
+    walking = SimpleNamespace(balance=object(), loaded_force=30.0)
+    both = {"left_sole": np.array([0, 0, 150.0, 0, 0, 0]), "right_sole": np.array([0, 0, 150.0, 0, 0, 0])}
+    one = {**both, "right_sole": np.zeros(6)}
+    for phase in ("start", "ss", "ds", "stand"):
+        assert Gateway._stepping(walking, both, SimpleNamespace(phase=phase)), phase
+    assert not Gateway._stepping(walking, both, None) and Gateway._stepping(walking, one, None)
+    assert not Gateway._stepping(SimpleNamespace(balance=None, loaded_force=0.0), one, None)

@@ -16,9 +16,10 @@ import pytest
 from mcap.reader import make_reader
 from pydantic import ValidationError
 
+from safewbc.evaluation.console import verdict
 from safewbc.evaluation.report import build_report
 from safewbc.evaluation.runner import run_scenario
-from safewbc.experiments import make_config
+from safewbc.experiments import STOP_CHECK, make_config
 from safewbc.robot.description import load_description
 from safewbc.robot.model import RobotModel
 from safewbc.runtime.launch import Launch
@@ -180,6 +181,10 @@ def test_killing_the_wbc_makes_the_gateway_stop(tmp_path):
     # tick has the same log time: robot time in lockstep)
     after = [m.mode for _, m in status[status.index(stopped[0]) :]]
     assert set(after) == {"hold"}
+    # the report fails the run on the stop, first (it stood: what followed was not the squat)
+    ok, why = verdict(build_report(tmp_path / "run.mcap", None, plots=False))
+    assert not ok and why.startswith(f"{STOP_CHECK}: safe stop at 1.0"), why
+    assert "wbc liveliness lost" in why, why
 
 
 @pytest.mark.parametrize(
@@ -188,7 +193,6 @@ def test_killing_the_wbc_makes_the_gateway_stop(tmp_path):
         ("squat", "wbc", 1.7),
         ("squat", "planner", 2.9),
         ("squat", "safety_monitor", 4.3),
-        ("walk", "planner", 0.8),  # in the CoM shift that starts the walk
         ("walk", "wbc", 2.47),
         ("walk", "safety_monitor", 3.13),
     ],

@@ -2,18 +2,20 @@
 
 from __future__ import annotations
 
-from ..experiments import acceptance
+from ..experiments import STOP_CHECK, acceptance
 from .summary import Summary
 
 
 def verdict(summary: Summary) -> tuple[bool, str]:
-    """(passed, one line saying why not): a fall first, else the first failed check."""
+    """(passed, one line saying why not): a fall first, then a safe stop (what followed it was not
+    the experiment), else the first failed check."""
     checks = acceptance(summary)
     failed = [c for c in checks if c.passed is False]
     if not failed:
         return True, "all checks passed"
     if summary.fell:
         return False, summary.end_reason()
+    failed.sort(key=lambda c: c.name != STOP_CHECK)
     c = failed[0]
     more = f" (and {len(failed) - 1} more)" if len(failed) > 1 else ""
     return False, f"{c.name}: {c.measured}{more}"

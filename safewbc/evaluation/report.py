@@ -122,6 +122,16 @@ def _touchdowns(refs: dict) -> list:
     return [(r.header.t, None, r.touchdown) for _, r in sorted(refs.items()) if r.touchdown is not None]
 
 
+def first_stop(gateway: list) -> dict:
+    """The first gateway status out of torque control (`first_stop_s`, `first_stop`: its mode and
+    reason), or nothing: a run that ends in a stop must say so and when."""
+    stopped = [g for g in gateway if g.mode != ActuationMode.TORQUE]
+    if not stopped:
+        return {}
+    g = min(stopped, key=lambda g: g.header.t)
+    return {"first_stop_s": round(g.header.t, 3), "first_stop": f"{g.mode}: {g.reason}"[:300]}
+
+
 def build_report(
     mcap_path: str | Path, out_dir: str | Path | None = None, plots: bool = True, with_recorder: bool = False
 ):
@@ -259,6 +269,7 @@ def build_report(
                 "gateway_modes": sorted({g.mode for g in gateway}),
                 "damping_reasons": sorted({g.reason for g in gateway if g.mode == ActuationMode.DAMPING}),
                 "stop_reasons": sorted({g.reason for g in gateway if g.mode != ActuationMode.TORQUE}),
+                **first_stop(gateway),
                 # the monitor's own account (None if it was killed before it could write it)
                 "monitor_states_checked": monitor.states_checked if monitor else None,
                 "monitor_states_shed": monitor.states_shed if monitor else None,

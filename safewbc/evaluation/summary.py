@@ -85,6 +85,8 @@ class SafetyAccount(_Part):
     gateway_modes: list[str]
     damping_reasons: list[str]
     stop_reasons: list[str] | None = None  # why the gateway left torque control (hold or damping)
+    first_stop_s: float | None = None  # robot time of the first status out of torque control
+    first_stop: str | None = None  # that status's mode and reason
     monitor_states_checked: int | None = None  # None: the monitor was killed before its account
     monitor_states_shed: int | None = None  # logged, not checked: the monitor was behind
     missing_from_log: int | None = None

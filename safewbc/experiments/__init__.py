@@ -29,6 +29,7 @@ __all__ = [
     "Experiment",
     "RunConfig",
     "RunSetup",
+    "STOP_CHECK",
     "ScenarioPlanner",
     "acceptance",
     "experiment",
@@ -74,7 +75,24 @@ def acceptance(summary) -> list[Check]:
     """The acceptance checks of a measured `Summary`, by its experiment."""
     exp = experiment(summary.scenario)
     checks = exp.checks(summary, exp.config.model_validate(summary.config))
-    return checks + estimation_checks(summary)
+    return checks + stack_checks(summary) + estimation_checks(summary)
+
+
+STOP_CHECK = "torque control to the end"
+
+
+def stack_checks(summary) -> list[Check]:
+    """A distributed run (its log has the gateway's statuses): the experiment ran in torque
+    control to its end. A safe stop (hold, damping) fails the run, with when and why, even when
+    the robot stayed up: what came after the stop is not the experiment."""
+    sa = summary.safety
+    if sa is None or not sa.gateway_modes:
+        return []
+    if sa.first_stop_s is None:
+        return [Check("torque control to the end", True, "no safe stop")]
+    return [
+        Check("torque control to the end", False, f"safe stop at {sa.first_stop_s:.3f} s ({sa.first_stop})")
+    ]
 
 
 def estimation_checks(summary) -> list[Check]:
