@@ -1,6 +1,8 @@
 """The gateway's safe stop, without Zenoh: its torque law, its timing, and what it does to G1 in
 MuJoCo when it takes over from the controller."""
 
+from concurrent.futures import ProcessPoolExecutor
+
 import numpy as np
 import pytest
 
@@ -117,52 +119,60 @@ def _walk_until(cfg, setup, planner, ctrl, sim, fault_s):
     return torque
 
 
+def _stop_from(case):
+    """Walk to `fault_s`, then the stop `law` (hold or balance) for 4 s: (fall reason, the foot
+    wrenches, (q, v), still balancing, the planner's phase at the fault)."""
+    fault_s, law = case
+    cfg = make_config("walk")
+    setup = RunSetup.of(cfg)
+    robot, desc = setup.robot, setup.desc
+    qi, vi = robot.joint_q_indices(desc.actuated_joints), robot.actuated_v_index
+    planner = make_planner(cfg, robot)
+    ctrl = WholeBodyController(desc, robot=robot, barriers=setup.specs, control_dt=1 / cfg.control_hz)
+    sim = MujocoSimulator(desc, robot.model, cfg.sim_dt)
+    sim.reset(planner.q0)
+    torque = _walk_until(cfg, setup, planner, ctrl, sim, fault_s)
+    phase = str(planner.phase)
+    stop = make_safe_stop(RobotModel(desc), StopKind.HOLD, 0.02)
+    q, v = sim.state()
+    balancing = law == "balance"
+    if balancing:
+        balance = BalanceStop(cfg, desc, setup.specs)
+        balance.begin(sim.time, q, v, sim.foot_contacts()[0], planner.gait_state())
+    else:
+        stop.begin(sim.time, torque, q[qi])
+    fell = None
+    while sim.time < fault_s + 4.0 and fell is None:
+        q, v = sim.state()
+        if balancing:
+            tau = balance.torque(sim.time, q, v, sim.foot_contacts()[0])
+            assert tau is not None, balance.failed
+            if balance.done(sim.time):
+                balancing = False
+                stop.begin(sim.time, torque, q[qi], crouch=False)
+            else:
+                torque = tau
+                sim.set_torque(torque)
+                sim.step(cfg.decimation)
+                continue
+        sim.set_torque(stop.torque(sim.time, q, q[qi], v[vi]))
+        sim.step(1)
+        fell = fall_reason(sim.foot_contacts()[1], float(sim.state()[0][2]), float(planner.q0[2]))
+    return fell, sim.foot_contacts()[0], sim.state(), balancing, phase
+
+
 @pytest.mark.parametrize("fault_s, phase", [(0.8, "start"), (2.43, "ss"), (3.31, "ss")])
 def test_balance_stop_finishes_the_step_and_stands_where_the_hold_falls(fault_s, phase):
     """Mid-step (single support), or in the CoM shift that starts the walk, the controller
     stops. The hold alone from that state falls; the balance stop (its own planner and QP, from
     the planner's gait) lands the swing foot (or none is in the air), brings the CoM to rest and
-    hands over to the hold, which keeps G1 up: measured in MuJoCo."""
-    cfg = make_config("walk")
-    setup = RunSetup.of(cfg)
-    robot, desc = setup.robot, setup.desc
-    qi, vi = robot.joint_q_indices(desc.actuated_joints), robot.actuated_v_index
-    results = {}
-    for law in ("hold", "balance"):
-        planner = make_planner(cfg, robot)
-        ctrl = WholeBodyController(desc, robot=robot, barriers=setup.specs, control_dt=1 / cfg.control_hz)
-        sim = MujocoSimulator(desc, robot.model, cfg.sim_dt)
-        sim.reset(planner.q0)
-        torque = _walk_until(cfg, setup, planner, ctrl, sim, fault_s)
-        assert planner.phase == phase, planner.phase  # the fault comes in this phase
-        stop = make_safe_stop(RobotModel(desc), StopKind.HOLD, 0.02)
-        q, v = sim.state()
-        balancing = law == "balance"
-        if balancing:
-            balance = BalanceStop(cfg, desc, setup.specs)
-            balance.begin(sim.time, q, v, sim.foot_contacts()[0], planner.gait_state())
-        else:
-            stop.begin(sim.time, torque, q[qi])
-        fell = None
-        while sim.time < fault_s + 4.0 and fell is None:
-            q, v = sim.state()
-            if balancing:
-                tau = balance.torque(sim.time, q, v, sim.foot_contacts()[0])
-                assert tau is not None, balance.failed
-                if balance.done(sim.time):
-                    balancing = False
-                    stop.begin(sim.time, torque, q[qi], crouch=False)
-                else:
-                    torque = tau
-                    sim.set_torque(torque)
-                    sim.step(cfg.decimation)
-                    continue
-            sim.set_torque(stop.torque(sim.time, q, q[qi], v[vi]))
-            sim.step(1)
-            fell = fall_reason(sim.foot_contacts()[1], float(sim.state()[0][2]), float(planner.q0[2]))
-        results[law] = (fell, sim.foot_contacts()[0], sim.state(), balancing)
+    hands over to the hold, which keeps G1 up: measured in MuJoCo (the two in two processes)."""
+    with ProcessPoolExecutor(2) as pool:
+        laws = ("hold", "balance")
+        results = dict(zip(laws, pool.map(_stop_from, [(fault_s, law) for law in laws])))
+    assert results["hold"][4] == results["balance"][4] == phase  # the fault comes in this phase
     assert results["hold"][0] is not None  # the hold alone cannot keep a stepping robot up
-    fell, wrenches, (q, v), still_balancing = results["balance"]
+    fell, wrenches, (q, v), still_balancing, _ = results["balance"]
     assert fell is None and not still_balancing
     assert all(w[2] > 50.0 for w in wrenches.values())  # on both feet
     assert np.max(np.abs(v)) < 0.05  # at rest
