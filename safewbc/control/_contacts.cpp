@@ -79,17 +79,24 @@ class ContactKinematics {
     if (origin.size() != 3 || wrench_map.rows() != 6 || wrench_map.cols() < 6 * nc || Z.cols() != 6 ||
         zmp_out.rows() != Z.rows() || zmp_out.cols() != wrench_map.cols())
       throw std::invalid_argument("ContactKinematics: origin 3, wrench_map 6 x n_lambda, Z k x 6, zmp_out k x n_lambda");
+    // computed in this object's own (aligned) storage and copied out: Eigen peels the first
+    // coefficients of a vectorized expression off into scalar code where it learns the
+    // destination's alignment only at run time, and the two round differently, so a product
+    // written straight into a numpy buffer would depend on where numpy put it
+    // (tests/test_compiled_alignment.py)
+    W_.setZero(6, wrench_map.cols());
     for (int k = 0; k < nc; ++k) {
       const Eigen::Vector3d t = p_[k] - origin;
       Eigen::Matrix3d tx;
       tx << 0, -t[2], t[1], t[2], 0, -t[0], -t[1], t[0], 0;
-      auto B = wrench_map.middleCols(6 * k, 6);
+      auto B = W_.middleCols(6 * k, 6);
       B.topLeftCorner<3, 3>() = R_[k];
-      B.topRightCorner<3, 3>().setZero();
       B.bottomLeftCorner<3, 3>() = tx * R_[k];
       B.bottomRightCorner<3, 3>() = R_[k];
     }
-    zmp_out.noalias() = Z * wrench_map;
+    wrench_map.leftCols(6 * nc) = W_.leftCols(6 * nc);
+    zmp_.noalias() = Z * W_;
+    zmp_out = zmp_;
   }
 
  private:
@@ -98,6 +105,7 @@ class ContactKinematics {
   std::vector<Eigen::Matrix3d> R_;
   std::vector<Eigen::Vector3d> p_;
   Eigen::VectorXd key_;
+  RowMatrix W_, zmp_;  // the wrench map and the ZMP rows before they are copied out
   bool has_key_ = false;
 };
 
