@@ -93,6 +93,24 @@ def test_frame_axis_barriers():
     same_everywhere(call)
 
 
+def test_sphere_pairs():
+    rng = np.random.default_rng(4)
+    nf, n = 5, 7
+    J, p, a = rng.normal(size=(nf, 6, NV)), rng.normal(size=(nf, 3)), rng.normal(size=(nf, 6))
+    pair_a, pair_b = [0, 0, 1, 2, 3, 4, 1], [1, 2, 3, 4, 0, 2, 4]
+    clearance, v = rng.uniform(0.05, 0.1, n), rng.normal(size=NV)
+
+    def call(off):
+        out = at(np.zeros((n, 2)), off), at(np.zeros(n), off), at(np.zeros((n, NV)), off)
+        barriers.sphere_pairs(
+            [at(x, off) for x in J], [at(x, off) for x in p], [at(x, off) for x in a],
+            pair_a, pair_b, at(clearance, off), at(v, off), *out,
+        )  # fmt: skip
+        return bits(*out)
+
+    same_everywhere(call)
+
+
 def test_task_outputs():
     rng = np.random.default_rng(2)
     J6, v, drift6, R, R_ref = (

@@ -395,9 +395,27 @@ class SphereDistanceGroup:
             self.S[k, where[b.fa]] += 1.0
             self.S[k, where[b.fb]] -= 1.0
         self.clearance = np.array([b.clearance for b in barriers], float)
+        self.pair_a = [where[b.fa] for b in barriers]  # the pairs' frames, as indices into `frames`
+        self.pair_b = [where[b.fb] for b in barriers]
+        self._out: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # the compiled path's
 
     def evaluate(self, robot: RobotModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(η (n, 2), F (n,), G (n, nv))."""
+        """(η (n, 2), F (n,), G (n, nv)); the arithmetic in C++ where built (`_barriers.cpp`,
+        into this group's buffers: valid until the next call), `_evaluate_python` else."""
+        if _fast is None:
+            return self._evaluate_python(robot)
+        frames = self.frames
+        J = [robot.frame_jacobian(f, WORLD_ALIGNED) for f in frames]
+        p = [robot.placement(f).translation for f in frames]
+        a = [robot.frame_drift(f, WORLD_ALIGNED) for f in frames]
+        if self._out is None or self._out[2].shape[1] != robot.nv:
+            n = len(self.clearance)
+            self._out = (np.empty((n, 2)), np.empty(n), np.empty((n, robot.nv)))
+        eta, F, G = self._out
+        _fast.sphere_pairs(J, p, a, self.pair_a, self.pair_b, self.clearance, robot.v, eta, F, G)
+        return eta, F, G
+
+    def _evaluate_python(self, robot: RobotModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         J = np.array([robot.frame_jacobian(f, WORLD_ALIGNED)[:3] for f in self.frames])
         p = np.array([robot.placement(f).translation for f in self.frames])
         a = np.array([robot.frame_drift(f, WORLD_ALIGNED)[:3] for f in self.frames])

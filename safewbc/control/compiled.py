@@ -4,8 +4,9 @@ Parts of the tick have a C++ twin (pybind11 over Eigen, built by setup.py as opt
 extensions; all but the first are submodules of `_kernels`, one translation unit that includes
 their files): the warm active-set solve (`active_set.py`, `_active_set.cpp`), the reduced QP's
 assembly (`qp.py`, `_reduced_assembly.cpp`), the task outputs' arithmetic (`tasks.py`,
-`_tasks.cpp`), the frame-axis barriers' (`barriers.py`, `_barriers.cpp`), the swing legs'
-joint-loop step (`joint_feedback.py`, `_joint_feedback.cpp`) and the contact rows of the domain
+`_tasks.cpp`), the frame-axis barriers' and the self-collision sphere pairs' (`barriers.py`,
+`_barriers.cpp`), the swing legs' joint-loop step (`joint_feedback.py`, `_joint_feedback.cpp`)
+and the contact rows of the domain
 update (`controller.py`, `_contacts.cpp`). The Python code is the reference and the fallback
 where no compiler was found at install time; tests hold each pair to the same answers.
 
