@@ -288,3 +288,28 @@ def test_mid_run_activation_outside_the_set_leaves_it_unarmed_until_certified(g1
     assert any("'high_floor' armed (3 ticks unarmed)" in e for e in ctrl.barrier_log), ctrl.barrier_log
     with pytest.raises(Exception, match="outside the safe set"):
         WholeBodyController(g1_desc, barriers=[spec]).compute(q, v, one)
+
+
+def test_the_barrier_report_is_the_ticks_columns_by_name(standing_problem):
+    """`ControlOutput.barriers` reads as name -> {h, hdot, margin, slack} of this tick (made on
+    reading from the tick's columns), and a later tick does not change an earlier report."""
+    z0 = 0.690
+    specs = [
+        ComHeightSpec(name="up", min=z0 - 0.05, poles=[20.0, 20.0], auto_poles=True),
+        ComHeightSpec(name="down", max=z0 + 0.05, poles=[20.0, 20.0], auto_poles=True),
+    ]
+    ctrl, q, v, refs = standing_problem(specs)
+    first = ctrl.compute(q, v, refs).barriers
+    frozen = {k: dict(d) for k, d in first.items()}
+    assert list(first) == ["up", "down"] and len(first) == 2 and "up" in first and "side" not in first
+    com_z = ctrl.robot.com()[2]
+    assert first["up"]["h"] == pytest.approx(com_z - (z0 - 0.05), abs=1e-9)
+    assert first["down"]["h"] == pytest.approx(z0 + 0.05 - com_z, abs=1e-9)
+    with pytest.raises(KeyError):
+        first["side"]
+    with pytest.raises(TypeError):
+        first["up"] = {}  # read-only
+    v = v.copy()
+    v[2] = 0.3
+    ctrl.compute(q, v, refs)
+    assert {k: dict(d) for k, d in first.items()} == frozen and first == frozen

@@ -6,9 +6,9 @@ their files): the warm active-set solve (`active_set.py`, `_active_set.cpp`), th
 assembly (`qp.py`, `_reduced_assembly.cpp`), the task outputs' arithmetic (`tasks.py`,
 `_tasks.cpp`), the frame-axis barriers' and the self-collision sphere pairs' (`barriers.py`,
 `_barriers.cpp`), the swing legs' joint-loop step (`joint_feedback.py`, `_joint_feedback.cpp`)
-and the contact rows of the domain
-update (`controller.py`, `_contacts.cpp`). The Python code is the reference and the fallback
-where no compiler was found at install time; tests hold each pair to the same answers.
+and the contact rows of the domain update (`controller.py`, `_contacts.cpp`). The Python code
+is the reference and the fallback where no compiler was found at install time; tests hold each
+pair to the same answers.
 
 `SAFEWBC_COMPILED=python` (environment, read at import) selects the Python references everywhere;
 `compiled` (the default) selects each twin that is built. `BACKENDS` says, per part, which runs.

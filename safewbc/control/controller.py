@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -66,10 +67,36 @@ class ControlOutput:
     dynamics_residual: float
     timings_us: dict
     task_errors: dict
-    barriers: dict = field(default_factory=dict)  # name -> {"h", "hdot", "margin", "slack"}
+    barriers: Mapping = field(default_factory=dict)  # name -> {"h", "hdot", "margin", "slack"}
     binding: list = field(default_factory=list)  # hard barriers that made the nominal problem infeasible
     # how far this tick's command degraded from the nominal problem (see WholeBodyController.compute)
     degraded: str = "nominal"
+
+
+class BarrierReport(Mapping):
+    """A tick's barrier diagnostics, name -> {"h", "hdot", "margin", "slack"} (a read-only
+    mapping): the tick keeps its four columns (lists, one entry per barrier of the domain) and
+    a name's dict is made when it is read, so a tick costs the same whatever the number of
+    barriers until someone looks (the recorder, the wbc service's diagnostics message)."""
+
+    __slots__ = ("_index", "_h", "_hdot", "_margin", "_slack")
+
+    def __init__(self, index: dict[str, int], h: list, hdot: list, margin: list, slack: list):
+        self._index = index  # name -> row (the domain's, shared: never modified)
+        self._h, self._hdot, self._margin, self._slack = h, hdot, margin, slack
+
+    def __getitem__(self, name: str) -> dict:
+        i = self._index[name]
+        return {"h": self._h[i], "hdot": self._hdot[i], "margin": self._margin[i], "slack": self._slack[i]}
+
+    def __iter__(self):
+        return iter(self._index)
+
+    def __len__(self) -> int:
+        return len(self._index)
+
+    def __repr__(self) -> str:
+        return f"BarrierReport({dict(self.items())!r})"
 
 
 @dataclass
@@ -170,6 +197,7 @@ class _Domain:
         others one by one."""
         nb = len(self.barriers)
         self.names = [b.name for b in self.barriers]
+        self.row_of = {name: i for i, name in enumerate(self.names)}  # for `BarrierReport`
         self.eta = np.zeros((nb, 2))
         self.F = np.zeros(nb)
         self.K = np.zeros((nb, 2))  # K_α of each row, refreshed when a barrier (re)activates
@@ -513,10 +541,9 @@ class WholeBodyController:
             if dom.unarmed:
                 margin[dom.unarmed] = np.nan  # no row to hold
             hdot = np.where(dom.degree_one, dom.F + Gq, dom.eta[:, 1])
-            for name, h, hd, m, sl in zip(
-                dom.names, dom.eta[:, 0].tolist(), hdot.tolist(), margin.tolist(), sol.slack.tolist()
-            ):
-                diag[name] = {"h": h, "hdot": hd, "margin": m, "slack": sl}
+            diag = BarrierReport(
+                dom.row_of, dom.eta[:, 0].tolist(), hdot.tolist(), margin.tolist(), sol.slack.tolist()
+            )
         self._ticks += 1
         return ControlOutput(
             torque=torque,
