@@ -5,8 +5,9 @@ limits), and for 64 all 29 joints' (58) plus 6 self-collision sphere pairs (knee
 hands to the torso). Every row is in the QP at every tick (active or not).
 
 Prints, per row count, the median and p99 of the tick and of its parts, and the growth of the
-whole call's median (`call`: timed from outside, the returned diagnostics included) over 0 rows;
-saves results/barrier_sweep.json. Not a test: compare within one run.
+whole call's median (`call`: timed from outside, the returned diagnostics included) over 0 rows,
+within each round (every row count once) and its median over the rounds; saves
+results/barrier_sweep.json. Not a test: compare within one run.
 
     OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 taskset -c 1 .venv/bin/python benchmarks/barrier_sweep.py
 """
@@ -19,6 +20,7 @@ import platform
 import time
 from pathlib import Path
 
+import numpy as np
 from tick_benchmark import KEYS, combine, run
 
 from safewbc.barrier_specs import JointLimitsSpec, SelfCollisionSpec
@@ -52,19 +54,33 @@ def barrier_specs(rows: int) -> list:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--ticks", type=int, default=1000)
-    p.add_argument("--repeat", type=int, default=3, help="runs per row count (fresh controller each)")
+    p.add_argument(
+        "--repeat",
+        type=int,
+        default=3,
+        help="rounds; each runs every row count once (fresh controller each), so that a slow stretch "
+        "of the machine falls on one round rather than on one row count",
+    )
     p.add_argument("--formulation", default="reduced", choices=["reduced", "full"])
     p.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "barrier_sweep.json")
     args = p.parse_args()
-    results = {}
-    for rows in ROWS:
-        specs = barrier_specs(rows)
-        results[rows] = combine([run(args.formulation, args.ticks, 1e-3, specs) for _ in range(args.repeat)])
-    base = results[0]["call"]["median"]
-    print(f"{'rows':>5} " + " ".join(f"{k:>16}" for k in KEYS) + "   growth")
+    runs: dict[int, list[dict]] = {rows: [] for rows in ROWS}
+    specs = {rows: barrier_specs(rows) for rows in ROWS}
+    for _ in range(args.repeat):
+        for rows in ROWS:
+            runs[rows].append(run(args.formulation, args.ticks, 1e-3, specs[rows]))
+    results = {rows: combine(r) for rows, r in runs.items()}
+    # growth over 0 rows within each round (the same stretch of the machine), then the median
+    per_round = {
+        rows: [100 * (r["call"]["median"] / r0["call"]["median"] - 1) for r, r0 in zip(runs[rows], runs[0])]
+        for rows in ROWS
+    }
+    growth = {rows: round(float(np.median(g)), 1) for rows, g in per_round.items()}
+    print(f"{'rows':>5} " + " ".join(f"{k:>16}" for k in KEYS) + "   growth (median of rounds; each round)")
     for rows, st in results.items():
         parts = " ".join(f"{st[k]['median']:7.1f} / {st[k]['p99']:6.1f}" for k in KEYS)
-        print(f"{rows:5d} {parts}   {100 * (st['call']['median'] / base - 1):+6.1f} %")
+        each = " ".join(f"{g:+.0f}" for g in per_round[rows])
+        print(f"{rows:5d} {parts}   {growth[rows]:+6.1f} % ({each})")
     print("(median / p99 in us per tick)")
     record = {
         "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
@@ -73,7 +89,8 @@ def main() -> None:
         "ticks": args.ticks,
         "repeat": args.repeat,
         "rows": {str(k): v for k, v in results.items()},
-        "growth_0_to_64_pct": round(100 * (results[64]["call"]["median"] / base - 1), 1),
+        "growth_pct_per_round": {str(k): [round(g, 1) for g in v] for k, v in per_round.items()},
+        "growth_0_to_64_pct": growth[64],
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(record, indent=1) + "\n")
