@@ -1,0 +1,154 @@
+"""SDF to a URDF tree and loop closures (`robot/sdf.py`): Cassie's legs opened at their four ball
+joints, checked against the SDF's own numbers through Pinocchio's forward kinematics."""
+
+import math
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from safewbc.robot.loader import _share_dir
+from safewbc.robot.sdf import SdfError, _pose, sdf_to_tree
+
+CASSIE = _share_dir() / "example-robot-data" / "robots" / "cassie_description" / "robots" / "cassie_v2.sdf"
+CUT = [f"{side}-{j}" for side in ("left", "right") for j in ("pitch-rod-joint", "plantar-foot-joint")]
+
+
+def _model(urdf: str):
+    m = pin.buildModelFromXML(urdf, pin.JointModelFreeFlyer())
+    return m, m.createData()
+
+
+@pytest.fixture(scope="module")
+def cassie():
+    if not CASSIE.exists():
+        pytest.skip(f"example-robot-data's Cassie is not installed ({CASSIE})")
+    text = CASSIE.read_text()
+    return text, sdf_to_tree(text, CUT)
+
+
+def test_cassie_opens_into_a_tree_of_22_revolute_joints_and_four_loops(cassie):
+    text, tree = cassie
+    m, d = _model(tree.urdf)
+    assert tree.root == "pelvis" and len(tree.tree_joints) == 22 and m.nv == 6 + 22
+    kinds = {m.joints[i].shortname() for i in range(2, m.njoints)}
+    assert kinds <= {"JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned"}, kinds
+    assert m.nq == m.nv + 1  # one coordinate per joint (springs without limits get one turn)
+    assert [lc.name for lc in tree.loop_closures] == CUT
+    sdf = ET.fromstring(text).find("model")
+    masses = {ln.get("name"): float(ln.findtext("inertial/mass")) for ln in sdf.findall("link")}
+    assert sum(i.mass for i in m.inertias) == pytest.approx(sum(masses.values()), abs=1e-9)
+    # the loops join the links the SDF says, and their two anchors meet where the SDF has the joint
+    joints = {j.get("name"): j for j in sdf.findall("joint")}
+    q = pin.neutral(m)
+    pin.forwardKinematics(m, d, q)
+    pin.updateFramePlacements(m, d)
+    for lc in tree.loop_closures:
+        assert (lc.body_a, lc.body_b) == (
+            joints[lc.name].findtext("parent"),
+            joints[lc.name].findtext("child"),
+        )
+        a = d.oMf[m.getFrameId(lc.body_a)].act(np.array(lc.anchor_a))
+        b = d.oMf[m.getFrameId(lc.body_b)].act(np.array(lc.anchor_b))
+        child_pose = _pose(sdf.find(f"link[@name='{lc.body_b}']/pose"), "")
+        root = _pose(sdf.find("link[@name='pelvis']/pose"), "")  # the free flyer at identity
+        where = np.linalg.inv(root) @ child_pose @ _pose(joints[lc.name].find("pose"), "")
+        assert np.linalg.norm(a - b) < 1e-9 and np.linalg.norm(a - where[:3, 3]) < 1e-9
+
+
+def test_every_links_centre_of_mass_is_where_the_sdf_puts_it(cassie):
+    """At the SDF's configuration (all joints zero), Pinocchio's world CoM of each link equals
+    the SDF's link pose composed with its inertial pose (the frames' conversion, end to end)."""
+    text, tree = cassie
+    m, d = _model(tree.urdf)
+    pin.forwardKinematics(m, d, pin.neutral(m))
+    pin.updateFramePlacements(m, d)
+    sdf = ET.fromstring(text).find("model")
+    root = _pose(sdf.find("link[@name='pelvis']/pose"), "")  # the free flyer at identity: the root's frame
+    checked = 0
+    for ln in sdf.findall("link"):
+        name = ln.get("name")
+        X = np.linalg.inv(root) @ _pose(ln.find("pose"), "") @ _pose(ln.find("inertial/pose"), "")
+        link_com = d.oMf[m.getFrameId(name)].act(_link_com(tree.urdf, name))
+        assert np.linalg.norm(link_com - X[:3, 3]) < 1e-9, name
+        checked += 1
+    assert checked == 23
+
+
+def _link_com(urdf: str, link: str) -> np.ndarray:
+    el = ET.fromstring(urdf).find(f"link[@name='{link}']/inertial/origin")
+    return np.array([float(x) for x in el.get("xyz").split()])
+
+
+TWO_LINKS = """<sdf version="1.6"><model name="m">
+  <link name="base"><pose>0 0 1 0 0 0.3</pose>
+    <inertial><mass>2</mass><inertia><ixx>1</ixx><iyy>1</iyy><izz>1</izz></inertia></inertial></link>
+  <link name="arm"><pose>0.2 0 1 0.1 0.2 0.3</pose>
+    <inertial><pose>0.1 0 0 0 0 0</pose><mass>1</mass>
+      <inertia><ixx>1</ixx><iyy>1</iyy><izz>1</izz></inertia></inertial></link>
+  <joint name="hinge" type="revolute"><pose>0.05 0 0 0 0 0</pose><parent>base</parent><child>arm</child>
+    <axis><xyz>{axis}</xyz>{model_frame}<limit><lower>-1</lower><upper>1</upper></limit></axis></joint>
+</model></sdf>"""
+
+
+@pytest.mark.parametrize("model_frame", [False, True])
+def test_a_joint_turns_its_child_about_its_axis(model_frame):
+    """The child's SDF frame at joint angle θ is X_J Rot(a, θ) X_J⁻¹ X_C, with the axis a in the
+    joint frame (or, with use_parent_model_frame, given in the model frame)."""
+    axis = np.array([1.0, 0.0, 0.0]) if model_frame else np.array([0.0, 1.0, 0.0])
+    flag = "<use_parent_model_frame>true</use_parent_model_frame>" if model_frame else ""
+    text = TWO_LINKS.format(axis=" ".join(map(str, axis)), model_frame=flag)
+    tree = sdf_to_tree(text, [])
+    m, d = _model(tree.urdf)
+    sdf = ET.fromstring(text).find("model")
+    X_C = _pose(sdf.find("link[@name='arm']/pose"), "")
+    X_J = X_C @ _pose(sdf.find("joint/pose"), "")
+    a_model = axis if model_frame else X_J[:3, :3] @ axis
+    theta = 0.7
+    q = pin.neutral(m)
+    q[7] = theta
+    pin.forwardKinematics(m, d, q)
+    pin.updateFramePlacements(m, d)
+    base = _pose(sdf.find("link[@name='base']/pose"), "")
+    # the floating base sits at the identity: the model's frames are relative to the base's
+    to_world = np.eye(4)
+    to_world[:3, :3], to_world[:3, 3] = base[:3, :3].T, -base[:3, :3].T @ base[:3, 3]
+    R = np.eye(4)
+    R[:3, :3] = pin.exp3(a_model * theta)
+    Rj = np.eye(4)
+    Rj[:3, :3], Rj[:3, 3] = R[:3, :3], X_J[:3, 3] - R[:3, :3] @ X_J[:3, 3]
+    expected = to_world @ Rj @ X_C  # the arm's SDF frame, turned about the joint
+    oMj = d.oMf[m.getFrameId("arm")].homogeneous
+    got = oMj @ (np.linalg.inv(X_J) @ X_C)  # URDF frame (at the joint) -> the SDF link frame
+    assert np.allclose(got, expected, atol=1e-9)
+    assert math.isclose(m.lowerPositionLimit[7], -1.0) and math.isclose(m.upperPositionLimit[7], 1.0)
+
+
+def test_what_it_cannot_convert_is_refused_by_name(cassie):
+    text, _ = cassie
+    with pytest.raises(SdfError, match=r"cut joints \['knee'\] are not joints"):
+        sdf_to_tree(text, ["knee"])
+    with pytest.raises(SdfError, match="left-pitch-rod-joint.*not revolute/prismatic/fixed"):
+        sdf_to_tree(text, CUT[1:])
+    ball_as_hinge = text.replace(
+        'name="left-pitch-rod-joint" type="ball"', 'name="left-pitch-rod-joint" type="revolute"'
+    )
+    with pytest.raises(SdfError, match="link 'left-hip-pitch' has two parent joints"):
+        sdf_to_tree(ball_as_hinge, CUT[1:])
+    framed = TWO_LINKS.format(axis="0 1 0", model_frame="").replace("<pose>0.05", '<pose frame="base">0.05')
+    with pytest.raises(SdfError, match="joint 'hinge': a pose in frame 'base' is not supported"):
+        sdf_to_tree(framed, [])
+    with pytest.raises(SdfError, match="not an SDF document"):
+        sdf_to_tree("<robot/>", [])
+
+
+def test_sdf_poses_read_roll_pitch_yaw_as_urdf_does():
+    """SDF's roll pitch yaw are URDF's (fixed axes x, y, z: R = Rz Ry Rx), here checked against
+    Pinocchio's own rpy; every frame in the tests above is built on this."""
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        xyz, rpy = rng.normal(size=3), rng.uniform(-3, 3, size=3)
+        el = ET.fromstring(f"<pose>{' '.join(map(str, [*xyz, *rpy]))}</pose>")
+        T = _pose(el, "")
+        assert np.allclose(T[:3, :3], pin.rpy.rpyToMatrix(*rpy), atol=1e-12) and np.allclose(T[:3, 3], xyz)
