@@ -152,3 +152,36 @@ def test_sdf_poses_read_roll_pitch_yaw_as_urdf_does():
         el = ET.fromstring(f"<pose>{' '.join(map(str, [*xyz, *rpy]))}</pose>")
         T = _pose(el, "")
         assert np.allclose(T[:3, :3], pin.rpy.rpyToMatrix(*rpy), atol=1e-12) and np.allclose(T[:3, 3], xyz)
+
+
+def test_cassies_loops_hold_in_mujoco(cassie):
+    """The tree in MuJoCo with the loop closures as <connect> equalities (the loader's, as for the
+    four-bar): the legs hanging from a fixed pelvis under gravity for 1 s (no motors, no springs
+    yet: they swing) keep every loop closed to well within 1 mm."""
+    import mujoco
+
+    from safewbc.robot.loader import add_loop_closures
+
+    _, tree = cassie
+    ext = '<mujoco><compiler fusestatic="false" strippath="false" discardvisual="true"/></mujoco>'
+    spec = mujoco.MjSpec.from_string(tree.urdf.replace("</robot>", ext + "</robot>", 1))
+    spec.option.timestep = 1e-3
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    add_loop_closures(spec, tree.loop_closures, "cassie")
+    for g in spec.geoms:
+        g.contype = g.conaffinity = 0
+    m = spec.compile()
+    d = mujoco.MjData(m)
+    assert m.neq == 4 and m.nv == 22
+    sites = [
+        [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"{lc.name}_{t}") for t in "ab"]
+        for lc in tree.loop_closures
+    ]
+    worst, moved = 0.0, 0.0
+    for _ in range(1000):
+        mujoco.mj_step(m, d)
+        mujoco.mj_kinematics(m, d)
+        worst = max(worst, max(np.linalg.norm(d.site_xpos[a] - d.site_xpos[b]) for a, b in sites))
+        moved = max(moved, float(np.abs(d.qpos).max()))
+    assert moved > 0.05  # the legs did swing: the loops were loaded
+    assert worst < 1e-3, worst

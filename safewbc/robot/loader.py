@@ -137,13 +137,20 @@ def build_mujoco_spec(
     for c in desc.contacts:
         body = spec.body(c.parent_link)
         body.add_site(name=c.name, pos=list(c.offset), size=[0.005, 0, 0])
-    for lc in desc.loop_closures:
-        # closed chains: a stiff <connect> between two sites at the anchors (with body names,
-        # MuJoCo would compute the second anchor from qpos0, not from the description)
+    add_loop_closures(spec, desc.loop_closures, desc.name)
+    return spec
+
+
+def add_loop_closures(spec, loop_closures, robot_name: str) -> None:
+    """Closed chains: a stiff <connect> between two sites at each closure's anchors (with body
+    names, MuJoCo would compute the second anchor from qpos0, not from the description)."""
+    import mujoco
+
+    for lc in loop_closures:
         for b, anchor, tag in ((lc.body_a, lc.anchor_a, "a"), (lc.body_b, lc.anchor_b, "b")):
             if spec.body(b) is None:
                 raise DescriptionError(
-                    f"robot {desc.name!r}: loop closure {lc.name!r} names unknown body {b!r}"
+                    f"robot {robot_name!r}: loop closure {lc.name!r} names unknown body {b!r}"
                 )
             spec.body(b).add_site(name=f"{lc.name}_{tag}", pos=list(anchor), size=[0.005, 0, 0])
         spec.add_equality(
@@ -155,7 +162,6 @@ def build_mujoco_spec(
             solref=[0.002, 1.0],
             solimp=[0.99, 0.9999, 0.001, 0.5, 2],
         )
-    return spec
 
 
 def build_mujoco(
