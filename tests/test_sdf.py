@@ -185,3 +185,49 @@ def test_cassies_loops_hold_in_mujoco(cassie):
         moved = max(moved, float(np.abs(d.qpos).max()))
     assert moved > 0.05  # the legs did swing: the loops were loaded
     assert worst < 1e-3, worst
+
+
+def test_cassies_closed_chain_rows_are_mujocos_constraint_jacobian(cassie):
+    """At a state MuJoCo's dynamics reached (legs hanging 0.3 s), the controller's loop rows
+    (`closed_chain.LoopClosure`, eq. 2) on the Pinocchio tree equal MuJoCo's Jacobian of the
+    same <connect> equalities, column for column by joint name (fixed pelvis)."""
+    import mujoco
+
+    from safewbc.robot.closed_chain import LoopClosure
+    from safewbc.robot.loader import add_loop_closures
+
+    _, tree = cassie
+    ext = '<mujoco><compiler fusestatic="false" strippath="false" discardvisual="true"/></mujoco>'
+    spec = mujoco.MjSpec.from_string(tree.urdf.replace("</robot>", ext + "</robot>", 1))
+    spec.option.jacobian = mujoco.mjtJacobian.mjJAC_DENSE
+    add_loop_closures(spec, tree.loop_closures, "cassie")
+    for g in spec.geoms:
+        g.contype = g.conaffinity = 0
+    mj = spec.compile()
+    d = mujoco.MjData(mj)
+    for _ in range(300):
+        mujoco.mj_step(mj, d)
+    mujoco.mj_forward(mj, d)
+    pm = pin.buildModelFromXML(tree.urdf)  # the same tree, fixed at the pelvis
+    loops = [
+        LoopClosure(pm, lc.name, lc.body_a, lc.anchor_a, lc.body_b, lc.anchor_b) for lc in tree.loop_closures
+    ]
+    pd = pm.createData()
+    q, v = np.zeros(pm.nq), np.zeros(pm.nv)
+    col = np.empty(pm.nv, int)  # MuJoCo's dof of each Pinocchio velocity coordinate
+    for jid in range(1, pm.njoints):
+        mj_j = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_JOINT, pm.names[jid])
+        q[pm.joints[jid].idx_q] = d.qpos[mj.jnt_qposadr[mj_j]]
+        v[pm.joints[jid].idx_v] = d.qvel[mj.jnt_dofadr[mj_j]]
+        col[pm.joints[jid].idx_v] = mj.jnt_dofadr[mj_j]
+    pin.computeJointJacobians(pm, pd, q)
+    pin.forwardKinematics(pm, pd, q, v, np.zeros(pm.nv))
+    pin.updateFramePlacements(pm, pd)
+    efc_J = d.efc_J.reshape(d.nefc, mj.nv)
+    for k, loop in enumerate(loops):
+        rows = np.flatnonzero((d.efc_type == mujoco.mjtConstraint.mjCNSTR_EQUALITY) & (d.efc_id == k))
+        assert len(rows) == 3
+        J, _ = loop.compute(pm, pd)
+        assert np.allclose(J, efc_J[rows][:, col], atol=1e-9), loop.name
+        assert np.linalg.norm(loop.error(pd)) < 1e-3  # the state is one MuJoCo keeps closed
+    assert np.abs(q).max() > 0.05  # not the trivial configuration
