@@ -141,6 +141,9 @@ def test_what_it_cannot_convert_is_refused_by_name(cassie):
         sdf_to_tree(framed, [])
     with pytest.raises(SdfError, match="not an SDF document"):
         sdf_to_tree("<robot/>", [])
+    no_mass = TWO_LINKS.format(axis="0 1 0", model_frame="").replace("<mass>1</mass>", "")
+    with pytest.raises(SdfError, match="link 'arm': its <inertial> needs <mass>"):
+        sdf_to_tree(no_mass, [])
 
 
 def test_sdf_poses_read_roll_pitch_yaw_as_urdf_does():

@@ -36,6 +36,8 @@ import numpy as np
 from .description import LoopClosureSpec
 
 TREE_JOINTS = ("revolute", "prismatic", "fixed")
+INERTIA = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+DIAGONAL = ("ixx", "iyy", "izz")
 
 
 class SdfError(ValueError):
@@ -224,8 +226,11 @@ def _urdf_link(el: ET.Element, to_urdf: np.ndarray) -> str:
     inertial = el.find("inertial")
     if inertial is not None:
         T = to_urdf @ _pose(inertial.find("pose"), f"link {name!r} inertial")
-        mass = _num(inertial, "mass", 0.0)
-        ii = {k: _num(inertial, f"inertia/{k}", 0.0) for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
+        mass = _num(inertial, "mass")
+        ii = {k: _num(inertial, f"inertia/{k}", None if k in DIAGONAL else 0.0) for k in INERTIA}
+        if mass is None or any(ii[k] is None for k in DIAGONAL):
+            # SDF would default to 1 kg and 1 kg m^2: never a robot's link (refused, not guessed)
+            raise SdfError(f"link {name!r}: its <inertial> needs <mass> and <ixx>, <iyy>, <izz>")
         tensor = " ".join(f'{k}="{v:.12g}"' for k, v in ii.items())
         out.append(f'    <inertial>{_origin(T)}<mass value="{mass:.12g}"/><inertia {tensor}/></inertial>')
     for col in el.findall("collision"):
