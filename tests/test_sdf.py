@@ -234,3 +234,68 @@ def test_cassies_closed_chain_rows_are_mujocos_constraint_jacobian(cassie):
         assert np.allclose(J, efc_J[rows][:, col], atol=1e-9), loop.name
         assert np.linalg.norm(loop.error(pd)) < 1e-3  # the state is one MuJoCo keeps closed
     assert np.abs(q).max() > 0.05  # not the trivial configuration
+
+
+CASSIE_YAML = """
+name: cassie_test
+sdf:
+  path: robots/cassie_description/robots/cassie_v2.sdf
+  cut: [left-pitch-rod-joint, left-plantar-foot-joint, right-pitch-rod-joint, right-plantar-foot-joint]
+  efforts: {{{efforts}}}
+base_link: pelvis
+actuated_joints: [{joints}]
+contacts:
+  - name: left_sole
+    parent_link: left-foot
+    offset: [0, 0, 0]
+    sole: {{x_min: -0.05, x_max: 0.05, y_min: -0.01, y_max: 0.01}}
+  - name: right_sole
+    parent_link: right-foot
+    offset: [0, 0, 0]
+    sole: {{x_min: -0.05, x_max: 0.05, y_min: -0.01, y_max: 0.01}}
+torso_frame: pelvis
+"""
+# Menagerie's agility_cassie: gear x ctrlrange at the joint (hip roll, yaw 25 x 4.5; hip pitch,
+# knee 16 x 12.2; foot 50 x 0.9)
+EFFORTS = {"roll-op": 112.5, "yaw-op": 112.5, "pitch-op": 195.2, "knee-op": 195.2, "foot-op": 45.0}
+
+
+def _cassie_description(tmp_path, **override):
+    from safewbc.robot.description import load_description
+
+    joints = [f"{side}-{j}" for side in ("left", "right") for j in EFFORTS]
+    efforts = {f"{side}-{j}": e for side in ("left", "right") for j, e in EFFORTS.items()} | override
+    text = CASSIE_YAML.format(
+        efforts=", ".join(f"{k}: {v}" for k, v in efforts.items()), joints=", ".join(joints)
+    )
+    path = tmp_path / "cassie_test.yaml"
+    path.write_text(text)
+    return load_description(path), joints, efforts
+
+
+def test_a_description_gives_its_robot_as_sdf_with_its_loops(cassie, tmp_path):
+    """`sdf:` in a description: the controller's model and the simulator's are built from the
+    opened tree, both with the four loops, the motors' limits from `sdf.efforts`."""
+    from safewbc.robot.loader import build_mujoco
+    from safewbc.robot.model import RobotModel
+
+    desc, joints, efforts = _cassie_description(tmp_path)
+    robot = RobotModel(desc)
+    assert (robot.nv, robot.nu, len(robot.loops)) == (28, 10, 4)
+    assert robot.torque_limit.tolist() == [efforts[j] for j in joints]
+    mj = build_mujoco(desc)
+    assert (mj.nq, mj.nu, mj.neq) == (7 + 22, 10, 4)
+    assert mj.actuator_ctrlrange[:, 1].tolist() == [efforts[j] for j in joints]
+
+
+def test_an_sdf_description_that_does_not_fit_is_refused(cassie, tmp_path):
+    from pydantic import ValidationError
+
+    from safewbc.robot.description import DescriptionError, RobotDescription
+    from safewbc.robot.model import RobotModel
+
+    desc, _, _ = _cassie_description(tmp_path, **{"left-shin-tarsus-joint-x": 1.0})
+    with pytest.raises(DescriptionError, match=r"efforts name joints .*left-shin-tarsus-joint-x"):
+        RobotModel(desc)
+    with pytest.raises(ValidationError, match="exactly one of urdf and sdf"):
+        RobotDescription.model_validate(desc.model_dump() | {"urdf": {"path": "x.urdf"}})

@@ -31,6 +31,18 @@ class UrdfSource(_Strict):
     path: str = Field(description="path relative to the package's share directory")
 
 
+class SdfSource(_Strict):
+    """A robot given as SDF (Cassie's legs are closed chains): the loader writes its spanning tree
+    as URDF with the joints in `cut` opened, each becoming a loop closure (`robot/sdf.py`)."""
+
+    package: Literal["example-robot-data"] = "example-robot-data"
+    path: str = Field(description="path relative to the package's share directory")
+    cut: list[str] = Field(min_length=1, description="joints cut open, one per loop (point constraints)")
+    efforts: dict[str, float] = Field(
+        default_factory=dict, description="joint -> torque limit, N m (an SDF has no motor limits)"
+    )
+
+
 class Sole(_Strict):
     """Sole rectangle in the contact frame (x forward, y left), metres."""
 
@@ -185,7 +197,8 @@ class MotorInterface(_Strict):
 
 class RobotDescription(_Strict):
     name: str
-    urdf: UrdfSource
+    urdf: UrdfSource | None = Field(None, description="the robot's URDF (this or `sdf`)")
+    sdf: SdfSource | None = Field(None, description="the robot's SDF, its loops cut open (this or `urdf`)")
     base_link: str
     actuated_joints: list[str] = Field(min_length=1)
     contacts: list[ContactFrame] = Field(min_length=1)
@@ -246,6 +259,8 @@ class RobotDescription(_Strict):
 
     @model_validator(mode="after")
     def _consistent(self) -> "RobotDescription":
+        if (self.urdf is None) == (self.sdf is None):
+            raise ValueError("give the robot's model as exactly one of urdf and sdf")
         act = set(self.actuated_joints)
         if missing := [j for j in self.arm_joints if j not in act]:
             raise ValueError(f"arm_joints not in actuated_joints: {missing}")

@@ -17,7 +17,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pinocchio as pin
 
-from .description import DescriptionError, RobotDescription
+from .description import DescriptionError, LoopClosureSpec, RobotDescription
+from .sdf import SdfError, SdfTree, sdf_to_tree
 
 if TYPE_CHECKING:  # the controller (wbc) never loads the simulator; only the MuJoCo builders import it
     import mujoco
@@ -35,10 +36,33 @@ def _share_dir() -> Path:
 
 
 def urdf_path(desc: RobotDescription) -> Path:
+    if desc.urdf is None:
+        raise DescriptionError(f"robot {desc.name!r} is described by an SDF, not a URDF file")
     path = _share_dir() / desc.urdf.package / desc.urdf.path
     if not path.exists():
         raise DescriptionError(f"robot {desc.name!r}: URDF not found at {path} (field urdf.path)")
     return path
+
+
+@functools.lru_cache(maxsize=8)
+def _sdf_tree(path: Path, cut: tuple[str, ...], efforts: tuple[tuple[str, float], ...], name: str) -> SdfTree:
+    return sdf_to_tree(path.read_text(), cut, name, dict(efforts))
+
+
+def robot_source(desc: RobotDescription) -> tuple[str, tuple[LoopClosureSpec, ...]]:
+    """The robot's URDF text (mesh URIs made absolute) and its loop closures: the description's,
+    and for an SDF robot those of the joints its `sdf.cut` opens (`robot/sdf.py`)."""
+    if desc.sdf is None:
+        return _urdf_text_absolute(urdf_path(desc)), tuple(desc.loop_closures)
+    src = desc.sdf
+    path = _share_dir() / src.package / src.path
+    if not path.exists():
+        raise DescriptionError(f"robot {desc.name!r}: SDF not found at {path} (field sdf.path)")
+    try:
+        tree = _sdf_tree(path, tuple(src.cut), tuple(sorted(src.efforts.items())), desc.name)
+    except SdfError as e:
+        raise DescriptionError(f"robot {desc.name!r}: {path.name}: {e}") from e
+    return tree.urdf, (*desc.loop_closures, *tree.loop_closures)
 
 
 @functools.lru_cache(maxsize=8)
@@ -55,7 +79,10 @@ class PinocchioRobot:
 
 def build_pinocchio(desc: RobotDescription) -> PinocchioRobot:
     """Free-flyer Pinocchio model with one operational frame per contact of the description."""
-    model = pin.buildModelFromUrdf(str(urdf_path(desc)), pin.JointModelFreeFlyer())
+    if desc.urdf is not None:
+        model = pin.buildModelFromUrdf(str(urdf_path(desc)), pin.JointModelFreeFlyer())
+    else:
+        model = pin.buildModelFromXML(robot_source(desc)[0], pin.JointModelFreeFlyer())
     joint_names = set(model.names)
     for j in desc.actuated_joints:
         if j not in joint_names:
@@ -98,7 +125,7 @@ def build_mujoco_spec(
     """
     import mujoco
 
-    text = _urdf_text_absolute(urdf_path(desc))
+    text, loop_closures = robot_source(desc)
     ext = (
         '<mujoco><compiler fusestatic="false" strippath="false" discardvisual="true" '
         'balanceinertia="false"/></mujoco>'
@@ -137,7 +164,7 @@ def build_mujoco_spec(
     for c in desc.contacts:
         body = spec.body(c.parent_link)
         body.add_site(name=c.name, pos=list(c.offset), size=[0.005, 0, 0])
-    add_loop_closures(spec, desc.loop_closures, desc.name)
+    add_loop_closures(spec, loop_closures, desc.name)
     return spec
 
 

@@ -11,7 +11,7 @@ import numpy as np
 import pinocchio as pin
 
 from .description import RobotDescription
-from .loader import build_pinocchio
+from .loader import build_pinocchio, robot_source
 
 LOCAL = pin.ReferenceFrame.LOCAL
 WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -29,7 +29,7 @@ class RobotModel:
         # loop closures add their anchor frames to the model, so they come before createData
         self.loops = [
             LoopClosure(self.model, lc.name, lc.body_a, lc.anchor_a, lc.body_b, lc.anchor_b)
-            for lc in desc.loop_closures
+            for lc in robot_source(desc)[1]
         ]
         self.data: pin.Data = self.model.createData()
         self.nq, self.nv = self.model.nq, self.model.nv

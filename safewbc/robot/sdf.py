@@ -19,7 +19,7 @@ coincide at the SDF's configuration: all tree joints at zero).
 Read: links (inertials, primitive collision shapes: box, sphere, cylinder; meshes are left out),
 revolute, prismatic and fixed joints with their limits; a joint type other than those, a pose
 given in a named frame, or a graph that stays a non-tree after the cuts is refused with its name.
-Motor limits are not in the SDF (efforts are written as 0): the robot description supplies them.
+Motor limits are not in the SDF: the caller gives them (`efforts`; others are written as 0).
 A revolute joint without limits (Cassie's springs and rods) gets [-π, π]: one coordinate per
 joint (nq = nv + 1 with the free flyer), where URDF's `continuous` would take two.
 """
@@ -148,9 +148,11 @@ def _joints(model: ET.Element, links: dict[str, np.ndarray]) -> list[_Joint]:
     return out
 
 
-def sdf_to_tree(text: str, cut: Iterable[str], robot_name: str | None = None) -> SdfTree:
+def sdf_to_tree(
+    text: str, cut: Iterable[str], robot_name: str | None = None, efforts: dict[str, float] | None = None
+) -> SdfTree:
     """The SDF model in `text` with the joints named in `cut` removed from the tree and returned
-    as loop closures (module doc)."""
+    as loop closures (module doc); `efforts`: joint -> torque limit written into the URDF (else 0)."""
     try:
         root_el = ET.fromstring(text)
     except ET.ParseError as e:
@@ -167,7 +169,10 @@ def sdf_to_tree(text: str, cut: Iterable[str], robot_name: str | None = None) ->
     cut = list(cut)
     if unknown := [c for c in cut if c not in by_name]:
         raise SdfError(f"cut joints {unknown} are not joints of the model (joints: {sorted(by_name)})")
+    efforts = dict(efforts or {})
     tree = [j for j in joints if j.name not in cut]
+    if unknown := sorted(set(efforts) - {j.name for j in tree if j.kind in ("revolute", "prismatic")}):
+        raise SdfError(f"efforts name joints that are not moving joints of the tree: {unknown}")
     if bad := [f"{j.name} ({j.kind})" for j in tree if j.kind not in TREE_JOINTS]:
         raise SdfError(f"joints {bad} are not {'/'.join(TREE_JOINTS)}: cut them (loop closures) or convert")
     parent_joint: dict[str, _Joint] = {}
@@ -200,7 +205,7 @@ def sdf_to_tree(text: str, cut: Iterable[str], robot_name: str | None = None) ->
         ln = el.get("name")
         parts.append(_urdf_link(el, _inv(frame[ln]) @ links[ln]))
     for j in tree:
-        parts.append(_urdf_joint(j, _inv(frame[j.parent]) @ frame[j.child]))
+        parts.append(_urdf_joint(j, _inv(frame[j.parent]) @ frame[j.child], efforts.get(j.name, 0.0)))
     parts.append("</robot>")
     closures = []
     for c in cut:
@@ -256,7 +261,7 @@ def _shape(geo: ET.Element) -> str | None:
     return None
 
 
-def _urdf_joint(j: _Joint, origin: np.ndarray) -> str:
+def _urdf_joint(j: _Joint, origin: np.ndarray, effort: float) -> str:
     kind = j.kind
     limit = ""
     if kind in ("revolute", "prismatic"):
@@ -266,7 +271,9 @@ def _urdf_joint(j: _Joint, origin: np.ndarray) -> str:
                 raise SdfError(f"joint {j.name!r}: a prismatic joint needs limits")
             lower, upper = -math.pi, math.pi  # one turn (module doc)
         vel = j.velocity or 0.0
-        limit = f'<limit lower="{lower:.12g}" upper="{upper:.12g}" effort="0" velocity="{vel:.12g}"/>'
+        limit = (
+            f'<limit lower="{lower:.12g}" upper="{upper:.12g}" effort="{effort:.12g}" velocity="{vel:.12g}"/>'
+        )
     axis = "" if kind == "fixed" else f'<axis xyz="{" ".join(f"{x:.12g}" for x in j.axis)}"/>'
     return (
         f'  <joint name="{j.name}" type="{kind}"><parent link="{j.parent}"/><child link="{j.child}"/>'
