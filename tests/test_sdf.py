@@ -299,3 +299,42 @@ def test_an_sdf_description_that_does_not_fit_is_refused(cassie, tmp_path):
         RobotModel(desc)
     with pytest.raises(ValidationError, match="exactly one of urdf and sdf"):
         RobotDescription.model_validate(desc.model_dump() | {"urdf": {"path": "x.urdf"}})
+
+
+def test_the_standing_configuration_closes_the_loops_with_the_passive_joints(cassie, tmp_path):
+    """A nominal posture that bends the knees opens Cassie's loops; the standing configuration
+    closes them again by the passive joints only (actuated joints as given), as MuJoCo sees it."""
+    from safewbc.robot.description import RobotDescription
+    from safewbc.robot.loader import build_mujoco
+    from safewbc.robot.model import RobotModel
+
+    desc, joints, _ = _cassie_description(tmp_path)
+    posture = {"left-knee-op": -0.4, "right-knee-op": -0.4, "left-pitch-op": 0.3, "right-pitch-op": 0.3}
+    desc = RobotDescription.model_validate(desc.model_dump() | {"nominal_posture": posture})
+    robot = RobotModel(desc)
+    q_open = pin.neutral(robot.model)
+    for j, val in posture.items():
+        q_open[robot.joint_q_indices([j])[0]] = val
+    pin.framesForwardKinematics(robot.model, robot.data, q_open)
+    opened = max(np.linalg.norm(lp.error(robot.data)) for lp in robot.loops)
+    q = robot.standing_configuration()
+    pin.framesForwardKinematics(robot.model, robot.data, q)
+    closed = max(np.linalg.norm(lp.error(robot.data)) for lp in robot.loops)
+    assert opened > 0.01 and closed < 1e-9
+    act = robot.joint_q_indices(joints)
+    assert np.allclose(q[act], q_open[act], atol=0)  # the actuated joints as the posture gives them
+    # MuJoCo, handed the same configuration, finds its <connect>s satisfied
+    import mujoco
+
+    from safewbc.sim.mujoco_sim import StateMap
+
+    mj = build_mujoco(desc)
+    data = mujoco.MjData(mj)
+    data.qpos[:] = StateMap(robot.model, mj, desc.actuated_joints).qpos_from_q(q)
+    mujoco.mj_forward(mj, data)
+    eq_rows = data.efc_type == mujoco.mjtConstraint.mjCNSTR_EQUALITY
+    assert np.abs(data.efc_pos[eq_rows]).max() < 1e-9
+    with pytest.raises(
+        ValueError, match=r"cannot close its loops from this posture \(residual .* after 1 steps"
+    ):
+        robot.close_loops(q_open, max_iter=1)  # one step does not close a 1 cm opening

@@ -103,13 +103,46 @@ class RobotModel:
 
     # --- nominal state ----------------------------------------------------------------------
     def standing_configuration(self) -> np.ndarray:
-        """Nominal posture of the description, base lowered so the lowest sole touches z = 0."""
+        """Nominal posture of the description (its loops closed by the passive joints,
+        `close_loops`), base lowered so the lowest sole touches z = 0."""
         q = pin.neutral(self.model)
         for j, val in self.desc.nominal_posture.items():
             q[self.joint_q_indices([j])[0]] = val
+        q = self.close_loops(q)
         pin.framesForwardKinematics(self.model, self.data, q)
         q[2] -= min(self.data.oMf[fid].translation[2] for fid in self.contact_frame_ids.values())
         return q
+
+    def close_loops(self, q: np.ndarray, tol: float = 1e-10, max_iter: int = 50) -> np.ndarray:
+        """`q` with its passive joints (neither the floating base nor actuated) moved so that every
+        loop closure holds, n(q) = 0 of eq. (2): damped Gauss-Newton on the loops' rows, the
+        smallest move of the passive joints; the base and the actuated joints keep their values.
+        Without loops, `q` itself (a copy). A ValueError names the residual it cannot close."""
+        q = np.array(q, dtype=float)
+        if not self.loops:
+            return q
+        m, d = self.model, self.model.createData()
+        passive = np.setdiff1d(np.arange(6, self.nv), self.actuated_v_index)
+        dv = np.zeros(self.nv)
+        for _ in range(max_iter):
+            pin.computeJointJacobians(m, d, q)
+            pin.updateFramePlacements(m, d)
+            err = np.concatenate([lp.error(d) for lp in self.loops])
+            if np.linalg.norm(err) < tol:
+                return q
+            J = np.vstack(
+                [
+                    pin.getFrameJacobian(m, d, lp.frame_a, WORLD_ALIGNED)[:3]
+                    - pin.getFrameJacobian(m, d, lp.frame_b, WORLD_ALIGNED)[:3]
+                    for lp in self.loops
+                ]
+            )[:, passive]
+            dv[passive] = -np.linalg.solve(J.T @ J + 1e-9 * np.eye(len(passive)), J.T @ err)
+            q = pin.integrate(m, q, dv)
+        raise ValueError(
+            f"robot {self.desc.name!r}: the passive joints cannot close its loops from this posture "
+            f"(residual {np.linalg.norm(err):.3g} m after {max_iter} steps)"
+        )
 
     def standing_com(self) -> np.ndarray:
         """CoM of the standing configuration (scenario defaults such as a CoM floor refer to it)."""
