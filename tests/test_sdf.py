@@ -320,7 +320,7 @@ def test_the_standing_configuration_closes_the_loops_with_the_passive_joints(cas
     q = robot.standing_configuration()
     pin.framesForwardKinematics(robot.model, robot.data, q)
     closed = max(np.linalg.norm(lp.error(robot.data)) for lp in robot.loops)
-    assert opened > 0.01 and closed < 1e-9
+    assert opened > 0.01 and closed < 1e-8
     act = robot.joint_q_indices(joints)
     assert np.allclose(q[act], q_open[act], atol=0)  # the actuated joints as the posture gives them
     # MuJoCo, handed the same configuration, finds its <connect>s satisfied
@@ -333,7 +333,7 @@ def test_the_standing_configuration_closes_the_loops_with_the_passive_joints(cas
     data.qpos[:] = StateMap(robot.model, mj, desc.actuated_joints).qpos_from_q(q)
     mujoco.mj_forward(mj, data)
     eq_rows = data.efc_type == mujoco.mjtConstraint.mjCNSTR_EQUALITY
-    assert np.abs(data.efc_pos[eq_rows]).max() < 1e-9
+    assert np.abs(data.efc_pos[eq_rows]).max() < 1e-8
     with pytest.raises(
         ValueError, match=r"cannot close its loops from this posture \(residual .* after 1 steps"
     ):

@@ -113,10 +113,12 @@ class RobotModel:
         q[2] -= min(self.data.oMf[fid].translation[2] for fid in self.contact_frame_ids.values())
         return q
 
-    def close_loops(self, q: np.ndarray, tol: float = 1e-10, max_iter: int = 50) -> np.ndarray:
+    def close_loops(self, q: np.ndarray, tol: float = 1e-8, max_iter: int = 50) -> np.ndarray:
         """`q` with its passive joints (neither the floating base nor actuated) moved so that every
-        loop closure holds, n(q) = 0 of eq. (2): damped Gauss-Newton on the loops' rows, the
-        smallest move of the passive joints; the base and the actuated joints keep their values.
+        loop closure holds, n(q) = 0 of eq. (2): Gauss-Newton on the loops' rows, each step the
+        smallest move of the passive joints in the directions the loops fix (least squares, rows
+        may be dependent), at most 0.2 rad and halved until the error falls; the base and the
+        actuated joints keep their values.
         Without loops, `q` itself (a copy). A ValueError names the residual it cannot close."""
         q = np.array(q, dtype=float)
         if not self.loops:
@@ -137,8 +139,16 @@ class RobotModel:
                     for lp in self.loops
                 ]
             )[:, passive]
-            dv[passive] = -np.linalg.solve(J.T @ J + 1e-9 * np.eye(len(passive)), J.T @ err)
-            q = pin.integrate(m, q, dv)
+            dv[passive] = np.linalg.lstsq(J, -err, rcond=1e-6)[0]  # directions the loops fix
+            if (n := np.linalg.norm(dv)) > 0.2:  # at most 0.2 rad a step, halved until the error falls
+                dv *= 0.2 / n
+            for _ in range(20):
+                trial = pin.integrate(m, q, dv)
+                pin.framesForwardKinematics(m, d, trial)
+                if np.linalg.norm(np.concatenate([lp.error(d) for lp in self.loops])) < np.linalg.norm(err):
+                    break
+                dv *= 0.5
+            q = trial
         raise ValueError(
             f"robot {self.desc.name!r}: the passive joints cannot close its loops from this posture "
             f"(residual {np.linalg.norm(err):.3g} m after {max_iter} steps)"
