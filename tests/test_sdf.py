@@ -338,3 +338,37 @@ def test_the_standing_configuration_closes_the_loops_with_the_passive_joints(cas
         ValueError, match=r"cannot close its loops from this posture \(residual .* after 1 steps"
     ):
         robot.close_loops(q_open, max_iter=1)  # one step does not close a 1 cm opening
+
+
+def test_a_turned_contact_frame_is_the_same_in_both_models(cassie, tmp_path):
+    """A contact's `rpy` turns its frame on the link (Cassie's foot axes are not the sole's): the
+    controller's frame and the simulator's site agree at the standing configuration."""
+    import mujoco
+
+    from safewbc.robot.description import RobotDescription
+    from safewbc.robot.loader import build_mujoco
+    from safewbc.robot.model import RobotModel
+    from safewbc.sim.mujoco_sim import StateMap
+
+    desc, _, _ = _cassie_description(tmp_path)
+    d = desc.model_dump()
+    d["contacts"][0]["rpy"] = (1.5707963267948966, 0.3, -1.5707963267948966)
+    d["contacts"][0]["offset"] = (0.02, 0.03, -0.01)
+    desc = RobotDescription.model_validate(d)
+    robot = RobotModel(desc)
+    q = robot.standing_configuration()
+    pin.framesForwardKinematics(robot.model, robot.data, q)
+    mj = build_mujoco(desc)
+    data = mujoco.MjData(mj)
+    data.qpos[:] = StateMap(robot.model, mj, desc.actuated_joints).qpos_from_q(q)
+    mujoco.mj_forward(mj, data)
+    for c in desc.contacts:
+        frame = robot.data.oMf[robot.contact_frame_ids[c.name]]
+        site = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_SITE, c.name)
+        assert np.allclose(frame.rotation, data.site_xmat[site].reshape(3, 3), atol=1e-9), c.name
+        assert np.allclose(frame.translation, data.site_xpos[site], atol=1e-9), c.name
+    link = robot.data.oMf[robot.model.getFrameId("left-foot")]
+    turned = robot.data.oMf[robot.contact_frame_ids["left_sole"]]
+    assert np.allclose(
+        link.rotation.T @ turned.rotation, pin.rpy.rpyToMatrix(1.5707963267948966, 0.3, -1.5707963267948966)
+    )

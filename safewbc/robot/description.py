@@ -70,11 +70,14 @@ class Sole(_Strict):
 
 
 class ContactFrame(_Strict):
-    """A planar foot contact: a frame rigidly attached to `parent_link` at `offset` (no rotation)."""
+    """A planar foot contact: a frame rigidly attached to `parent_link` at `offset`, turned by
+    `rpy` (roll, pitch, yaw about the link's fixed axes, URDF's convention) so that its z axis is
+    the sole's normal (a link whose axes are not the sole's, e.g. Cassie's foot)."""
 
     name: str
     parent_link: str
     offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
     sole: Sole
     cop_margin: float = Field(
         0.0,

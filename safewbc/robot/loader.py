@@ -99,7 +99,7 @@ def build_pinocchio(desc: RobotDescription) -> PinocchioRobot:
                 f"robot {desc.name!r}: contact {c.name!r} parent_link {c.parent_link!r} is not in the URDF"
             )
         parent = model.frames[model.getFrameId(c.parent_link)]
-        placement = parent.placement * pin.SE3(np.eye(3), np.asarray(c.offset, dtype=float))
+        placement = parent.placement * pin.SE3(pin.rpy.rpyToMatrix(*c.rpy), np.asarray(c.offset, dtype=float))
         ids.append(
             model.addFrame(
                 pin.Frame(
@@ -163,7 +163,10 @@ def build_mujoco_spec(
         spec.add_actuator(name=j, target=j, trntype=mujoco.mjtTrn.mjTRN_JOINT, gear=[1, 0, 0, 0, 0, 0])
     for c in desc.contacts:
         body = spec.body(c.parent_link)
-        body.add_site(name=c.name, pos=list(c.offset), size=[0.005, 0, 0])
+        quat = pin.Quaternion(pin.rpy.rpyToMatrix(*c.rpy))
+        body.add_site(
+            name=c.name, pos=list(c.offset), quat=[quat.w, quat.x, quat.y, quat.z], size=[0.005, 0, 0]
+        )
     add_loop_closures(spec, loop_closures, desc.name)
     return spec
 
