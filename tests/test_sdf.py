@@ -372,3 +372,56 @@ def test_a_turned_contact_frame_is_the_same_in_both_models(cassie, tmp_path):
     assert np.allclose(
         link.rotation.T @ turned.rotation, pin.rpy.rpyToMatrix(1.5707963267948966, 0.3, -1.5707963267948966)
     )
+
+
+SPRINGS = [f"{side}-{j}" for side in ("left", "right") for j in ("knee-shin-joint", "tarsus-spring-joint")]
+
+
+def test_rigid_joints_are_held_by_rows_of_their_own_in_both_models(cassie, tmp_path):
+    """`rigid_joints` (the paper's springs in n_kc): the controller gets one row q̈_j = 0 per joint
+    after the loops' (its λ is the holding torque), `close_loops` leaves them at their value, and
+    MuJoCo holds them with a joint equality."""
+    import mujoco
+    from pydantic import ValidationError
+
+    from safewbc.control.controller import WholeBodyController
+    from safewbc.robot.description import RobotDescription
+    from safewbc.robot.loader import build_mujoco
+
+    desc, _, _ = _cassie_description(tmp_path)
+    posture = {"left-pitch-op": 0.3, "right-pitch-op": 0.3, "left-foot-op": -0.4, "right-foot-op": -0.4}
+    desc = RobotDescription.model_validate(
+        desc.model_dump() | {"rigid_joints": SPRINGS, "nominal_posture": posture}
+    )
+    ctrl = WholeBodyController(desc)
+    r = ctrl.robot
+    assert [c.rows for c in r.constraints] == [3, 3, 3, 3, 1, 1, 1, 1]
+    q = r.standing_configuration()
+    pin.framesForwardKinematics(r.model, r.data, q)
+    assert max(np.linalg.norm(lp.error(r.data)) for lp in r.loops) < 1e-8
+    assert np.all(q[r.joint_q_indices(SPRINGS)] == 0.0)  # the loops closed without the springs
+    r.update(q, np.zeros(r.nv))
+    dom = ctrl.domain(("left_sole", "right_sole"))
+    dom.update(r)
+    assert dom.n_lambda == 12 + 4 * 3 + 4
+    lock_rows = dom.J[-4:]
+    assert np.array_equal(np.flatnonzero(lock_rows.any(axis=0)), np.sort(r.joint_v_indices(SPRINGS)))
+    mj = build_mujoco(desc)
+    assert mj.neq == 8 and mj.eq_type.tolist().count(int(mujoco.mjtEq.mjEQ_JOINT)) == 4
+    with pytest.raises(ValidationError, match="rigid_joints are actuated"):
+        RobotDescription.model_validate(desc.model_dump() | {"rigid_joints": ["left-knee-op"]})
+
+
+def test_with_its_springs_rigid_the_sdfs_achilles_loop_does_not_close_for_a_bent_knee(cassie, tmp_path):
+    """A fact of cassie_v2.sdf the next step must handle: its achilles rod ends in a ball at the
+    hip and a hinge at the heel spring, so with both springs rigid a bent knee over-constrains
+    the loop (Cassie's rod has balls at both ends; Menagerie's model cuts it at the heel)."""
+    from safewbc.robot.description import RobotDescription
+    from safewbc.robot.model import RobotModel
+
+    desc, _, _ = _cassie_description(tmp_path)
+    desc = RobotDescription.model_validate(
+        desc.model_dump() | {"rigid_joints": SPRINGS, "nominal_posture": {"left-knee-op": -0.3}}
+    )
+    with pytest.raises(ValueError, match="cannot close its loops"):
+        RobotModel(desc).standing_configuration()

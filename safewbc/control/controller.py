@@ -136,9 +136,10 @@ class _Domain:
         self.frame_ids = [robot.frame_id(c) for c in contacts]
         self.soles = [desc.contact(c).cop_region for c in contacts]  # the sole less its CoP margin
         nc = len(contacts)
-        self.loops = robot.loops
-        self.n_contact = 6 * nc  # contact wrenches first, then 3 per loop closure
-        self.n_lambda = 6 * nc + 3 * len(self.loops)
+        self.loops = robot.constraints  # loop closures (3 rows each), then rigid joints (1 each)
+        self.n_contact = 6 * nc  # contact wrenches first, then the closed-chain rows
+        self._loop_row0 = np.cumsum([self.n_contact] + [c.rows for c in self.loops]).tolist()
+        self.n_lambda = self._loop_row0[-1]
         self.n_zmp = 4 * nc  # a convex hull of nc rectangles has at most 4 nc edges
         blocks = [contact_wrench_rows(desc.friction, s) for s in self.soles]
         # one more row per contact: fz <= fz_max (infinite unless a contact switch blends it)
@@ -289,8 +290,8 @@ class _Domain:
 
     def _loop_rows(self, robot: RobotModel) -> None:
         for i, loop in enumerate(self.loops):  # closed chains, eq. (2)
-            r0 = self.n_contact + 3 * i
-            self.J[r0 : r0 + 3], self.drift[r0 : r0 + 3] = loop.compute(robot.model, robot.data)
+            r0, r1 = self._loop_row0[i], self._loop_row0[i + 1]
+            self.J[r0:r1], self.drift[r0:r1] = loop.compute(robot.model, robot.data)
 
     def _update_python(self, robot: RobotModel) -> None:
         poses = []

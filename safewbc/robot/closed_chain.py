@@ -42,6 +42,28 @@ def _body_frame_id(model: pin.Model, body: str) -> int:
     return model.getFrameId(body, pin.FrameType.BODY)
 
 
+class JointLock:
+    """A joint held rigid (the paper's springs in n_kc, Fig. 6): q̈_j = 0, one row of J_chain
+    (e_jᵀ, no drift); its λ is the torque that holds the joint (a spring's deflection torque)."""
+
+    rows = 1
+
+    def __init__(self, model: pin.Model, joint: str):
+        if not model.existJointName(joint):
+            raise ValueError(f"rigid joint: the Pinocchio model has no joint {joint!r}")
+        jm = model.joints[model.getJointId(joint)]
+        if jm.nv != 1:
+            raise ValueError(f"rigid joint {joint!r}: only one-degree-of-freedom joints can be held")
+        self.name, self.joint, self.v_index = f"{joint}_rigid", joint, jm.idx_v
+        self._J = np.zeros((1, model.nv))
+        self._J[0, self.v_index] = 1.0
+        self._drift = np.zeros(1)
+
+    def compute(self, model: pin.Model, data: pin.Data) -> tuple[np.ndarray, np.ndarray]:
+        """The row e_jᵀ (1 x nv) and its zero drift (1,)."""
+        return self._J, self._drift
+
+
 class LoopClosure:
     """A point-on-point loop closure between two bodies: 3 rows of J_chain in eq. (2).
 
@@ -50,6 +72,8 @@ class LoopClosure:
     for the fixed world). The constructor adds two OP_FRAMEs, "<name>_anchor_a" and
     "<name>_anchor_b", to `model`: call it before `model.createData()`.
     """
+
+    rows = 3
 
     def __init__(self, model: pin.Model, name: str, body_a: str, anchor_a, body_b: str, anchor_b):
         self.name, self.body_a, self.body_b = name, body_a, body_b

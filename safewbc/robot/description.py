@@ -236,6 +236,11 @@ class RobotDescription(_Strict):
     loop_closures: list[LoopClosureSpec] = Field(
         default_factory=list, description="closed kinematic chains (rows of J, eq. 2)"
     )
+    rigid_joints: list[str] = Field(
+        default_factory=list,
+        description="joints the controller holds rigid, q̈_j = 0 with its holding torque in λ (the "
+        "paper's springs in n_kc); the simulator holds them with a stiff joint equality",
+    )
     motors: MotorInterface | None = Field(None, description="motor slots of the low-level interface")
     imu_link: str | None = Field(None, description="the link of the IMU the low-level state reports")
     collision_groups: list[list[str]] = Field(
@@ -271,6 +276,8 @@ class RobotDescription(_Strict):
             raise ValueError(f"waist_joints not in actuated_joints: {missing}")
         if both := sorted(set(self.waist_joints) & set(self.arm_joints)):
             raise ValueError(f"joints both in arm_joints and waist_joints: {both}")
+        if held := [j for j in self.rigid_joints if j in act]:
+            raise ValueError(f"rigid_joints are actuated (a motor holds those): {held}")
         if missing := [j for j in self.nominal_posture if j not in act]:
             raise ValueError(f"nominal_posture names joints not in actuated_joints: {missing}")
         names = [c.name for c in self.contacts]

@@ -168,6 +168,17 @@ def build_mujoco_spec(
             name=c.name, pos=list(c.offset), quat=[quat.w, quat.x, quat.y, quat.z], size=[0.005, 0, 0]
         )
     add_loop_closures(spec, loop_closures, desc.name)
+    for j in desc.rigid_joints:  # held at its reference angle (0), as stiff as the loops
+        if spec.joint(j) is None:
+            raise DescriptionError(f"robot {desc.name!r}: rigid joint {j!r} is not in the model")
+        spec.add_equality(
+            type=mujoco.mjtEq.mjEQ_JOINT,
+            name=f"{j}_rigid",
+            name1=j,
+            objtype=mujoco.mjtObj.mjOBJ_JOINT,
+            solref=[0.002, 1.0],
+            solimp=[0.99, 0.9999, 0.001, 0.5, 2],
+        )
     return spec
 
 

@@ -24,13 +24,15 @@ class RobotModel:
         self.desc = desc
         built = build_pinocchio(desc)
         self.model: pin.Model = built.model
-        from .closed_chain import LoopClosure
+        from .closed_chain import JointLock, LoopClosure
 
         # loop closures add their anchor frames to the model, so they come before createData
         self.loops = [
             LoopClosure(self.model, lc.name, lc.body_a, lc.anchor_a, lc.body_b, lc.anchor_b)
             for lc in robot_source(desc)[1]
         ]
+        self.locks = [JointLock(self.model, j) for j in desc.rigid_joints]
+        self.constraints = [*self.loops, *self.locks]  # the rows of J_chain (eq. 2) after the contacts'
         self.data: pin.Data = self.model.createData()
         self.nq, self.nv = self.model.nq, self.model.nv
         self.nu = len(desc.actuated_joints)
@@ -114,17 +116,18 @@ class RobotModel:
         return q
 
     def close_loops(self, q: np.ndarray, tol: float = 1e-8, max_iter: int = 50) -> np.ndarray:
-        """`q` with its passive joints (neither the floating base nor actuated) moved so that every
-        loop closure holds, n(q) = 0 of eq. (2): Gauss-Newton on the loops' rows, each step the
-        smallest move of the passive joints in the directions the loops fix (least squares, rows
-        may be dependent), at most 0.2 rad and halved until the error falls; the base and the
-        actuated joints keep their values.
-        Without loops, `q` itself (a copy). A ValueError names the residual it cannot close."""
+        """`q` with its passive joints (neither the floating base, actuated nor rigid) moved so that
+        every loop closure holds, n(q) = 0 of eq. (2): Gauss-Newton on the loops' rows, each step
+        the smallest move of those joints in the directions the loops fix (least squares, rows may
+        be dependent), at most 0.2 rad and halved until the error falls; the base, the actuated
+        and the rigid joints keep their values. Without loops, `q` itself (a copy). A ValueError
+        names the residual it cannot close."""
         q = np.array(q, dtype=float)
         if not self.loops:
             return q
         m, d = self.model, self.model.createData()
-        passive = np.setdiff1d(np.arange(6, self.nv), self.actuated_v_index)
+        held = [lk.v_index for lk in self.locks]  # rigid joints keep their value too
+        passive = np.setdiff1d(np.arange(6, self.nv), [*self.actuated_v_index, *held])
         dv = np.zeros(self.nv)
         for _ in range(max_iter):
             pin.computeJointJacobians(m, d, q)
