@@ -106,15 +106,19 @@ class LoopClosure:
         that forwardKinematics call. The drift is the classical (not spatial) acceleration of
         anchor a minus that of anchor b at q̈ = 0.
         """
-        J = (
-            pin.getFrameJacobian(model, data, self.frame_a, _LWA)[:3]
-            - pin.getFrameJacobian(model, data, self.frame_b, _LWA)[:3]
-        )
+        J = self.jacobian(model, data)
         drift = (
             pin.getFrameClassicalAcceleration(model, data, self.frame_a, _LWA).linear
             - pin.getFrameClassicalAcceleration(model, data, self.frame_b, _LWA).linear
         )
         return J, drift
+
+    def jacobian(self, model: pin.Model, data: pin.Data) -> np.ndarray:
+        """J_chain (3 x nv), world axes; needs the joint Jacobians and frame placements of q."""
+        return (
+            pin.getFrameJacobian(model, data, self.frame_a, _LWA)[:3]
+            - pin.getFrameJacobian(model, data, self.frame_b, _LWA)[:3]
+        )
 
     def error(self, data: pin.Data) -> np.ndarray:
         """n(q) = p_a - p_b (world, metres); needs updated frame placements."""

@@ -129,26 +129,24 @@ class RobotModel:
         held = [lk.v_index for lk in self.locks]  # rigid joints keep their value too
         passive = np.setdiff1d(np.arange(6, self.nv), [*self.actuated_v_index, *held])
         dv = np.zeros(self.nv)
+
+        def residual() -> np.ndarray:  # of the placements in `d`
+            return np.concatenate([lp.error(d) for lp in self.loops])
+
         for _ in range(max_iter):
             pin.computeJointJacobians(m, d, q)
             pin.updateFramePlacements(m, d)
-            err = np.concatenate([lp.error(d) for lp in self.loops])
+            err = residual()
             if np.linalg.norm(err) < tol:
                 return q
-            J = np.vstack(
-                [
-                    pin.getFrameJacobian(m, d, lp.frame_a, WORLD_ALIGNED)[:3]
-                    - pin.getFrameJacobian(m, d, lp.frame_b, WORLD_ALIGNED)[:3]
-                    for lp in self.loops
-                ]
-            )[:, passive]
+            J = np.vstack([lp.jacobian(m, d) for lp in self.loops])[:, passive]
             dv[passive] = np.linalg.lstsq(J, -err, rcond=1e-6)[0]  # directions the loops fix
             if (n := np.linalg.norm(dv)) > 0.2:  # at most 0.2 rad a step, halved until the error falls
                 dv *= 0.2 / n
             for _ in range(20):
                 trial = pin.integrate(m, q, dv)
                 pin.framesForwardKinematics(m, d, trial)
-                if np.linalg.norm(np.concatenate([lp.error(d) for lp in self.loops])) < np.linalg.norm(err):
+                if np.linalg.norm(residual()) < np.linalg.norm(err):
                     break
                 dv *= 0.5
             q = trial
