@@ -176,10 +176,13 @@ def build_mujoco_spec(
             name=f"{j}_rigid",
             name1=j,
             objtype=mujoco.mjtObj.mjOBJ_JOINT,
-            solref=[0.002, 1.0],
-            solimp=[0.99, 0.9999, 0.001, 0.5, 2],
+            **STIFF,
         )
     return spec
+
+
+# MuJoCo's equalities are soft: the closed chains' and the rigid joints' as stiff as it takes them
+STIFF = {"solref": [0.002, 1.0], "solimp": [0.99, 0.9999, 0.001, 0.5, 2]}
 
 
 def add_loop_closures(spec, loop_closures, robot_name: str) -> None:
@@ -200,8 +203,7 @@ def add_loop_closures(spec, loop_closures, robot_name: str) -> None:
             name1=f"{lc.name}_a",
             name2=f"{lc.name}_b",
             objtype=mujoco.mjtObj.mjOBJ_SITE,
-            solref=[0.002, 1.0],
-            solimp=[0.99, 0.9999, 0.001, 0.5, 2],
+            **STIFF,
         )
 
 
