@@ -187,19 +187,15 @@ def sdf_to_tree(
     if len(roots) != 1:
         raise SdfError(f"the tree after the cuts must have one root link, it has {roots}")
     root = roots[0]
-    frame = {root: links[root]}  # F_L: each link's URDF frame in the model frame
-
-    def frame_of(link: str, seen=()) -> np.ndarray:
-        if link not in frame:
-            if link in seen:
-                raise SdfError(f"the joints form a cycle through {link!r}")
-            j = parent_joint[link]
-            frame_of(j.parent, (*seen, link))
-            frame[link] = j.frame
-        return frame[link]
-
-    for ln in links:
-        frame_of(ln)
+    for ln in links:  # every link's parents lead to the root (else the others form a cycle)
+        seen, up = set(), ln
+        while up != root:
+            if up in seen:
+                raise SdfError(f"the joints form a cycle through {up!r}")
+            seen.add(up)
+            up = parent_joint[up].parent
+    # F_L: each link's URDF frame in the model frame: its parent joint's (the root's own pose)
+    frame = {root: links[root], **{child: j.frame for child, j in parent_joint.items()}}
     parts = [f'<robot name="{name}">']
     for el in model.findall("link"):
         ln = el.get("name")
