@@ -408,7 +408,7 @@ class SphereDistanceGroup:
         J = [robot.frame_jacobian(f, WORLD_ALIGNED) for f in frames]
         p = [robot.placement(f).translation for f in frames]
         a = [robot.frame_drift(f, WORLD_ALIGNED) for f in frames]
-        if self._out is None or self._out[2].shape[1] != robot.nv:
+        if self._out is None:  # a group belongs to one robot: its nv never changes
             n = len(self.clearance)
             self._out = (np.empty((n, 2)), np.empty(n), np.empty((n, robot.nv)))
         eta, F, G = self._out
