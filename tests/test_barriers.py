@@ -313,3 +313,8 @@ def test_the_barrier_report_is_the_ticks_columns_by_name(standing_problem):
     v[2] = 0.3
     ctrl.compute(q, v, refs)
     assert {k: dict(d) for k, d in first.items()} == frozen and first == frozen
+    assert first.wire() == frozen  # the wire's plain dicts, in one pass
+    from safewbc.control.controller import BarrierReport
+
+    nan = BarrierReport({"a": 0}, [float("nan")], [1.0], [float("inf")], [0.0]).wire()
+    assert nan == {"a": {"h": None, "hdot": 1.0, "margin": None, "slack": 0.0}}  # JSON has no NaN

@@ -54,25 +54,6 @@ except ImportError:  # not built (no C++ compiler at install time): `_Domain._up
 CONTACTS_BACKEND = compiled.backend(CompiledContactKinematics)
 
 
-@dataclass
-class ControlOutput:
-    torque: np.ndarray
-    ok: bool
-    status: str
-    fallback: bool
-    qdd: np.ndarray
-    wrenches: np.ndarray
-    zmp: np.ndarray
-    iterations: int
-    dynamics_residual: float
-    timings_us: dict
-    task_errors: dict
-    barriers: Mapping = field(default_factory=dict)  # name -> {"h", "hdot", "margin", "slack"}
-    binding: list = field(default_factory=list)  # hard barriers that made the nominal problem infeasible
-    # how far this tick's command degraded from the nominal problem (see WholeBodyController.compute)
-    degraded: str = "nominal"
-
-
 class BarrierReport(Mapping):
     """A tick's barrier diagnostics, name -> {"h", "hdot", "margin", "slack"} (a read-only
     mapping): the tick keeps its four columns (lists, one entry per barrier of the domain) and
@@ -80,6 +61,7 @@ class BarrierReport(Mapping):
     barriers until someone looks (the recorder, the wbc service's diagnostics message)."""
 
     __slots__ = ("_index", "_h", "_hdot", "_margin", "_slack")
+    _FIELDS = ("h", "hdot", "margin", "slack")
 
     def __init__(self, index: dict[str, int], h: list, hdot: list, margin: list, slack: list):
         self._index = index  # name -> row (the domain's, shared: never modified)
@@ -97,6 +79,34 @@ class BarrierReport(Mapping):
 
     def __repr__(self) -> str:
         return f"BarrierReport({dict(self.items())!r})"
+
+    def wire(self) -> dict:
+        """The report as plain dicts in one pass, a non-finite number as None (JSON has no NaN):
+        what the wbc service publishes."""
+        cols = (self._h, self._hdot, self._margin, self._slack)
+        return {
+            name: {k: (v if math.isfinite(v) else None) for k, v in zip(self._FIELDS, (c[i] for c in cols))}
+            for name, i in self._index.items()
+        }
+
+
+@dataclass
+class ControlOutput:
+    torque: np.ndarray
+    ok: bool
+    status: str
+    fallback: bool
+    qdd: np.ndarray
+    wrenches: np.ndarray
+    zmp: np.ndarray
+    iterations: int
+    dynamics_residual: float
+    timings_us: dict
+    task_errors: dict
+    barriers: BarrierReport = field(default_factory=lambda: BarrierReport({}, [], [], [], []))
+    binding: list = field(default_factory=list)  # hard barriers that made the nominal problem infeasible
+    # how far this tick's command degraded from the nominal problem (see WholeBodyController.compute)
+    degraded: str = "nominal"
 
 
 @dataclass
@@ -136,10 +146,10 @@ class _Domain:
         self.frame_ids = [robot.frame_id(c) for c in contacts]
         self.soles = [desc.contact(c).cop_region for c in contacts]  # the sole less its CoP margin
         nc = len(contacts)
-        self.loops = robot.constraints  # loop closures (3 rows each), then rigid joints (1 each)
+        self.constraints = robot.constraints  # loop closures (3 rows each), then rigid joints (1 each)
         self.n_contact = 6 * nc  # contact wrenches first, then the closed-chain rows
-        self._loop_row0 = np.cumsum([self.n_contact] + [c.rows for c in self.loops]).tolist()
-        self.n_lambda = self._loop_row0[-1]
+        self._chain_row0 = np.cumsum([self.n_contact] + [c.rows for c in self.constraints]).tolist()
+        self.n_lambda = self._chain_row0[-1]
         self.n_zmp = 4 * nc  # a convex hull of nc rectangles has at most 4 nc edges
         blocks = [contact_wrench_rows(desc.friction, s) for s in self.soles]
         # one more row per contact: fz <= fz_max (infinite unless a contact switch blends it)
@@ -289,9 +299,9 @@ class _Domain:
         self.zmp_world_rows = np.vstack([Z, np.repeat(Z[-1:], self.n_zmp - len(Z), axis=0)])  # fixed shape
 
     def _loop_rows(self, robot: RobotModel) -> None:
-        for i, loop in enumerate(self.loops):  # closed chains, eq. (2)
-            r0, r1 = self._loop_row0[i], self._loop_row0[i + 1]
-            self.J[r0:r1], self.drift[r0:r1] = loop.compute(robot.model, robot.data)
+        for i, c in enumerate(self.constraints):  # closed chains and rigid joints, eq. (2)
+            r0, r1 = self._chain_row0[i], self._chain_row0[i + 1]
+            self.J[r0:r1], self.drift[r0:r1] = c.compute(robot.model, robot.data)
 
     def _update_python(self, robot: RobotModel) -> None:
         poses = []
@@ -535,7 +545,7 @@ class WholeBodyController:
             "total": (time.perf_counter() - t0) * 1e6,
         }
         errors = {t.name: t.error for t in tasks}  # fresh arrays every tick (see Task)
-        diag = {}
+        diag = BarrierReport({}, [], [], [], [])
         if dom.barriers:
             Gq = dom.G @ sol.qdd
             margin = Gq - dom.lower if ok else np.full(len(dom.barriers), np.nan)  # (30): >= 0 when held

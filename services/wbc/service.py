@@ -206,10 +206,7 @@ class WbcService:
                     "references": (start_ns - picked_ns) / 1e3,
                     "references_age": self.refs_age_s * 1e6,  # robot time they were held over
                 },
-                barriers={
-                    k: {kk: (vv if math.isfinite(vv) else None) for kk, vv in d.items()}
-                    for k, d in out.barriers.items()
-                },
+                barriers=out.barriers.wire(),
                 binding=out.binding,
                 degraded=out.degraded,
                 wrenches=out.wrenches.tolist(),
