@@ -157,23 +157,33 @@ def test_sdf_poses_read_roll_pitch_yaw_as_urdf_does():
         assert np.allclose(T[:3, :3], pin.rpy.rpyToMatrix(*rpy), atol=1e-12) and np.allclose(T[:3, 3], xyz)
 
 
+def _hanging_cassie(tree, dense_jacobian: bool = False):
+    """MuJoCo's model of the opened tree, the pelvis fixed (no free joint), the loops as the
+    loader's <connect>s, no collisions: legs hanging under gravity."""
+    import mujoco
+
+    from safewbc.robot.loader import add_loop_closures
+
+    ext = '<mujoco><compiler fusestatic="false" strippath="false" discardvisual="true"/></mujoco>'
+    spec = mujoco.MjSpec.from_string(tree.urdf.replace("</robot>", ext + "</robot>", 1))
+    spec.option.timestep = 1e-3
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    if dense_jacobian:
+        spec.option.jacobian = mujoco.mjtJacobian.mjJAC_DENSE
+    add_loop_closures(spec, tree.loop_closures, "cassie")
+    for g in spec.geoms:
+        g.contype = g.conaffinity = 0
+    return spec.compile()
+
+
 def test_cassies_loops_hold_in_mujoco(cassie):
     """The tree in MuJoCo with the loop closures as <connect> equalities (the loader's, as for the
     four-bar): the legs hanging from a fixed pelvis under gravity for 1 s (no motors, no springs
     yet: they swing) keep every loop closed to well within 1 mm."""
     import mujoco
 
-    from safewbc.robot.loader import add_loop_closures
-
     _, tree = cassie
-    ext = '<mujoco><compiler fusestatic="false" strippath="false" discardvisual="true"/></mujoco>'
-    spec = mujoco.MjSpec.from_string(tree.urdf.replace("</robot>", ext + "</robot>", 1))
-    spec.option.timestep = 1e-3
-    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
-    add_loop_closures(spec, tree.loop_closures, "cassie")
-    for g in spec.geoms:
-        g.contype = g.conaffinity = 0
-    m = spec.compile()
+    m = _hanging_cassie(tree)
     d = mujoco.MjData(m)
     assert m.neq == 4 and m.nv == 22
     sites = [
@@ -197,16 +207,9 @@ def test_cassies_closed_chain_rows_are_mujocos_constraint_jacobian(cassie):
     import mujoco
 
     from safewbc.robot.closed_chain import LoopClosure
-    from safewbc.robot.loader import add_loop_closures
 
     _, tree = cassie
-    ext = '<mujoco><compiler fusestatic="false" strippath="false" discardvisual="true"/></mujoco>'
-    spec = mujoco.MjSpec.from_string(tree.urdf.replace("</robot>", ext + "</robot>", 1))
-    spec.option.jacobian = mujoco.mjtJacobian.mjJAC_DENSE
-    add_loop_closures(spec, tree.loop_closures, "cassie")
-    for g in spec.geoms:
-        g.contype = g.conaffinity = 0
-    mj = spec.compile()
+    mj = _hanging_cassie(tree, dense_jacobian=True)
     d = mujoco.MjData(mj)
     for _ in range(300):
         mujoco.mj_step(mj, d)
