@@ -315,7 +315,14 @@ class Launch:
             try:
                 p.wait(timeout)
             except subprocess.TimeoutExpired:
-                sys.stderr.write(f"launch: {n} did not stop in {timeout} s; killing\n")
+                sys.stderr.write(
+                    f"launch: {n} did not stop in {timeout} s; its thread stacks to logs/{n}.log; killing\n"
+                )
+                p.send_signal(signal.SIGUSR1)  # faulthandler (service_main): where it hangs
+                try:
+                    p.wait(1.0)
+                except subprocess.TimeoutExpired:
+                    pass
                 os.killpg(p.pid, signal.SIGKILL)
                 p.wait()
                 rc = 1

@@ -15,6 +15,7 @@ on threads of their own), and slowed 2-3x, so a realtime run under it is not rep
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import logging
 import os
 import signal
@@ -105,6 +106,9 @@ def service_main(
         extra_args(p)
     args = p.parse_args(argv)
     logging.basicConfig(level=args.log_level.upper(), format=f"%(asctime)s {name} %(levelname)s %(message)s")
+    # SIGUSR1 writes every thread's stack to stderr (the service's log): the launcher asks for it
+    # before it kills a service that does not stop, so a hang in shutdown says where it is
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
     # Zenoh delivers samples on its own threads; a short GIL switch interval (default 5 ms) lets
     # them run within a fraction of a control period while the main thread computes
     sys.setswitchinterval(2e-4)
